@@ -1,0 +1,10 @@
+# Topology 3 of the paper study (paper-study.md): ring.
+# Undirected edges; gains default to the scenario's coupling.k_x / k_y.
+schema_version: 1
+name: ring
+robots: 4
+edges:
+  - [1, 2]
+  - [2, 3]
+  - [3, 4]
+  - [1, 4]

@@ -1,0 +1,213 @@
+"""Tracking errors, tracking laws and coupling terms (paper eq. 4, 5, 10, 11).
+
+Pure functions over numpy arrays with batch axes first; they work for one
+robot (shape (3,)) and for batches (shape (..., 3)) alike. This is the only
+copy of the control arithmetic: the in-process engines and the robot nodes
+all call these functions.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .geometry import rotate, rotate_inv, sinc, wrap_angle
+from .registry import Registry
+
+COUPLINGS: Registry = Registry("coupling law")
+
+SHARING_MODES = ("as-measured", "world-frame")
+OMNI_INJECTIONS = ("task-space", "wheel")
+
+
+def tracking_error_body(q, q_ref):
+    """Unicycle tracking error in the body frame.
+
+    e_x = cos θ (x_r − x) + sin θ (y_r − y), e_y = −sin θ (x_r − x) + cos θ (y_r − y),
+    e_θ = wrap(θ_r − θ).
+
+    Parameters
+    ----------
+    q, q_ref : ndarray, shape (..., 3)
+        Pose and reference pose (x, y, θ), world frame.
+
+    Returns
+    -------
+    ndarray, shape (..., 3)
+    """
+    q = np.asarray(q, dtype=float)
+    q_ref = np.asarray(q_ref, dtype=float)
+    d = q_ref[..., :2] - q[..., :2]
+    exy = rotate_inv(q[..., 2], d)
+    return np.concatenate([exy, wrap_angle(q_ref[..., 2] - q[..., 2])[..., None]], -1)
+
+
+def tracking_error_world(q, q_ref):
+    """Omni-wheel tracking error in the world frame: e = (x_r − x, y_r − y, wrap(θ_r − θ)).
+
+    Parameters
+    ----------
+    q, q_ref : ndarray, shape (..., 3)
+
+    Returns
+    -------
+    ndarray, shape (..., 3)
+    """
+    q = np.asarray(q, dtype=float)
+    q_ref = np.asarray(q_ref, dtype=float)
+    d = q_ref[..., :2] - q[..., :2]
+    return np.concatenate([d, wrap_angle(q_ref[..., 2] - q[..., 2])[..., None]], -1)
+
+
+def tracking_error(q, q_ref, body_frame):
+    """Tracking error of mixed robots: body frame where ``body_frame`` is true (unicycles).
+
+    Parameters
+    ----------
+    q, q_ref : ndarray, shape (..., 3)
+    body_frame : bool or ndarray of bool, shape (...)
+
+    Returns
+    -------
+    ndarray, shape (..., 3)
+    """
+    eb = tracking_error_body(q, q_ref)
+    ew = tracking_error_world(q, q_ref)
+    return np.where(np.asarray(body_frame)[..., None], eb, ew)
+
+
+def shared_error(e, theta, body_frame, sharing: str):
+    """The (e_x, e_y) a robot sends to its neighbours.
+
+    ``as-measured`` (the paper's choice): the numbers its own law uses, body frame
+    for a unicycle, world frame for an omni robot. ``world-frame``: always the
+    world-frame position error, R(θ) e for a body-frame error.
+
+    Parameters
+    ----------
+    e : ndarray, shape (..., 3)
+    theta : ndarray, shape (...)
+    body_frame : bool or ndarray of bool, shape (...)
+    sharing : {'as-measured', 'world-frame'}
+
+    Returns
+    -------
+    ndarray, shape (..., 2)
+    """
+    e = np.asarray(e, dtype=float)
+    if sharing == "as-measured":
+        return e[..., :2].copy()
+    return np.where(np.asarray(body_frame)[..., None], rotate(theta, e[..., :2]), e[..., :2])
+
+
+def received_in_own_frame(e_nb, theta, body_frame, sharing: str):
+    """Neighbour errors as the receiver's law uses them.
+
+    As-measured sharing uses the numbers as they arrive; world-frame sharing
+    rotates them into a unicycle receiver's body frame, R(θ_i)ᵀ ê_j.
+
+    Parameters
+    ----------
+    e_nb : ndarray, shape (..., 2)
+    theta : ndarray, shape (...)
+        Receiver heading (rad).
+    body_frame : bool or ndarray of bool, shape (...)
+        Receiver is a unicycle.
+    sharing : {'as-measured', 'world-frame'}
+
+    Returns
+    -------
+    ndarray, shape (..., 2)
+    """
+    e_nb = np.asarray(e_nb, dtype=float)
+    if sharing == "as-measured":
+        return e_nb
+    return np.where(np.asarray(body_frame)[..., None], rotate_inv(theta, e_nb), e_nb)
+
+
+@COUPLINGS.register("paper")
+def paper_coupling(e_own, e_nb, k):
+    """One link's contribution to the paper's coupling term (eq. 4/5, delayed: eq. 10/11).
+
+    c_a = k_a · ê_a · (e_a − ê_a) / sqrt(1 + e_a² + ê_a²), per axis a ∈ {x, y}
+    (as printed: per axis, not a 2-D norm).
+
+    Parameters
+    ----------
+    e_own : ndarray, shape (..., 2)
+        The receiver's current (e_x, e_y).
+    e_nb : ndarray, shape (..., 2)
+        The neighbour's latest received (ê_x, ê_y).
+    k : ndarray, shape (..., 2)
+        Link gains (k_x, k_y).
+
+    Returns
+    -------
+    ndarray, shape (..., 2)
+    """
+    return k * e_nb * (e_own - e_nb) / np.sqrt(1.0 + e_own * e_own + e_nb * e_nb)
+
+
+def unicycle_law(e, v_r, omega_r, gains, c):
+    """Unicycle tracking law with coupling (paper eq. 4; eq. 10 with delayed ê).
+
+    v = v_r cos e_θ + k_xu e_x + c_x,
+    ω = ω_r + k_yu v_r e_y sinc(e_θ) + k_θu e_θ + c_y.
+
+    Parameters
+    ----------
+    e : ndarray, shape (..., 3)
+        Body-frame error (e_x, e_y, e_θ).
+    v_r, omega_r : ndarray, shape (...)
+        Reference speed (m/s) and turn rate (rad/s).
+    gains : sequence of 3 floats
+        (k_xu, k_yu, k_θu).
+    c : ndarray, shape (..., 2)
+        Coupling term (c_x, c_y).
+
+    Returns
+    -------
+    ndarray, shape (..., 2)
+        (v, ω) in m/s, rad/s.
+    """
+    kx, ky, kt = gains
+    e = np.asarray(e, dtype=float)
+    ex, ey, et = e[..., 0], e[..., 1], e[..., 2]
+    v = v_r * np.cos(et) + kx * ex + c[..., 0]
+    w = omega_r + ky * v_r * ey * sinc(et) + kt * et + c[..., 1]
+    return np.stack([v, w], -1)
+
+
+def omni_law(model, theta, e, qdot_r, gains, c, injection: str = "task-space"):
+    """Omni-wheel tracking law with coupling (paper eq. 5/11).
+
+    task-space (the form the proof, eq. 6, uses; the default)::
+
+        w = A(θ)⁻¹ (q̇_r + K e + (c_x, c_y, 0)),   K = diag(k_xo, k_yo, k_θo)
+
+    wheel (eq. 5 as printed): ``w = A(θ)⁻¹ (q̇_r + K e) + (c_x, c_y, 0)``.
+
+    Parameters
+    ----------
+    model : OmniWheel3
+    theta : ndarray, shape (...)
+        Measured heading (rad).
+    e : ndarray, shape (..., 3)
+        World-frame error.
+    qdot_r : ndarray, shape (..., 3)
+        Reference world velocity (ẋ_r, ẏ_r, θ̇_r).
+    gains : sequence of 3 floats
+        (k_xo, k_yo, k_θo).
+    c : ndarray, shape (..., 2)
+    injection : {'task-space', 'wheel'}
+
+    Returns
+    -------
+    ndarray, shape (..., 3)
+        Wheel rim speeds (m/s).
+    """
+    e = np.asarray(e, dtype=float)
+    K = np.asarray(gains, dtype=float)
+    c3 = np.concatenate([c, np.zeros_like(c[..., :1])], -1)
+    if injection == "task-space":
+        return model.input_for_world_velocity(theta, qdot_r + K * e + c3)
+    return model.input_for_world_velocity(theta, qdot_r + K * e) + c3

@@ -1,0 +1,419 @@
+"""Scenario files: every number of the study as a typed, validated field.
+
+A scenario is YAML with a ``schema_version``; every field has a default (the
+paper study's value, paper-study.md), so a file only needs what it changes.
+It is validated once, here, into a frozen :class:`Scenario`; everything
+downstream trusts it. ``mixed-coord scenario show paper`` prints the full
+preset, which ``mixed-coord run FILE`` accepts unchanged.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+from dataclasses import dataclass, field
+from functools import cached_property
+from pathlib import Path as FsPath
+from typing import Any
+
+import numpy as np
+
+from .delay import delay_samples
+from .errors import ConfigError
+from .fleet_reference import FleetReference, fleet_reference
+from .formations import Formation, formation_from_config
+from .io import read_yaml
+from .laws import COUPLINGS, OMNI_INJECTIONS, SHARING_MODES
+from .models import MODELS, TYPE_LETTERS, OmniWheel3, Unicycle
+from .references import Path, path_from_config
+from .resources import builtin_scenarios, config_dir
+from .schema import build_dataclass, check_keys, choice, join, number, to_plain, vector
+from .topology import Topology, generate, load_topology_file, topology_from_dict, TOPOLOGIES
+
+SCHEMA_VERSION = 1
+
+PAPER_OFFSETS_M = ((0.1, -0.1), (-0.1, 0.1), (0.1, 0.1), (-0.1, -0.1))
+
+#: Defaults: the paper study (paper-study.md). A scenario file overrides any part.
+DEFAULTS: dict[str, Any] = {
+    "schema_version": SCHEMA_VERSION,
+    "name": "paper",
+    "robots": {"types": "o-u-u-o", "initial_offsets_m": [list(o) for o in PAPER_OFFSETS_M],
+               "initial_heading": "reference"},
+    "models": {"unicycle": {"wheel_radius_m": 0.05, "track_width_m": 0.3, "v_max_mps": None,
+                            "omega_max_radps": None, "wheel_speed_max_radps": None},
+               "omni3": {"alpha_rad": math.pi / 3.0, "L_m": 0.2, "wheel_radius_m": 0.03,
+                         "wheel_speed_max_mps": None}},
+    "time": {"ts_s": 0.01, "steps": 6000},
+    "reference": {"path": {"kind": "figure_eight", "a_m": 2.0, "b_m": 1.0, "period_s": 60.0,
+                           "center_m": [0.0, 0.0]},
+                  "formation": {"kind": "triangle"}, "omni_heading": "zero"},
+    "gains": {"unicycle": {"k_x": 0.4, "k_y": 100.0, "k_theta": 0.5},
+              "omni": {"k_x": 2.0, "k_y": 1.0, "k_theta": 1.0}},
+    "coupling": {"law": "paper", "sharing": "as-measured", "omni_injection": "task-space",
+                 "k_x": 0.06, "k_y": 10.0},
+    "communication": {"topology": "complete", "tau_s": 0.0, "link_tau_s": []},
+    "perturbations": [
+        {"kind": "drive-away", "robot": 2, "start_step": 1500, "stop_step": 1700, "twist": [0.5, 0.0, 0.0]},
+        {"kind": "drive-away", "robot": 4, "start_step": 3500, "stop_step": 3700, "twist": [0.5, 0.0, 0.0]},
+    ],
+    "safety": {"max_error_m": 100.0},
+}
+
+_SECTIONS = tuple(DEFAULTS)
+
+
+@dataclass(frozen=True)
+class Perturbation:
+    """A disturbance of one robot over steps k ∈ [start_step, stop_step).
+
+    ``drive-away``: the robot ignores its law and applies the fixed body twist
+    ``twist`` = (u, s, r) (a unicycle's s must be 0); it keeps measuring and sharing.
+    ``push``: the world-frame velocity ``velocity_mps`` = (ẋ, ẏ) is added to its motion.
+    """
+
+    kind: str
+    robot: int  # 0-based
+    start_step: int
+    stop_step: int
+    twist: tuple = (0.0, 0.0, 0.0)
+    velocity_mps: tuple = (0.0, 0.0)
+
+    def active(self, k: int) -> bool:
+        return self.start_step <= k < self.stop_step
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A validated scenario. Robots are 0-based here, 1-based in files and messages.
+
+    Attributes
+    ----------
+    types : tuple of str, length m
+        Registered model names per robot ('unicycle', 'omni3').
+    models : tuple of RobotModel, length m
+    ts_s, steps : float, int
+        Sampling time Ts (s) and number of steps N (states at t_0..t_N).
+    path, formation, omni_heading
+        The reference.
+    unicycle_gains, omni_gains : (k_x, k_y, k_θ)
+    coupling_law, sharing, omni_injection : str
+    topology : Topology
+    link_delay_steps : tuple of int
+        Delay d of each topology link in samples.
+    perturbations : tuple of Perturbation
+    initial_offsets_m : tuple of (dx, dy)
+    initial_heading : tuple of float or None
+        Initial headings (rad); None means each robot's θ_r(0).
+    max_error_m : float
+        A position error above this stops the run (divergence).
+    data : dict
+        The full normalised mapping (topology inline), as ``scenario show`` prints it.
+    """
+
+    name: str
+    types: tuple
+    models: tuple
+    ts_s: float
+    steps: int
+    path: Path
+    formation: Formation
+    omni_heading: str
+    unicycle_gains: tuple
+    omni_gains: tuple
+    coupling_law: str
+    sharing: str
+    omni_injection: str
+    coupling_gains: tuple
+    topology: Topology
+    tau_s: float
+    link_tau_s: tuple
+    link_delay_steps: tuple
+    perturbations: tuple
+    initial_offsets_m: tuple
+    initial_heading: tuple | None
+    max_error_m: float
+    data: dict = field(repr=False, compare=False)
+    source: str | None = field(default=None, compare=False)
+
+    @property
+    def m(self) -> int:
+        return len(self.types)
+
+    @property
+    def body_frame(self) -> np.ndarray:
+        """(m,) bool: robots whose errors are in their body frame (unicycles)."""
+        return np.array([t == "unicycle" for t in self.types])
+
+    @property
+    def type_string(self) -> str:
+        """Types as the spec writes them, e.g. 'o-u-u-o'."""
+        return "-".join(MODELS.get(t).type_letter for t in self.types)
+
+    @property
+    def times(self) -> np.ndarray:
+        """(N + 1,) sample times t_k = k Ts."""
+        return np.arange(self.steps + 1) * self.ts_s
+
+    @cached_property
+    def reference(self) -> FleetReference:
+        return fleet_reference(self.path, self.formation, self.body_frame, self.times, self.omni_heading)
+
+    def initial_state(self) -> np.ndarray:
+        """(m, 3) initial poses: p_i(0) + o_i, heading θ_r,i(0) (or the given headings)."""
+        ref = self.reference.q_ref[0]
+        q0 = ref.copy()
+        q0[:, :2] = ref[:, :2] + np.asarray(self.initial_offsets_m, float)
+        if self.initial_heading is not None:
+            q0[:, 2] = np.asarray(self.initial_heading, float)
+        return q0
+
+    def to_yaml(self) -> str:
+        import yaml
+
+        return yaml.safe_dump(self.data, sort_keys=False, default_flow_style=None, width=100)
+
+
+def _deep_merge(base: dict, over: dict) -> dict:
+    out = copy.deepcopy(base)
+    for k, v in over.items():
+        if isinstance(v, dict) and isinstance(out.get(k), dict) and k not in ("formation", "path"):
+            out[k] = _deep_merge(out[k], v)
+        else:
+            out[k] = copy.deepcopy(v)
+    return out
+
+
+def parse_types(value, field: str = "robots.types") -> tuple:
+    """'o-u-u-o', ['omni3', 'unicycle', ...] or ['o', 'u', ...] -> registered model names."""
+    if isinstance(value, str):
+        items = value.split("-")
+    elif isinstance(value, (list, tuple)):
+        items = list(value)
+    else:
+        raise ConfigError(field, value, "must be a type string like 'u-o-o-u' or a list of model names")
+    if not items or items == [""]:
+        raise ConfigError(field, value, "must name at least one robot")
+    out = []
+    for n, it in enumerate(items):
+        name = TYPE_LETTERS.get(it, it) if isinstance(it, str) else it
+        if name not in MODELS:
+            allowed = sorted(set(TYPE_LETTERS) | set(MODELS.names()))
+            from .errors import suggest
+
+            raise ConfigError(f"{field}[{n}]" if isinstance(value, list) else field, it,
+                              f"unknown robot type; allowed: {', '.join(allowed)}", hint=suggest(str(it), allowed))
+        out.append(name)
+    return tuple(out)
+
+
+def _perturbation(p, n: int, m: int, steps: int, types) -> Perturbation:
+    f = join("perturbations", n)
+    kind = p.get("kind") if isinstance(p, dict) else None
+    choice(kind, join(f, "kind"), ("drive-away", "push"))
+    keys = ("kind", "robot", "start_step", "stop_step") + (("twist",) if kind == "drive-away" else ("velocity_mps",))
+    check_keys(p, keys, f, required=keys)
+    robot = number(p["robot"], join(f, "robot"), integer=True)
+    if not 1 <= robot <= m:
+        raise ConfigError(join(f, "robot"), robot, f"must name a robot 1..{m}")
+    start = number(p["start_step"], join(f, "start_step"), integer=True)
+    stop = number(p["stop_step"], join(f, "stop_step"), integer=True)
+    if not (0 <= start < stop <= steps):
+        raise ConfigError(join(f, "start_step" if not 0 <= start < steps else "stop_step"), [start, stop],
+                          f"the window [start_step, stop_step) must lie inside the run, 0 <= start < stop <= {steps}")
+    if kind == "drive-away":
+        tw = vector(p["twist"], join(f, "twist"), 3)
+        if types[robot - 1] == "unicycle" and tw[1] != 0.0:
+            raise ConfigError(join(f, "twist"), list(tw), f"robot {robot} is a unicycle: the lateral speed s must be 0")
+        return Perturbation(kind, robot - 1, start, stop, twist=tw)
+    return Perturbation(kind, robot - 1, start, stop, velocity_mps=vector(p["velocity_mps"], join(f, "velocity_mps"), 2))
+
+
+def _gains(cfg, field):
+    cfg = check_keys(cfg, ("k_x", "k_y", "k_theta"), field)
+    return tuple(number(cfg[k], join(field, k), positive=True) for k in ("k_x", "k_y", "k_theta"))
+
+
+def _resolve_topology(spec, m: int, default_gains, base_dir: FsPath | None) -> Topology:
+    field = "communication.topology"
+    if isinstance(spec, dict):
+        return topology_from_dict(spec, default_gains, m, field)
+    if not isinstance(spec, str) or not spec:
+        raise ConfigError(field, spec, "must be a topology name, a topology file path, or an inline mapping")
+    if spec in TOPOLOGIES:
+        return generate(spec, m, default_gains, field)
+    if spec.endswith((".yaml", ".yml")) or "/" in spec:
+        cands = [FsPath(spec)] if FsPath(spec).is_absolute() else \
+            [d / spec for d in ([base_dir] if base_dir else []) + [config_dir(), FsPath.cwd()]]
+        for c in cands:
+            if c.is_file():
+                return load_topology_file(c, default_gains, m)
+        raise ConfigError(field, spec, f"no such topology file (looked in: {', '.join(str(c.parent) for c in cands)})")
+    from .errors import suggest
+
+    raise ConfigError(field, spec, f"unknown topology; named topologies: {', '.join(TOPOLOGIES.names())}, "
+                      "or give a path to a topology .yaml file", hint=suggest(spec, TOPOLOGIES.names()))
+
+
+def _link_taus(cfg, topo: Topology, tau_s: float) -> tuple:
+    taus = [tau_s] * len(topo.links)
+    entries = cfg if cfg is not None else []
+    if not isinstance(entries, list):
+        raise ConfigError("communication.link_tau_s", entries, "must be a list of {between: [i, j], tau_s: s} "
+                          "or {to: i, from: j, tau_s: s}")
+    for n, e in enumerate(entries):
+        f = join("communication.link_tau_s", n)
+        if not isinstance(e, dict):
+            raise ConfigError(f, e, "must be {between: [i, j], tau_s: s} or {to: i, from: j, tau_s: s}")
+        if "between" in e:
+            check_keys(e, ("between", "tau_s"), f, required=("between", "tau_s"))
+            pair = e["between"]
+            if not isinstance(pair, (list, tuple)) or len(pair) != 2:
+                raise ConfigError(join(f, "between"), pair, "must be two robot numbers [i, j]")
+            dirs = [(pair[0], pair[1]), (pair[1], pair[0])]
+        else:
+            check_keys(e, ("to", "from", "tau_s"), f, required=("to", "from", "tau_s"))
+            dirs = [(e["to"], e["from"])]
+        tau = number(e["tau_s"], join(f, "tau_s"), nonneg=True)
+        for r, s in dirs:
+            for v in (r, s):
+                number(v, f, integer=True)
+            key = (int(r) - 1, int(s) - 1)
+            if key not in topo.links:
+                raise ConfigError(f, [int(r), int(s)], f"there is no link {s} -> {r} in topology {topo.name!r}")
+            taus[topo.links.index(key)] = tau
+    return tuple(taus)
+
+
+def scenario_from_dict(raw: Any, source: str | None = None, base_dir: FsPath | None = None) -> Scenario:
+    """Validate a scenario mapping (missing parts take the paper's defaults)."""
+    try:
+        return _build(raw, base_dir)
+    except ConfigError as exc:
+        raise exc.with_source(source) if source else exc
+
+
+def _build(raw, base_dir) -> Scenario:
+    if raw is None:
+        raw = {}
+    check_keys(raw, _SECTIONS, "")
+    if "schema_version" in raw and raw["schema_version"] != SCHEMA_VERSION:
+        raise ConfigError("schema_version", raw["schema_version"], f"this version reads schema_version {SCHEMA_VERSION}")
+    for sec in ("robots", "models", "time", "reference", "gains", "coupling", "communication", "safety"):
+        if sec in raw:
+            check_keys(raw[sec], DEFAULTS[sec], sec)
+    for sec in ("models", "gains"):
+        for k, v in (raw.get(sec) or {}).items():
+            if v is not None:
+                check_keys(v, DEFAULTS[sec][k], join(sec, k))
+    d = _deep_merge(DEFAULTS, raw)
+    name = d["name"]
+    if not isinstance(name, str) or not name:
+        raise ConfigError("name", name, "must be a non-empty string")
+
+    types = parse_types(d["robots"]["types"])
+    m = len(types)
+    time = d["time"]
+    ts = number(time["ts_s"], "time.ts_s", positive=True)
+    steps = number(time["steps"], "time.steps", integer=True, positive=True)
+
+    proto = {"unicycle": build_dataclass(Unicycle, d["models"]["unicycle"], "models.unicycle"),
+             "omni3": build_dataclass(OmniWheel3, d["models"]["omni3"], "models.omni3")}
+    models = tuple(proto[t] for t in types)
+
+    offs = d["robots"]["initial_offsets_m"]
+    if raw.get("robots", {}).get("initial_offsets_m") is None and m != 4:
+        offs = [list(PAPER_OFFSETS_M[i % 4]) for i in range(m)]
+        d["robots"]["initial_offsets_m"] = offs
+    if not isinstance(offs, (list, tuple)) or len(offs) != m:
+        raise ConfigError("robots.initial_offsets_m", offs, f"must be a list of {m} [dx, dy] offsets (one per robot)")
+    offsets = tuple(vector(o, join("robots.initial_offsets_m", i), 2) for i, o in enumerate(offs))
+    head = d["robots"]["initial_heading"]
+    if head == "reference":
+        heading = None
+    elif isinstance(head, (list, tuple)) and len(head) == m:
+        heading = vector(head, "robots.initial_heading", m)
+    else:
+        raise ConfigError("robots.initial_heading", head, f"must be 'reference' or a list of {m} headings in rad")
+
+    ref = d["reference"]
+    path = path_from_config(check_keys(ref["path"], list(ref["path"]), "reference.path"))
+    formation = formation_from_config(ref["formation"], m)
+    omni_heading = choice(ref["omni_heading"], "reference.omni_heading", ("zero", "path"))
+
+    ug = _gains(d["gains"]["unicycle"], "gains.unicycle")
+    og = _gains(d["gains"]["omni"], "gains.omni")
+
+    cp = d["coupling"]
+    law = cp["law"]
+    COUPLINGS.get(law, "coupling.law")
+    sharing = choice(cp["sharing"], "coupling.sharing", SHARING_MODES)
+    injection = choice(cp["omni_injection"], "coupling.omni_injection", OMNI_INJECTIONS)
+    kxy = (number(cp["k_x"], "coupling.k_x", nonneg=True), number(cp["k_y"], "coupling.k_y", nonneg=True))
+
+    com = d["communication"]
+    topo = _resolve_topology(com["topology"], m, kxy, base_dir)
+    tau = number(com["tau_s"], "communication.tau_s", nonneg=True)
+    link_tau = _link_taus(com.get("link_tau_s"), topo, tau)
+    delays = tuple(delay_samples(x, ts) for x in link_tau)
+
+    perts = d["perturbations"] or []
+    if not isinstance(perts, list):
+        raise ConfigError("perturbations", perts, "must be a list of perturbations")
+    perturbations = tuple(_perturbation(p, n, m, steps, types) for n, p in enumerate(perts))
+
+    safety = d["safety"]
+    max_err = number(safety["max_error_m"], "safety.max_error_m", positive=True)
+
+    # Normalised, fully explicit data (topology inline) for `scenario show` and Result metadata.
+    d["schema_version"] = SCHEMA_VERSION
+    d["robots"]["types"] = "-".join(MODELS.get(t).type_letter for t in types)
+    d["reference"]["path"] = {"kind": path.kind, **to_plain(path)}
+    d["communication"]["topology"] = topo.to_dict()
+    d["communication"]["link_tau_s"] = com.get("link_tau_s") or []
+    d = to_plain(d)
+
+    sc = Scenario(name, types, models, ts, steps, path, formation, omni_heading, ug, og, law, sharing, injection,
+                  kxy, topo, tau, link_tau, delays, perturbations, offsets, heading, max_err, d)
+    _ = sc.reference  # validates the references (a unicycle's reference speed must stay > 0)
+    return sc
+
+
+def set_dotted(raw: dict, dotted: str, value: Any) -> dict:
+    """Return a copy of ``raw`` with ``a.b.c`` set to ``value`` (creating sections)."""
+    out = copy.deepcopy(raw) if raw else {}
+    node = out
+    parts = dotted.split(".")
+    for p in parts[:-1]:
+        if not isinstance(node.get(p), dict):
+            node[p] = {}
+        node = node[p]
+    node[parts[-1]] = value
+    return out
+
+
+def resolve_source(spec: str | None) -> tuple[dict, str, FsPath | None]:
+    """A scenario name ('paper') or file path -> (raw mapping, source label, base folder)."""
+    spec = spec or "paper"
+    p = FsPath(spec)
+    if not p.exists():
+        shipped = builtin_scenarios()
+        if spec in shipped:
+            p = shipped[spec]
+        elif not spec.endswith((".yaml", ".yml")) and "/" not in spec:
+            from .errors import suggest
+
+            raise ConfigError("scenario", spec, f"no such file, and not a built-in scenario "
+                              f"(built-in: {', '.join(shipped) or 'none'})", hint=suggest(spec, shipped))
+    raw = read_yaml(p)
+    if raw is not None and not isinstance(raw, dict):
+        raise ConfigError("", raw, "a scenario file must be a YAML mapping of sections", str(p))
+    return raw or {}, str(p), p.parent
+
+
+def load_scenario(spec: str | None = None, overrides: dict[str, Any] | None = None) -> Scenario:
+    """Load a scenario by built-in name or path, with dotted-path overrides applied before validation."""
+    raw, source, base = resolve_source(spec)
+    for k, v in (overrides or {}).items():
+        raw = set_dotted(raw, k, v)
+    return scenario_from_dict(raw, source, base)

@@ -1,0 +1,3 @@
+"""In-process simulation engines and their Result."""
+
+from .result import Result  # noqa: F401

@@ -1,0 +1,90 @@
+"""The reference engine: a readable loop over samples and robots.
+
+It is the test oracle of every faster engine and of the ROS graph: each robot
+is a :class:`~mixed_coord.core.agent.RobotAgent` (the code the robot nodes
+run), neighbour errors travel through the core :class:`DelayLine` into each
+robot's :class:`Inbox`, exactly as through the relay node.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..core.agent import RobotAgent
+from ..core.delay import DelayLine, Inbox
+from ..core.errors import SimulationDiverged
+from ..core.scenario import Scenario
+from .result import Result
+
+
+def check_error(sc: Scenario, i: int, k: int, q: np.ndarray, e: np.ndarray) -> None:
+    """Raise :class:`SimulationDiverged` if robot i's pose or error at step k is unusable."""
+    if not (np.all(np.isfinite(q)) and np.all(np.isfinite(e))):
+        raise SimulationDiverged(i + 1, k * sc.ts_s, k, "its state is not finite")
+    dist = float(np.hypot(e[0], e[1]))
+    if dist > sc.max_error_m:
+        raise SimulationDiverged(i + 1, k * sc.ts_s, k,
+                                 f"its position error {dist:.4g} m exceeds safety.max_error_m = {sc.max_error_m} m")
+
+
+def simulate(sc: Scenario) -> Result:
+    """Run a scenario in-process with the reference engine.
+
+    A run that diverges stops at the offending sample and returns what was
+    computed, with ``meta['status'] = 'diverged'`` and the message naming the
+    robot and the time.
+
+    Returns
+    -------
+    Result
+    """
+    m, N = sc.m, sc.steps
+    agents = [RobotAgent(sc, i) for i in range(m)]
+    links = sc.topology.links
+    line = DelayLine(links, sc.link_delay_steps)
+    inboxes = [Inbox(a.neighbours) for a in agents]
+    T = N + 1
+    q = np.full((T, m, 3), np.nan)
+    e = np.full((T, m, 3), np.nan)
+    inputs = np.zeros((N, m, 3))
+    twists = np.zeros((N, m, 3))
+    coupling = np.zeros((N, m, 2))
+    received = np.full((N, len(links), 2), np.nan)
+    status, message, last = "completed", "", N
+    try:
+        for k in range(T):
+            for i, a in enumerate(agents):
+                q[k, i] = a.q
+                e[k, i] = a.measure(k)
+                check_error(sc, i, k, q[k, i], e[k, i])
+            if k == N:
+                break
+            for i, a in enumerate(agents):
+                line.send(i, k, a.shared(e[k, i]))
+            for link, ks, val in line.pop_arrivals(k):
+                r, s = links[link]
+                inboxes[r].offer(s, ks, val)
+            cmds = []
+            for i, a in enumerate(agents):
+                held = {}
+                for j in a.neighbours:
+                    got = inboxes[i].latest(j)
+                    if got is not None:
+                        held[j] = got[1]
+                        received[k, links.index((i, j))] = got[1]
+                cmd = a.command(k, e[k, i], held)
+                cmds.append(cmd)
+                inputs[k, i, :cmd.inp.shape[0]] = cmd.inp
+                twists[k, i] = cmd.twist
+                coupling[k, i] = cmd.coupling
+            for a, cmd in zip(agents, cmds):
+                a.advance(cmd)
+    except SimulationDiverged as exc:
+        status, message, last = "diverged", str(exc), exc.step
+    Tk = last + 1
+    nk = min(last, N)
+    return Result(t=sc.times[:Tk].copy(), q=q[:Tk], q_ref=sc.reference.q_ref[:Tk].copy(), e=e[:Tk],
+                  inputs=inputs[:nk], twists=twists[:nk], coupling=coupling[:nk], received=received[:nk],
+                  links=np.array(links, dtype=np.int64).reshape(-1, 2),
+                  meta={"scenario": sc.data, "types": list(sc.types), "status": status, "message": message,
+                        "engine": "reference"})
