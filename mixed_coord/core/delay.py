@@ -20,17 +20,20 @@ from .errors import ConfigError
 def delay_samples(tau_s: float, ts_s: float, rel_tol: float = 1e-9) -> int:
     """d = ⌈τ / Ts⌉, robust to rounding: a ratio within ``rel_tol`` of an integer is that integer.
 
-    ``delay_samples(0.07, 0.01)`` is 7 although ``0.07 / 0.01`` is 7.000000000000001.
+    ``delay_samples(0.07, 0.01)`` is 7 although ``0.07 / 0.01`` is 7.000000000000001;
+    any τ > 0 is at least one sample.
     """
     if not (math.isfinite(tau_s) and tau_s >= 0):
         raise ConfigError("tau_s", tau_s, "must be a finite delay >= 0 s")
     if not (math.isfinite(ts_s) and ts_s > 0):
         raise ConfigError("ts_s", ts_s, "must be a finite sampling time > 0 s")
+    if tau_s == 0.0:
+        return 0
     r = tau_s / ts_s
     n = round(r)
-    if abs(r - n) <= rel_tol * max(1.0, abs(n)):
+    if n >= 1 and abs(r - n) <= rel_tol * n:
         return int(n)
-    return int(math.ceil(r))
+    return max(1, int(math.ceil(r)))
 
 
 @dataclass

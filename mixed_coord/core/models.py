@@ -47,8 +47,8 @@ def saturation_scale(values, limits) -> np.ndarray:
     ndarray, shape (...)
     """
     mag = np.abs(values)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        ratio = np.where(mag > limits, limits / np.where(mag > 0, mag, 1.0), 1.0)
+    over = mag > limits
+    ratio = np.divide(limits, mag, out=np.ones(np.broadcast(mag, limits).shape), where=over)
     return np.min(ratio, axis=-1)
 
 

@@ -1,0 +1,1 @@
+"""Sub-commands of ``mixed-coord`` (see :mod:`mixed_coord.cli`)."""

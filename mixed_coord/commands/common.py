@@ -1,0 +1,79 @@
+"""Options shared by sub-commands that take a scenario."""
+
+from __future__ import annotations
+
+import argparse
+import math
+
+from ..core.errors import ConfigError
+from ..core.scenario import Scenario, load_scenario
+
+#: option -> dotted scenario field it overrides
+SCENARIO_OPTIONS = {
+    "types": "robots.types",
+    "topology": "communication.topology",
+    "formation": "reference.formation",
+    "tau": "communication.tau_s",
+}
+
+
+def add_scenario_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("scenario", nargs="?", default="paper",
+                   help="built-in scenario name (default: paper) or a scenario YAML file")
+    p.add_argument("--types", help="robot types, robot 1 first, e.g. u-o-o-u ('u' unicycle, 'o' omni)")
+    p.add_argument("--topology", help="communication topology: complete, path, ring, star, pairs, cross-pairs, "
+                   "none, or a topology YAML file")
+    p.add_argument("--formation", help="formation preset: triangle, platoon, line, wedge, circle, grid")
+    p.add_argument("--tau", type=_tau, help="uniform communication delay tau in s (>= 0)")
+    p.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
+                   help="override any scenario field, e.g. --set time.steps=1000 (value parsed as YAML)")
+
+
+def _tau(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"invalid value {text!r}: must be a delay in s, a number >= 0") from None
+    if not math.isfinite(v) or v < 0:
+        raise argparse.ArgumentTypeError(f"invalid value {text!r}: must be a finite delay >= 0 s")
+    return v
+
+
+def overrides_from_args(args) -> tuple[dict, dict]:
+    """(dotted overrides, dotted field -> option name) from the parsed options."""
+    import yaml
+
+    over, origin = {}, {}
+    for opt, dotted in SCENARIO_OPTIONS.items():
+        val = getattr(args, opt, None)
+        if val is None:
+            continue
+        if opt == "formation":
+            val = {"kind": val}
+        over[dotted] = val
+        origin[dotted] = f"--{opt}"
+    for item in getattr(args, "set", []) or []:
+        if "=" not in item:
+            raise ConfigError("--set", item, "must be FIELD=VALUE, e.g. time.steps=1000", "--set")
+        k, v = item.split("=", 1)
+        try:
+            over[k.strip()] = yaml.safe_load(v)
+        except yaml.YAMLError:
+            raise ConfigError(k.strip(), v, "the value must parse as YAML", "--set") from None
+        origin[k.strip()] = f"--set {k.strip()}"
+    return over, origin
+
+
+def scenario_from_args(args) -> Scenario:
+    """Load the scenario named on the command line with its options applied.
+
+    An error in an overridden field names the option rather than the file.
+    """
+    over, origin = overrides_from_args(args)
+    try:
+        return load_scenario(args.scenario, over)
+    except ConfigError as exc:
+        for dotted, opt in origin.items():
+            if exc.field == dotted or exc.field.startswith(dotted + ".") or exc.field.startswith(dotted + "["):
+                raise ConfigError(exc.field, exc.value, exc.allowed, opt, exc.hint) from None
+        raise

@@ -1,0 +1,76 @@
+"""``mixed-coord run``: run a scenario in-process and print its summary."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+from ..core.io import atomic_write_text
+from ..core.metrics import summarize
+from .common import add_scenario_arguments, scenario_from_args
+
+ENGINES = ("reference",)
+
+
+def add_arguments(p) -> None:
+    add_scenario_arguments(p)
+    p.add_argument("--engine", choices=ENGINES, default="reference", help="simulation engine (default: reference)")
+    p.add_argument("--out", type=Path, help="folder for result.npz, summary.json and scenario.yaml")
+    p.add_argument("--json", action="store_true", help="print the summary as JSON instead of a table")
+
+
+def summary_for(sc, result) -> dict:
+    s = summarize(result, sc.perturbations, sc.ts_s)
+    head = {"scenario": sc.name, "types": sc.type_string, "topology": sc.topology.name,
+            "formation": sc.formation.name, "tau_s": sc.tau_s, "engine": result.meta.get("engine")}
+    return {**head, **s}
+
+
+def format_table(sc, s: dict) -> str:
+    lines = [f"scenario {s['scenario']}: types {s['types']}, topology {s['topology']}, formation {s['formation']}, "
+             f"tau {s['tau_s']:g} s, {sc.steps} steps of {sc.ts_s:g} s",
+             f"P_T^form = {s['p_form']:.12g} m   ({s['status']})"]
+    if s.get("message"):
+        lines.append(f"  {s['message']}")
+    pert = s.get("resettling_time_s", [])
+    hdr = f"{'robot':>5} {'type':>8} {'RMS err (m)':>12} {'max err (m)':>12}"
+    for p in pert:
+        hdr += f" {'settle r' + str(p['robot']) + '@' + str(p['stop_step']) + ' (s)':>18}"
+    lines.append(hdr)
+    per = s.get("resettling_time_per_robot_s", [])
+    for i in range(sc.m):
+        row = f"{i + 1:>5} {sc.types[i]:>8} {s['rms_position_error_m'][i]:>12.6f} {s['max_position_error_m'][i]:>12.6f}"
+        for n in range(len(pert)):
+            v = per[n][i]
+            row += f" {('never' if v == 'inf' else '-' if v is None else f'{v:.2f}'):>18}"
+        lines.append(row)
+    return "\n".join(lines)
+
+
+def run(args) -> int:
+    from ..sim.engine import simulate
+
+    sc = scenario_from_args(args)
+    result = simulate(sc)
+    s = summary_for(sc, result)
+    if args.out:
+        out = Path(args.out)
+        out.mkdir(parents=True, exist_ok=True)
+        result.save(out / "result.npz")
+        atomic_write_text(out / "scenario.yaml", sc.to_yaml())
+        atomic_write_text(out / "summary.json", json.dumps(_jsonable(s), indent=2) + "\n")
+    print(json.dumps(_jsonable(s), indent=2) if args.json else format_table(sc, s))
+    if args.out:
+        print(f"wrote {args.out}/result.npz, summary.json, scenario.yaml")
+    return 0 if result.completed else 1
+
+
+def _jsonable(x):
+    if isinstance(x, float) and not math.isfinite(x):
+        return None if math.isnan(x) else "inf"
+    if isinstance(x, dict):
+        return {k: _jsonable(v) for k, v in x.items()}
+    if isinstance(x, list):
+        return [_jsonable(v) for v in x]
+    return x
