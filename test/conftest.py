@@ -1,0 +1,37 @@
+"""Shared pytest setup: the Agg backend and an isolated ROS 2 environment."""
+
+import os
+import sys
+
+import pytest
+
+# Before any test imports matplotlib: no display, no GUI backend.
+os.environ["MPLBACKEND"] = "Agg"
+
+
+@pytest.fixture(scope="session")
+def ros_env():
+    """Environment variables for child processes that join a private ROS graph.
+
+    Returns
+    -------
+    dict of str to str
+        A copy of ``os.environ`` with ``ROS_DOMAIN_ID`` in 100..200, derived
+        from this pytest process's pid so that concurrent test runs on one
+        machine do not see each other, and discovery limited to this machine
+        (``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``, Jazzy).
+    """
+    env = dict(os.environ)
+    env["ROS_DOMAIN_ID"] = str(100 + os.getpid() % 101)
+    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    # Jazzy deprecates ROS_LOCALHOST_ONLY in favour of the range above, and
+    # static peers would widen discovery again.
+    env.pop("ROS_LOCALHOST_ONLY", None)
+    env.pop("ROS_STATIC_PEERS", None)
+    # A venv with the ROS wheels is its own ament prefix but sets no
+    # AMENT_PREFIX_PATH; ament_index_python needs one.
+    if not env.get("AMENT_PREFIX_PATH"):
+        env["AMENT_PREFIX_PATH"] = sys.prefix
+    env["RMW_IMPLEMENTATION"] = "rmw_fastrtps_cpp"
+    env["PYTHONUNBUFFERED"] = "1"
+    return env
