@@ -15,6 +15,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/FormationMetrics.msg"
   "msg/StepDone.msg"
   "msg/LinkStats.msg"
+  "msg/NeighbourErrors.msg"
   DEPENDENCIES std_msgs builtin_interfaces
 )
 
