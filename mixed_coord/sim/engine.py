@@ -56,6 +56,7 @@ def simulate(sc: Scenario) -> Result:
             for i, a in enumerate(agents):
                 q[k, i] = a.q
                 e[k, i] = a.measure(k)
+            for i in range(m):
                 check_error(sc, i, k, q[k, i], e[k, i])
             if k == N:
                 break
