@@ -201,8 +201,11 @@ def parse_types(value, field: str = "robots.types") -> tuple:
             allowed = sorted(set(TYPE_LETTERS) | set(MODELS.names()))
             from .errors import suggest
 
-            raise ConfigError(f"{field}[{n}]" if isinstance(value, list) else field, it,
-                              f"unknown robot type; allowed: {', '.join(allowed)}", hint=suggest(str(it), allowed))
+            if isinstance(value, str):
+                raise ConfigError(field, value, f"robot {n + 1}'s type {it!r} is unknown; allowed: "
+                                  f"{', '.join(allowed)}, joined by '-' (e.g. 'u-o-o-u')", hint=suggest(str(it), allowed))
+            raise ConfigError(f"{field}[{n}]", it, f"unknown robot type; allowed: {', '.join(allowed)}",
+                              hint=suggest(str(it), allowed))
         out.append(name)
     return tuple(out)
 

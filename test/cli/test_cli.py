@@ -1,0 +1,116 @@
+import json
+import math
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from mixed_coord.cli import main
+from mixed_coord.core.metrics import p_form
+from mixed_coord.core.scenario import load_scenario
+from mixed_coord.sim.engine import simulate
+from mixed_coord.sim.result import Result
+
+SHORT = ["--set", "time.steps=400", "--set", "perturbations=[{kind: drive-away, robot: 2, start_step: 100, "
+         "stop_step: 150, twist: [0.5, 0, 0]}]"]
+
+
+def test_run_prints_table_and_writes_result_and_summary(tmp_path, capsys):
+    out = tmp_path / "o"
+    rc = main(["run", "--types", "u-o-o-u", "--topology", "ring", "--formation", "platoon", "--tau", "0.005",
+               "--out", str(out), *SHORT])
+    assert rc == 0
+    text = capsys.readouterr().out
+    assert "P_T^form = " in text and "types u-o-o-u, topology ring, formation platoon, tau 0.005 s" in text
+    summary = json.loads((out / "summary.json").read_text())
+    sc = load_scenario("paper", {"robots.types": "u-o-o-u", "communication.topology": "ring",
+                                 "reference.formation": {"kind": "platoon"}, "communication.tau_s": 0.005,
+                                 "time.steps": 400, "perturbations": [
+                                     {"kind": "drive-away", "robot": 2, "start_step": 100, "stop_step": 150,
+                                      "twist": [0.5, 0, 0]}]})
+    r = simulate(sc)
+    assert summary["p_form"] == p_form(r.q, r.q_ref)
+    assert summary["types"] == "u-o-o-u" and summary["status"] == "completed"
+    assert len(summary["rms_position_error_m"]) == 4 and summary["resettling_time_s"][0]["robot"] == 2
+    assert np.array_equal(Result.load(out / "result.npz").q, r.q)
+    assert load_scenario(str(out / "scenario.yaml")).data == sc.data
+
+
+def test_scenario_show_output_runs_unchanged(tmp_path, capsys):
+    assert main(["scenario", "show", "paper"]) == 0
+    f = tmp_path / "shown.yaml"
+    f.write_text(capsys.readouterr().out)
+    assert main(["run", str(f), "--json"]) == 0
+    from_show = json.loads(capsys.readouterr().out)["p_form"]
+    assert main(["run", "paper", "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["p_form"] == from_show
+
+
+@pytest.mark.parametrize("argv, expect", [
+    (["run", "--tau", "-0.01"], "--tau: invalid value '-0.01'"),
+    (["run", "--tau", "abc"], "--tau: invalid value 'abc'"),
+    (["run", "--types", "u-x-o-o"], "--types: robots.types: invalid value 'u-x-o-o'"),
+    (["run", "--types", "u-o-o"], "robots.initial_offsets_m"),
+    (["run", "--topology", "rign"], "did you mean 'ring'"),
+    (["run", "--formation", "triangel"], "did you mean 'triangle'"),
+    (["run", "--set", "time.ts_s=0"], "--set time.ts_s: time.ts_s: invalid value 0; must be > 0"),
+    (["run", "--set", "time.steps=-5"], "time.steps: invalid value -5; must be > 0"),
+    (["run", "--set", "gains.unicycle.k_x=.nan"], "must be finite"),
+    (["run", "--set", "nonsense"], "must be FIELD=VALUE"),
+    (["run", "no-such-scenario"], "not a built-in scenario"),
+    (["scenario", "show", "nope.yaml"], "cannot be read"),
+])
+def test_bad_options_exit_2_with_one_clear_message(argv, expect, capsys):
+    with pytest.raises(SystemExit) if expect.startswith("--tau: invalid value") else _nullcontext() as ctx:
+        rc = main(argv)
+    if ctx is not None and hasattr(ctx, "value"):
+        rc = ctx.value.code
+    err = capsys.readouterr().err
+    assert rc == 2
+    assert expect in err, err
+    assert "Traceback" not in err
+
+
+class _nullcontext:
+    def __enter__(self):
+        return None
+
+    def __exit__(self, *a):
+        return False
+
+
+@pytest.mark.parametrize("content, expect", [
+    ("time: {ts_s: 0.01\n", "not valid YAML at line"),
+    ("time:\n  ts_s: -1\n", "time.ts_s: invalid value -1"),
+    ("models:\n  omni3: {alpha_rad: 0}\n", "models.omni3.alpha_rad: invalid value 0"),
+    ("communication:\n  topology: {robots: 4, edges: [[1, 9]]}\n", "must name a robot 1..4"),
+    ("robots:\n  typs: u-u-u-u\n", "did you mean 'types'"),
+])
+def test_bad_files_through_a_real_process(tmp_path, content, expect):
+    f = tmp_path / "bad.yaml"
+    f.write_text(content)
+    p = subprocess.run([sys.executable, "-m", "mixed_coord.cli", "run", str(f)], capture_output=True, text=True,
+                       timeout=60)
+    assert p.returncode == 2
+    assert expect in p.stderr and str(f) in p.stderr
+    assert "Traceback" not in p.stderr and len(p.stderr.strip().splitlines()) == 1
+
+
+def test_diverged_run_exits_1_and_keeps_the_partial_result(tmp_path, capsys):
+    out = tmp_path / "d"
+    rc = main(["run", "--set", "gains.omni.k_x=250", "--set", "perturbations=[]", "--set", "time.steps=300",
+               "--out", str(out)])
+    assert rc == 1
+    text = capsys.readouterr().out
+    assert "diverged" in text and "robot 1 diverged at t = " in text
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["status"] == "diverged" and math.isfinite(summary["p_form"])
+    assert Result.load(out / "result.npz").q.shape[0] < 301
+
+
+def test_help_and_unknown_command(capsys):
+    with pytest.raises(SystemExit) as exc:
+        main(["frobnicate"])
+    assert exc.value.code == 2
+    assert "invalid choice" in capsys.readouterr().err
