@@ -58,8 +58,9 @@ $(STAMP_PY): $(STAMP_CREATED) requirements-ros.txt setup.py setup.cfg pyproject.
 	touch $@
 
 # cmake from PATH if it is new enough, else the PyPI wheel into the venv
-# (its bin/ comes first on PATH in scripts/build_msgs.sh).
-$(STAMP_CMAKE): $(STAMP_CREATED)
+# (its bin/ comes first on PATH in scripts/build_msgs.sh). After the Python
+# step, so that two pip runs never share the venv under `make -j`.
+$(STAMP_CMAKE): $(STAMP_PY)
 	@if PATH="$(abspath $(VENV))/bin:$$PATH" cmake --version 2>/dev/null \
 	    | $(VENV_PY) -c 'import re, sys; m = re.search(r"version (\d+)\.(\d+)", sys.stdin.read()); sys.exit(not m or tuple(map(int, m.groups())) < tuple(map(int, "$(CMAKE_MIN)".split("."))))'; then \
 	  echo "using cmake: $$(PATH="$(abspath $(VENV))/bin:$$PATH" command -v cmake)"; \

@@ -44,6 +44,9 @@ setup(
     license='Apache-2.0',
     python_requires='>=3.11',
     packages=find_packages(exclude=['test*']),
+    # Note: an editable install (`pip install -e .`, PEP 660) installs no
+    # data_files; mixed_coord.core.resources then finds config/ in the source
+    # tree. `pip install .` and colcon install them under share/mixed_coord.
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + PACKAGE_NAME]),
         ('share/' + PACKAGE_NAME, ['package.xml']),
