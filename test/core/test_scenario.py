@@ -53,7 +53,7 @@ def test_overrides_and_generated_topologies_for_any_m():
 BAD = [
     ({"time": {"ts": 0.01}}, "time.ts", "did you mean 'ts_s'"),
     ({"tme": {}}, "tme", "did you mean 'time'"),
-    ({"robots": {"types": "u-x-o-o"}}, "robots.types", "unknown robot type"),
+    ({"robots": {"types": "u-x-o-o"}}, "robots.types", "robot 2's type 'x' is unknown"),
     ({"robots": {"types": ["unicycle", "omni"]}}, "robots.types[1]", "did you mean 'omni3'"),
     ({"communication": {"topology": "rign"}}, "communication.topology", "did you mean 'ring'"),
     ({"gains": {"unicycle": {"k_x": 0.0}}}, "gains.unicycle.k_x", "must be > 0"),
