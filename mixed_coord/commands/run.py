@@ -10,12 +10,13 @@ from ..core.io import atomic_write_text
 from ..core.metrics import summarize
 from .common import add_scenario_arguments, scenario_from_args
 
-ENGINES = ("reference",)
+ENGINES = ("batched", "reference")
 
 
 def add_arguments(p) -> None:
     add_scenario_arguments(p)
-    p.add_argument("--engine", choices=ENGINES, default="reference", help="simulation engine (default: reference)")
+    p.add_argument("--engine", choices=ENGINES, default="batched",
+                   help="in-process engine: batched (default, arrays) or reference (the readable oracle loop)")
     p.add_argument("--out", type=Path, help="folder for result.npz, summary.json and scenario.yaml")
     p.add_argument("--json", action="store_true", help="print the summary as JSON instead of a table")
 
@@ -48,11 +49,20 @@ def format_table(sc, s: dict) -> str:
     return "\n".join(lines)
 
 
-def run(args) -> int:
-    from ..sim.engine import simulate
+def simulate_with(sc, engine: str = "batched"):
+    """One scenario through the chosen in-process engine -> Result."""
+    if engine == "reference":
+        from ..sim.engine import simulate
 
+        return simulate(sc)
+    from ..sim.batched import simulate_batch
+
+    return simulate_batch([sc], histories=True)[0]
+
+
+def run(args) -> int:
     sc = scenario_from_args(args)
-    result = simulate(sc)
+    result = simulate_with(sc, args.engine)
     s = summary_for(sc, result)
     if args.out:
         out = Path(args.out)

@@ -177,6 +177,46 @@ def unicycle_law(e, v_r, omega_r, gains, c):
     return np.stack([v, w], -1)
 
 
+def omni_task_velocity(e, qdot_r, gains, c):
+    """World velocity the omni law commands: q̇_r + K e + (c_x, c_y, 0) (paper eq. 5/11, task-space form).
+
+    Parameters
+    ----------
+    e : ndarray, shape (..., 3)
+        World-frame error.
+    qdot_r : ndarray, shape (..., 3)
+        Reference world velocity (ẋ_r, ẏ_r, θ̇_r).
+    gains : ndarray, shape (3,) or (..., 3)
+        (k_xo, k_yo, k_θo).
+    c : ndarray, shape (..., 2)
+        Coupling term; zeros for the printed eq. 5, which adds it to the wheels.
+
+    Returns
+    -------
+    ndarray, shape (..., 3)
+    """
+    v = qdot_r + np.asarray(gains, dtype=float) * np.asarray(e, dtype=float)
+    return v + np.concatenate([c, np.zeros_like(c[..., :1])], -1)
+
+
+def world_to_wheels(B_inv, theta, qdot):
+    """Wheel speeds w = A(θ)⁻¹ q̇ = B⁻¹ diag(R(θ)ᵀ, 1) q̇.
+
+    Parameters
+    ----------
+    B_inv : ndarray, shape (3, 3) or (..., 3, 3)
+    theta : ndarray, shape (...)
+    qdot : ndarray, shape (..., 3)
+
+    Returns
+    -------
+    ndarray, shape (..., 3)
+    """
+    qdot = np.asarray(qdot, dtype=float)
+    body = np.concatenate([rotate_inv(theta, qdot[..., :2]), qdot[..., 2:3]], -1)
+    return np.einsum("...ij,...j->...i", B_inv, body)
+
+
 def omni_law(model, theta, e, qdot_r, gains, c, injection: str = "task-space"):
     """Omni-wheel tracking law with coupling (paper eq. 5/11).
 
@@ -205,9 +245,8 @@ def omni_law(model, theta, e, qdot_r, gains, c, injection: str = "task-space"):
     ndarray, shape (..., 3)
         Wheel rim speeds (m/s).
     """
-    e = np.asarray(e, dtype=float)
-    K = np.asarray(gains, dtype=float)
-    c3 = np.concatenate([c, np.zeros_like(c[..., :1])], -1)
+    c = np.asarray(c, dtype=float)
     if injection == "task-space":
-        return model.input_for_world_velocity(theta, qdot_r + K * e + c3)
-    return model.input_for_world_velocity(theta, qdot_r + K * e) + c3
+        return world_to_wheels(model.B_inv, theta, omni_task_velocity(e, qdot_r, gains, c))
+    w = world_to_wheels(model.B_inv, theta, omni_task_velocity(e, qdot_r, gains, np.zeros_like(c)))
+    return w + np.concatenate([c, np.zeros_like(c[..., :1])], -1)

@@ -1,0 +1,110 @@
+"""The batched engine equals the readable reference engine (the oracle) member by member."""
+
+import math
+
+import numpy as np
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from mixed_coord.core.metrics import max_position_error, p_form, rms_position_error, summarize
+from mixed_coord.core.scenario import load_scenario
+from mixed_coord.sim.batched import simulate_batch
+from mixed_coord.sim.engine import simulate
+
+FIELDS = ("q", "e", "inputs", "twists", "coupling", "received", "q_ref", "t", "links")
+
+
+def assert_results_equal(a, b, tol=1e-12):
+    for n in FIELDS:
+        x, y = getattr(a, n), getattr(b, n)
+        assert x.shape == y.shape, (n, x.shape, y.shape)
+        assert np.array_equal(np.isnan(x), np.isnan(y)), n
+        if x.size:
+            scale = max(1.0, float(np.nanmax(np.abs(x))))
+            assert np.nanmax(np.abs(x - y)) <= tol * scale, (n, np.nanmax(np.abs(x - y)))
+    assert a.meta["status"] == b.meta["status"] and a.meta["message"] == b.meta["message"]
+
+
+@st.composite
+def scenario_dicts(draw, m, steps):
+    types = draw(st.lists(st.sampled_from("uo"), min_size=m, max_size=m))
+    topo = draw(st.sampled_from(["complete", "path", "ring", "star", "pairs", "none"]))
+    form = draw(st.sampled_from([{"kind": "triangle"} if m == 4 else {"kind": "circle", "radius_m": 0.6},
+                                 {"kind": "platoon", "lag_s": 1.5}, {"kind": "wedge", "frame": "path"},
+                                 {"kind": "line", "spacing_m": 0.4}]))
+    path = draw(st.sampled_from([{"kind": "figure_eight"}, {"kind": "circle", "radius_m": 1.2, "period_s": 30.0},
+                                 {"kind": "lissajous", "a_m": 1.5, "b_m": 1.0, "period_s": 90.0}]))
+    ts = draw(st.sampled_from([0.01, 0.02, 0.005]))
+    d = {"robots": {"types": "-".join(types),
+                    "initial_offsets_m": draw(st.lists(st.lists(st.floats(-0.3, 0.3), min_size=2, max_size=2),
+                                                       min_size=m, max_size=m))},
+         "time": {"ts_s": ts, "steps": steps},
+         "reference": {"path": path, "formation": form},
+         "coupling": {"sharing": draw(st.sampled_from(["as-measured", "world-frame"])),
+                      "omni_injection": draw(st.sampled_from(["task-space", "wheel"])),
+                      "k_x": draw(st.floats(0, 2)), "k_y": draw(st.floats(0, 20))},
+         "gains": {"unicycle": {"k_x": draw(st.floats(0.1, 2)), "k_y": draw(st.floats(1, 100)), "k_theta": 0.5},
+                   "omni": {"k_x": draw(st.floats(0.5, 3)), "k_y": 1.0, "k_theta": draw(st.floats(0.5, 2))}},
+         "communication": {"topology": topo, "tau_s": draw(st.sampled_from([0.0, 0.5 * ts, 3 * ts]))},
+         "perturbations": []}
+    if topo == "path" and m >= 2 and draw(st.booleans()):
+        d["communication"]["link_tau_s"] = [{"between": [1, 2], "tau_s": 5 * ts}]
+    if draw(st.booleans()):
+        d["models"] = {"unicycle": {"v_max_mps": draw(st.floats(0.2, 1.0)), "wheel_speed_max_radps": 12.0},
+                       "omni3": {"wheel_speed_max_mps": draw(st.floats(0.2, 1.0)), "L_m": draw(st.floats(0.1, 0.4)),
+                                 "alpha_rad": draw(st.floats(0.5, 2.5))}}
+    for _ in range(draw(st.integers(0, 2))):
+        r = draw(st.integers(1, m))
+        a = draw(st.integers(0, steps - 2))
+        z = draw(st.integers(a + 1, steps))
+        if draw(st.booleans()):
+            tw = [0.5, 0.0 if types[r - 1] == "u" else draw(st.floats(-0.3, 0.3)), draw(st.floats(-1, 1))]
+            d["perturbations"].append({"kind": "drive-away", "robot": r, "start_step": a, "stop_step": z,
+                                       "twist": tw})
+        else:
+            d["perturbations"].append({"kind": "push", "robot": r, "start_step": a, "stop_step": z,
+                                       "velocity_mps": [draw(st.floats(-0.5, 0.5)), draw(st.floats(-0.5, 0.5))]})
+    return d
+
+
+@given(st.integers(2, 5).flatmap(lambda m: st.lists(scenario_dicts(m, 120), min_size=1, max_size=3)))
+@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
+def test_batched_equals_reference_on_random_scenarios(dicts):
+    from mixed_coord.core.scenario import scenario_from_dict
+
+    scs = [scenario_from_dict(d) for d in dicts]
+    batch = simulate_batch(scs, histories=True)
+    metrics = simulate_batch(scs)
+    for sc, rb, pf, rms, mx in zip(scs, batch, metrics.p_form, metrics.rms_position_error_m,
+                                   metrics.max_position_error_m):
+        ref = simulate(sc)
+        assert_results_equal(ref, rb)
+        assert math.isclose(pf, p_form(ref.q, ref.q_ref), rel_tol=1e-12, abs_tol=1e-15)
+        assert np.allclose(rms, rms_position_error(ref.q, ref.q_ref), rtol=1e-12, atol=1e-15)
+        assert np.allclose(mx, max_position_error(ref.q, ref.q_ref), rtol=1e-12, atol=1e-15)
+
+
+def test_divergence_in_one_member_leaves_the_others_alone():
+    good = load_scenario("paper", {"time.steps": 300, "perturbations": []})
+    bad = load_scenario("paper", {"time.steps": 300, "perturbations": [], "gains": {"omni": {"k_x": 250.0}}})
+    rb = simulate_batch([good, bad, good], histories=True)
+    assert_results_equal(simulate(good), rb[0])
+    # An unstable loop amplifies rounding differences (x 3.5 per step here): compare more loosely.
+    assert_results_equal(simulate(bad), rb[1], tol=1e-9)
+    assert_results_equal(rb[0], rb[2])
+    m = simulate_batch([good, bad])
+    assert m.status == ["completed", "diverged"] and m.samples[1] == simulate(bad).q.shape[0]
+
+
+def test_batched_metrics_equal_the_summary_of_the_reference_engine():
+    sc = load_scenario("paper", {"communication.tau_s": 0.005, "reference.formation": {"kind": "platoon"}})
+    ref = simulate(sc)
+    s = summarize(ref, sc.perturbations, sc.ts_s)
+    bm = simulate_batch([sc])
+    assert math.isclose(bm.p_form[0], s["p_form"], rel_tol=1e-12)
+    want = np.array(s["resettling_time_per_robot_s"], dtype=object)
+    got = bm.resettling_time_s[0]
+    for n in range(want.shape[0]):
+        for i in range(4):
+            w = want[n, i]
+            assert (got[n, i] == math.inf) if w == "inf" else math.isclose(got[n, i], w, rel_tol=1e-12)
