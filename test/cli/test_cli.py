@@ -30,10 +30,14 @@ def test_run_prints_table_and_writes_result_and_summary(tmp_path, capsys):
                                      {"kind": "drive-away", "robot": 2, "start_step": 100, "stop_step": 150,
                                       "twist": [0.5, 0, 0]}]})
     r = simulate(sc)
-    assert summary["p_form"] == p_form(r.q, r.q_ref)
+    assert math.isclose(summary["p_form"], p_form(r.q, r.q_ref), rel_tol=1e-12)
+    assert summary["engine"] == "batched"
     assert summary["types"] == "u-o-o-u" and summary["status"] == "completed"
     assert len(summary["rms_position_error_m"]) == 4 and summary["resettling_time_s"][0]["robot"] == 2
-    assert np.array_equal(Result.load(out / "result.npz").q, r.q)
+    assert np.allclose(Result.load(out / "result.npz").q, r.q, atol=1e-12, rtol=0)
+    assert main(["run", "--types", "u-o-o-u", "--topology", "ring", "--formation", "platoon", "--tau", "0.005",
+                 "--engine", "reference", "--json", *SHORT]) == 0
+    assert json.loads(capsys.readouterr().out)["p_form"] == p_form(r.q, r.q_ref)
     assert load_scenario(str(out / "scenario.yaml")).data == sc.data
 
 
