@@ -1,0 +1,289 @@
+"""Every figure of the project (the only module that imports matplotlib).
+
+Functions take Results or plain arrays and write PNG (and SVG) files; they
+never compute physics. Matplotlib is imported lazily and always with the Agg
+backend when no display is wanted.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+COLORS = ("tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple", "tab:brown", "tab:pink", "tab:gray")
+
+
+def _plt():
+    import matplotlib
+
+    matplotlib.use("Agg", force=False)
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def save(fig, out, formats=("png", "svg")) -> list[Path]:
+    """Save ``fig`` as ``out`` (with its suffix) or as out.<fmt> for each format; close it."""
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    paths = [out] if out.suffix else [out.with_suffix("." + f) for f in formats]
+    for p in paths:
+        fig.savefig(p, dpi=130, bbox_inches="tight")
+    _plt().close(fig)
+    return paths
+
+
+def _types(result):
+    return result.meta.get("types") or ["robot"] * result.m
+
+
+def _windows(result):
+    out = []
+    for p in result.meta.get("scenario", {}).get("perturbations", []) or []:
+        out.append((int(p["robot"]) - 1, int(p["start_step"]), int(p["stop_step"])))
+    return out
+
+
+def draw_trajectories(ax, result, title=None, legend=True):
+    """x-y trajectories (solid), references (dashed), perturbation windows (thick) of one Result."""
+    q, qr = result.q, result.q_ref
+    types = _types(result)
+    for i in range(result.m):
+        c = COLORS[i % len(COLORS)]
+        ax.plot(qr[:, i, 0], qr[:, i, 1], "--", color=c, lw=0.8, alpha=0.7)
+        ax.plot(q[:, i, 0], q[:, i, 1], "-", color=c, lw=1.2, label=f"robot {i + 1} ({types[i]})")
+        ax.plot(q[0, i, 0], q[0, i, 1], "o", color=c, ms=4)
+    for n, (i, a, z) in enumerate(_windows(result)):
+        z = min(z, q.shape[0] - 1)
+        if a < z:
+            ax.plot(q[a:z + 1, i, 0], q[a:z + 1, i, 1], "-", color="k", lw=3, alpha=0.45,
+                    label="perturbation (drive-away)" if n == 0 else None)
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("y (m)")
+    ax.grid(True, alpha=0.3)
+    if title:
+        ax.set_title(title)
+    if legend:
+        ax.legend(fontsize=7, loc="best")
+
+
+def plot_result(result, out=None, title=None):
+    """Trajectories, position errors and pair distance errors of one run."""
+    from .core.metrics import pair_distance_errors, pair_indices, position_errors
+
+    plt = _plt()
+    fig, axs = plt.subplots(1, 3, figsize=(16, 4.8))
+    draw_trajectories(axs[0], result, title or "trajectories (references dashed)")
+    pe = position_errors(result.q, result.q_ref)
+    for i in range(result.m):
+        axs[1].plot(result.t, pe[:, i], color=COLORS[i % len(COLORS)], lw=1, label=f"robot {i + 1}")
+    _shade(axs[1], result)
+    axs[1].set_xlabel("t (s)")
+    axs[1].set_ylabel("position error (m)")
+    axs[1].set_title("tracking errors")
+    axs[1].legend(fontsize=7)
+    d = pair_distance_errors(result.q, result.q_ref)
+    for n, (i, j) in enumerate(pair_indices(result.m)):
+        axs[2].plot(result.t, d[:, n], lw=1, label=f"δ{i + 1}{j + 1}")
+    _shade(axs[2], result)
+    axs[2].set_xlabel("t (s)")
+    axs[2].set_ylabel("pair distance error δ_ij (m)")
+    axs[2].set_title("formation keeping")
+    axs[2].legend(fontsize=7, ncol=2)
+    for ax in axs[1:]:
+        ax.grid(True, alpha=0.3)
+    fig.tight_layout()
+    return save(fig, out) if out else fig
+
+
+def _shade(ax, result):
+    ts = float(result.t[1] - result.t[0]) if len(result.t) > 1 else 1.0
+    for n, (_, a, z) in enumerate(_windows(result)):
+        ax.axvspan(a * ts, z * ts, color="k", alpha=0.08, label="perturbation" if n == 0 else None)
+
+
+def plot_trajectory_pair(left, right, titles, out, suptitle=None):
+    """Two runs side by side (the paper's Fig. 3: without sharing / fully coupled)."""
+    plt = _plt()
+    fig, axs = plt.subplots(1, 2, figsize=(13, 5.2))
+    draw_trajectories(axs[0], left, titles[0])
+    draw_trajectories(axs[1], right, titles[1], legend=False)
+    if suptitle:
+        fig.suptitle(suptitle)
+    fig.tight_layout()
+    return save(fig, out)
+
+
+def heatmaps(tables, row_labels, col_labels, titles, out, suptitle=None, cmap="viridis_r", fmt="{:.3f}",
+             diverging=False, cbar_label="P_T^form (m)"):
+    """Annotated heatmaps, one panel per table (rows: robot types, columns: topologies)."""
+    plt = _plt()
+    n = len(tables)
+    fig, axs = plt.subplots(1, n, figsize=(6.2 * n, 4.8), squeeze=False)
+    allv = np.concatenate([np.ravel(t) for t in tables])
+    if diverging:
+        lim = float(np.nanmax(np.abs(allv))) or 1.0
+        vmin, vmax, cmap = -lim, lim, "RdBu_r"
+    else:
+        vmin, vmax = float(np.nanmin(allv)), float(np.nanmax(allv))
+    for ax, tab, title in zip(axs[0], tables, titles):
+        tab = np.asarray(tab, float)
+        im = ax.imshow(tab, cmap=cmap, vmin=vmin, vmax=vmax, aspect="auto")
+        ax.set_xticks(range(len(col_labels)), col_labels, rotation=35, ha="right", fontsize=8)
+        ax.set_yticks(range(len(row_labels)), row_labels, fontsize=8)
+        ax.set_title(title)
+        span = vmax - vmin or 1.0
+        for r in range(tab.shape[0]):
+            for c in range(tab.shape[1]):
+                v = tab[r, c]
+                shade = abs(v) / span if diverging else (v - vmin) / span
+                ax.text(c, r, fmt.format(v), ha="center", va="center", fontsize=7,
+                        color="white" if (shade > 0.6 if diverging else shade > 0.55) else "black")
+        fig.colorbar(im, ax=ax, shrink=0.85, label=cbar_label)
+    if suptitle:
+        fig.suptitle(suptitle)
+    fig.tight_layout()
+    return save(fig, out)
+
+
+def slices(series, col_labels, titles, out, suptitle=None):
+    """Bar charts of P_T^form over topologies for a few robot-type groups (the paper's Fig. 5 and 6).
+
+    ``series``: list (one per panel) of dicts label -> values over ``col_labels``.
+    """
+    plt = _plt()
+    n = len(series)
+    fig, axs = plt.subplots(1, n, figsize=(6.2 * n, 4.2), squeeze=False)
+    for ax, ser, title in zip(axs[0], series, titles):
+        k = len(ser)
+        w = 0.8 / max(k, 1)
+        x = np.arange(len(col_labels))
+        for j, (lab, vals) in enumerate(ser.items()):
+            ax.bar(x + (j - (k - 1) / 2) * w, vals, w, label=lab)
+        ax.set_xticks(x, col_labels, rotation=30, ha="right", fontsize=8)
+        ax.set_ylabel("P_T^form (m)")
+        ax.set_title(title)
+        ax.grid(True, axis="y", alpha=0.3)
+        ax.legend(fontsize=8)
+    if suptitle:
+        fig.suptitle(suptitle)
+    fig.tight_layout()
+    return save(fig, out)
+
+
+def time_series(result, out, title=None):
+    """Pair distance errors δ_ij(t) and V(t) = Σ e_iᵀ e_i of one run."""
+    from .core.metrics import lyapunov, pair_distance_errors, pair_indices
+
+    plt = _plt()
+    fig, axs = plt.subplots(2, 1, figsize=(10, 6.4), sharex=True)
+    d = pair_distance_errors(result.q, result.q_ref)
+    for n, (i, j) in enumerate(pair_indices(result.m)):
+        axs[0].plot(result.t, d[:, n], lw=1, label=f"δ{i + 1}{j + 1}")
+    axs[0].set_ylabel("δ_ij (m)")
+    axs[0].legend(fontsize=7, ncol=3)
+    axs[1].semilogy(result.t, np.maximum(lyapunov(result.e), 1e-16), color="k", lw=1)
+    axs[1].set_ylabel("V(t) = Σ e_iᵀ e_i")
+    axs[1].set_xlabel("t (s)")
+    for ax in axs:
+        _shade(ax, result)
+        ax.grid(True, alpha=0.3)
+    if title:
+        axs[0].set_title(title)
+    fig.tight_layout()
+    return save(fig, out)
+
+
+def animate(result, out, fps: int = 25, speed: float = 4.0, progress=None, dpi: int = 90):
+    """Animate a run: robot glyphs with heading and type, references, communication links, time.
+
+    Parameters
+    ----------
+    result : Result
+    out : path ending in .gif or .mp4
+    fps : int
+        Frames per second of the file.
+    speed : float
+        Simulated seconds per second of video.
+    progress : callable(done, total), optional
+    """
+    plt = _plt()
+    from matplotlib import animation
+    from matplotlib.patches import Circle, Polygon
+
+    out = Path(out)
+    ts = float(result.t[1] - result.t[0]) if len(result.t) > 1 else 0.01
+    stride = max(1, int(round(speed / (fps * ts))))
+    frames = list(range(0, result.q.shape[0], stride))
+    q, qr = result.q, result.q_ref
+    types = _types(result)
+    links = sorted({(min(int(a), int(b)), max(int(a), int(b))) for a, b in np.asarray(result.links).reshape(-1, 2)})
+    fig, ax = plt.subplots(figsize=(7, 5))
+    allxy = np.concatenate([q[..., :2].reshape(-1, 2), qr[..., :2].reshape(-1, 2)])
+    allxy = allxy[np.all(np.isfinite(allxy), axis=1)]
+    lo, hi = allxy.min(0) - 0.4, allxy.max(0) + 0.4
+    ax.set_xlim(lo[0], hi[0])
+    ax.set_ylim(lo[1], hi[1])
+    ax.set_aspect("equal")
+    ax.grid(True, alpha=0.3)
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("y (m)")
+    for i in range(result.m):
+        ax.plot(qr[:, i, 0], qr[:, i, 1], "--", color=COLORS[i % len(COLORS)], lw=0.6, alpha=0.5)
+    link_lines = [ax.plot([], [], "-", color="0.6", lw=0.8, zorder=1)[0] for _ in links]
+    trails = [ax.plot([], [], "-", color=COLORS[i % len(COLORS)], lw=1.2)[0] for i in range(result.m)]
+    refs = [ax.plot([], [], "x", color=COLORS[i % len(COLORS)], ms=6)[0] for i in range(result.m)]
+    size = 0.08
+    glyphs = []
+    for i in range(result.m):
+        c = COLORS[i % len(COLORS)]
+        if types[i] == "unicycle":
+            g = Polygon(np.zeros((3, 2)), closed=True, color=c, zorder=3)
+        else:
+            g = Circle((0, 0), size * 0.8, color=c, zorder=3)
+        ax.add_patch(g)
+        glyphs.append(g)
+    heads = [ax.plot([], [], "-", color="k", lw=1.2, zorder=4)[0] for _ in range(result.m)]
+    clock = ax.text(0.02, 0.96, "", transform=ax.transAxes, va="top")
+    ax.set_title("mixed fleet: ▲ unicycle, ● omni; x reference; grey: links")
+
+    def draw(n):
+        k = frames[n]
+        for li, (a, b) in enumerate(links):
+            link_lines[li].set_data([q[k, a, 0], q[k, b, 0]], [q[k, a, 1], q[k, b, 1]])
+        for i in range(result.m):
+            x, y, th = q[k, i]
+            k0 = max(0, k - int(10 / ts))
+            trails[i].set_data(q[k0:k + 1, i, 0], q[k0:k + 1, i, 1])
+            refs[i].set_data([qr[k, i, 0]], [qr[k, i, 1]])
+            c, s = np.cos(th), np.sin(th)
+            if types[i] == "unicycle":
+                pts = np.array([[1.4 * size, 0], [-size, 0.7 * size], [-size, -0.7 * size]])
+                glyphs[i].set_xy(pts @ np.array([[c, s], [-s, c]]) + [x, y])
+            else:
+                glyphs[i].center = (x, y)
+            heads[i].set_data([x, x + 1.6 * size * c], [y, y + 1.6 * size * s])
+        clock.set_text(f"t = {result.t[k]:6.2f} s")
+        if progress:
+            progress(n + 1, len(frames))
+        return [*link_lines, *trails, *refs, *glyphs, *heads, clock]
+
+    anim = animation.FuncAnimation(fig, draw, frames=len(frames), blit=False)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    if out.suffix.lower() == ".gif":
+        writer = animation.PillowWriter(fps=fps)
+    else:
+        import matplotlib as mpl
+
+        try:
+            import imageio_ffmpeg
+        except ImportError as exc:
+            raise RuntimeError("MP4 output needs the optional 'video' extra (imageio-ffmpeg); "
+                               "write a .gif instead or install mixed_coord[video]") from exc
+        mpl.rcParams["animation.ffmpeg_path"] = imageio_ffmpeg.get_ffmpeg_exe()
+        writer = animation.FFMpegWriter(fps=fps)
+    anim.save(str(out), writer=writer, dpi=dpi)
+    plt.close(fig)
+    return out

@@ -1,0 +1,1 @@
+"""Studies: sweeps over scenario fields, the paper study, claim checks, figures."""

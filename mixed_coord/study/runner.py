@@ -1,0 +1,234 @@
+"""Running a study: batched, spread over worker processes, appended as runs finish, resumable.
+
+Output folder layout::
+
+    study.json    the study's fingerprint (a changed study file in the same folder is refused)
+    runs.jsonl    the journal: one JSON line per finished run, fsync'ed as written
+    results.csv   one row per run, rewritten atomically from the journal after every batch
+
+A rerun with the same folder skips the runs in the journal, so an
+interrupted sweep loses at most the batches in flight; a torn last journal
+line (a killed writer) is dropped.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import math
+import os
+import sys
+import time
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+
+from ..core.errors import ConfigError
+from ..core.io import atomic_write_text
+from .spec import Study
+
+DEFAULT_BATCH = 49
+
+
+def _clean(x):
+    if isinstance(x, float):
+        if math.isnan(x):
+            return None
+        if math.isinf(x):
+            return "inf"
+    return x
+
+
+def run_metrics(scenarios, engine: str = "batched") -> list[dict]:
+    """Metrics of each scenario (same m and steps), one dict per run."""
+    if engine == "batched":
+        from ..sim.batched import simulate_batch
+
+        bm = simulate_batch(list(scenarios))
+        out = []
+        for b, sc in enumerate(scenarios):
+            row = {"p_form": float(bm.p_form[b]), "status": bm.status[b], "samples": int(bm.samples[b])}
+            if bm.message[b]:
+                row["message"] = bm.message[b]
+            _per_robot(row, sc, bm.rms_position_error_m[b], bm.max_position_error_m[b], bm.resettling_time_s[b])
+            out.append(row)
+        return out
+    from ..core.metrics import max_position_error, position_errors, resettling_times, rms_position_error, \
+        settle_windows, p_form
+    from ..sim.engine import simulate
+
+    out = []
+    for sc in scenarios:
+        r = simulate(sc)
+        row = {"p_form": p_form(r.q, r.q_ref), "status": r.meta["status"], "samples": int(r.q.shape[0])}
+        if r.meta.get("message"):
+            row["message"] = r.meta["message"]
+        rs = resettling_times(position_errors(r.q, r.q_ref), sc.ts_s, settle_windows(sc.perturbations, sc.steps))
+        _per_robot(row, sc, rms_position_error(r.q, r.q_ref), max_position_error(r.q, r.q_ref), rs)
+        out.append(row)
+    return out
+
+
+def _per_robot(row, sc, rms, mx, rs):
+    for i in range(sc.m):
+        row[f"rms_error_{i + 1}_m"] = float(rms[i])
+    for i in range(sc.m):
+        row[f"max_error_{i + 1}_m"] = float(mx[i])
+    for n, p in enumerate(sc.perturbations):
+        row[f"settle_{n + 1}_robot{p.robot + 1}_s"] = _clean(float(rs[n, p.robot]))
+        row[f"settle_{n + 1}_fleet_max_s"] = _clean(float(max(rs[n])))
+
+
+def _worker(args):
+    scenarios, engine = args
+    return run_metrics(scenarios, engine)
+
+
+class Journal:
+    """The append-only record of finished runs."""
+
+    def __init__(self, path: Path):
+        self.path = path
+        self.rows: dict[str, dict] = {}
+        if path.exists():
+            data = path.read_bytes()
+            good = 0
+            for line in data.splitlines(keepends=True):
+                if not line.endswith(b"\n"):
+                    break
+                try:
+                    rec = json.loads(line)
+                except json.JSONDecodeError:
+                    break
+                self.rows.setdefault(rec["run_id"], rec)
+                good += len(line)
+            if good != len(data):  # a torn last line from a killed writer
+                with open(path, "r+b") as fh:
+                    fh.truncate(good)
+
+    def append(self, records: list[dict]) -> None:
+        with open(self.path, "ab") as fh:
+            for rec in records:
+                if rec["run_id"] in self.rows:
+                    continue
+                fh.write((json.dumps(rec, allow_nan=False) + "\n").encode())
+                self.rows[rec["run_id"]] = rec
+            fh.flush()
+            os.fsync(fh.fileno())
+
+
+def results_csv(study: Study, rows: list[dict]) -> str:
+    """results.csv text: the study's columns, then the metrics, floats at full precision (repr)."""
+    metric_cols: list[str] = []
+    for r in rows:
+        for k in r["metrics"]:
+            if k not in metric_cols and k != "message":
+                metric_cols.append(k)
+    head = ["run", "run_id", *study.columns, *metric_cols, "message"]
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(head)
+    for r in sorted(rows, key=lambda r: r["index"]):
+        vals = [r["index"], r["run_id"]] + [r["columns"].get(c, "") for c in study.columns]
+        vals += [r["metrics"].get(c, "") for c in metric_cols] + [r["metrics"].get("message", "")]
+        w.writerow([repr(v) if isinstance(v, float) else ("" if v is None else v) for v in vals])
+    return buf.getvalue()
+
+
+def read_results_csv(path) -> list[dict]:
+    """results.csv -> list of dicts with numbers parsed (full precision)."""
+    out = []
+    with open(path, newline="") as fh:
+        for row in csv.DictReader(fh):
+            d = {}
+            for k, v in row.items():
+                try:
+                    d[k] = int(v) if v.lstrip("-").isdigit() else float(v)
+                except ValueError:
+                    d[k] = v
+            out.append(d)
+    return out
+
+
+class Progress:
+    """A plain progress bar on stderr (a line per update when stderr is not a terminal)."""
+
+    def __init__(self, label: str, total: int, done: int = 0, enabled: bool = True):
+        self.label, self.total, self.done, self.enabled = label, total, done, enabled
+        self.t0 = time.monotonic()
+        self.tty = sys.stderr.isatty()
+        self.update(0)
+
+    def update(self, n: int) -> None:
+        self.done += n
+        if not self.enabled:
+            return
+        width = 30
+        frac = self.done / self.total if self.total else 1.0
+        bar = "#" * int(width * frac) + "-" * (width - int(width * frac))
+        msg = f"{self.label} [{bar}] {self.done}/{self.total} runs  {time.monotonic() - self.t0:.1f} s"
+        sys.stderr.write(("\r" + msg) if self.tty else (msg + "\n"))
+        if self.tty and self.done >= self.total:
+            sys.stderr.write("\n")
+        sys.stderr.flush()
+
+
+def prepare_dir(study: Study, out: Path) -> Journal:
+    """Create or check the output folder; refuse a folder that holds a different study."""
+    out.mkdir(parents=True, exist_ok=True)
+    meta = out / "study.json"
+    if meta.exists():
+        try:
+            old = json.loads(meta.read_text())
+        except json.JSONDecodeError:
+            old = {}
+        if old.get("fingerprint") != study.fingerprint:
+            raise ConfigError("--out", str(out),
+                              f"this folder holds results of a different study ({old.get('name', '?')!r} from "
+                              f"{old.get('source', '?')}, fingerprint {str(old.get('fingerprint', '?'))[:12]}); "
+                              "the study file or its base scenario changed since: use another --out folder or "
+                              "remove this one")
+    else:
+        atomic_write_text(meta, json.dumps({"name": study.name, "source": study.source,
+                                            "fingerprint": study.fingerprint, "runs": len(study.runs),
+                                            "study": study.data}, indent=2, default=str) + "\n")
+    return Journal(out / "runs.jsonl")
+
+
+def run_study(study: Study, out: Path, jobs: int = 1, batch_size: int | None = None, engine: str = "batched",
+              progress: bool = True) -> list[dict]:
+    """Run every pending grid point of ``study`` into ``out``; returns the journal rows (sorted)."""
+    out = Path(out)
+    journal = prepare_dir(study, out)
+    pending = [r for r in study.runs if r.run_id not in journal.rows]
+    bar = Progress(f"study {study.name}", len(study.runs), len(study.runs) - len(pending), progress)
+    groups: dict[tuple, list] = {}
+    for r in pending:
+        sc = study.scenarios[r.index]
+        groups.setdefault((sc.m, sc.steps), []).append(r)
+    size = batch_size or DEFAULT_BATCH
+    batches = [g[i:i + size] for g in groups.values() for i in range(0, len(g), size)]
+
+    def record(batch, metrics):
+        recs = [{"run_id": r.run_id, "index": r.index, "columns": r.columns, "overrides": r.overrides,
+                 "metrics": {k: _clean(v) for k, v in mtr.items()}} for r, mtr in zip(batch, metrics)]
+        journal.append(recs)
+        atomic_write_text(out / "results.csv", results_csv(study, list(journal.rows.values())))
+        bar.update(len(batch))
+
+    if batches and jobs > 1:
+        import multiprocessing as mp
+
+        ctx = mp.get_context("fork" if "fork" in mp.get_all_start_methods() else "spawn")
+        with ProcessPoolExecutor(max_workers=jobs, mp_context=ctx) as pool:
+            futs = {pool.submit(_worker, ([study.scenarios[r.index] for r in b], engine)): b for b in batches}
+            from concurrent.futures import as_completed
+
+            for f in as_completed(futs):
+                record(futs[f], f.result())
+    else:
+        for b in batches:
+            record(b, run_metrics([study.scenarios[r.index] for r in b], engine))
+    if not (out / "results.csv").exists():
+        atomic_write_text(out / "results.csv", results_csv(study, list(journal.rows.values())))
+    return sorted(journal.rows.values(), key=lambda r: r["index"])
