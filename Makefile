@@ -5,7 +5,7 @@
 #   make venv     .venv with the ROS wheels, mixed_coord (editable, [test])
 #                 and the mixed_coord_msgs interfaces built into it
 #   make test     run the test suite in that venv
-#   make run      run the paper scenario into runs/paper
+#   make run      run the paper study (196 runs) into study-paper/ and print the claims
 #   make clean    remove build outputs (msg build tree, caches)
 #   make distclean  clean, and remove .venv too
 #
@@ -78,7 +78,7 @@ test: venv
 	$(VENV_PY) -m pytest $(PYTEST_ARGS)
 
 run: venv
-	$(VENV)/bin/mixed-coord run paper --out runs/paper
+	$(VENV)/bin/mixed-coord study paper --out study-paper --jobs 2
 
 clean:
 	rm -rf msg_defs/build build .pytest_cache .hypothesis *.egg-info

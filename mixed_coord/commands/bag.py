@@ -1,0 +1,147 @@
+"""``mixed-coord bag info|analyse|replay|export``: inspect, analyse, replay and write bags.
+
+- ``info BAG [--json]``: topics, types, counts, time span; says whether the
+  bag was closed by its writer or recovered;
+- ``analyse BAG [--json] [--scenario S]``: every metric recomputed from the
+  bag, next to what its ``/formation/metrics`` recorded;
+- ``replay BAG [--rate R] [--topics T ...]``: republish on the ROS 2 graph
+  (imports rclpy; the others do not);
+- ``export RESULT.npz [--scenario S] --out BAGDIR``: an in-process Result as
+  the bag the ROS graph records (opens in Foxglove).
+
+A missing or unreadable bag is a ConfigError: one line, exit status 2.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+from pathlib import Path
+
+from ..core.errors import ConfigError
+
+
+def add_arguments(p) -> None:
+    sub = p.add_subparsers(dest="action", metavar="ACTION")
+    sub.required = True
+    info = sub.add_parser("info", help="topics, types, message counts and time span of a bag")
+    info.add_argument("bag", metavar="BAG", help="a rosbag2 folder (metadata.yaml + .mcap) or an .mcap file")
+    info.add_argument("--json", action="store_true", help="print JSON instead of a table")
+
+    an = sub.add_parser("analyse", aliases=["analyze"],
+                        help="recompute every metric from a bag and compare with its recorded /formation/metrics")
+    an.add_argument("bag", metavar="BAG")
+    an.add_argument("--scenario", help="scenario name or file to use instead of the one the bag records")
+    an.add_argument("--json", action="store_true", help="print JSON instead of a table")
+
+    rp = sub.add_parser("replay", help="republish a bag's topics on the ROS 2 graph with the recorded timing")
+    rp.add_argument("bag", metavar="BAG")
+    rp.add_argument("--rate", type=_rate, default=1.0, help="playback speed factor (default 1; 2 is twice as fast)")
+    rp.add_argument("--topics", nargs="+", metavar="TOPIC", help="only these topics (default: all)")
+    rp.add_argument("--start-delay", type=_seconds, default=0.5, metavar="S",
+                    help="pause for discovery after creating the publishers (default 0.5 s)")
+    rp.add_argument("--wait-for-subscribers", type=_seconds, default=0.0, metavar="S",
+                    help="first wait up to S seconds until every replayed topic has a subscriber")
+
+    ex = sub.add_parser("export", help="write an in-process Result (result.npz) as a bag")
+    ex.add_argument("result", metavar="RESULT.npz", help="a Result written by `mixed-coord run --out`")
+    ex.add_argument("--scenario", help="scenario name or file of the run (default: the one stored in the Result)")
+    ex.add_argument("--out", required=True, type=Path, metavar="BAGDIR", help="the new bag folder")
+
+
+def _rate(text: str) -> float:
+    import argparse
+
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"invalid value {text!r}: must be a speed factor > 0") from None
+    if not (math.isfinite(v) and v > 0):
+        raise argparse.ArgumentTypeError(f"invalid value {text!r}: must be a finite speed factor > 0")
+    return v
+
+
+def _seconds(text: str) -> float:
+    import argparse
+
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"invalid value {text!r}: must be a time in s >= 0") from None
+    if not (math.isfinite(v) and v >= 0):
+        raise argparse.ArgumentTypeError(f"invalid value {text!r}: must be a finite time in s >= 0")
+    return v
+
+
+def run(args) -> int:
+    return {"info": _info, "analyse": _analyse, "analyze": _analyse, "replay": _replay,
+            "export": _export}[args.action](args)
+
+
+def _info(args) -> int:
+    from ..bag.reader import bag_info, format_info
+
+    info = bag_info(args.bag)
+    print(json.dumps(jsonable(info), indent=2) if args.json else format_info(info))
+    return 0
+
+
+def _analyse(args) -> int:
+    from ..bag.analyse import analyse_bag, format_analysis
+    from ..core.scenario import load_scenario
+
+    sc = load_scenario(args.scenario) if args.scenario else None
+    report = analyse_bag(args.bag, sc)
+    print(json.dumps(jsonable(report), indent=2) if args.json else format_analysis(report))
+    return 0 if report["status"] == "completed" else 1
+
+
+def _replay(args) -> int:
+    from ..bag.replay import replay
+
+    out = replay(args.bag, rate=args.rate, topics=args.topics, start_delay_s=args.start_delay,
+                 wait_for_subscribers_s=args.wait_for_subscribers, log=lambda s: print(s, flush=True))
+    for topic, why in out["skipped"].items():
+        print(f"skipped {topic}: {why}", file=sys.stderr)
+    print(f"published {out['published']} messages on {len(out['topics'])} topics in {out['wall_s']:.3f} s "
+          f"(bag duration {out['bag_duration_s']:.3f} s)")
+    return 0
+
+
+def _export(args) -> int:
+    from ..bag.convert import result_to_bag
+    from ..core.scenario import load_scenario, scenario_from_dict
+    from ..sim.result import Result
+
+    result = Result.load(args.result)
+    if args.scenario:
+        sc = load_scenario(args.scenario)
+    else:
+        if "scenario" not in result.meta:
+            raise ConfigError("--scenario", None, "the Result stores no scenario: name it with --scenario",
+                              str(args.result))
+        sc = scenario_from_dict(result.meta["scenario"], source=f"{args.result} (meta.scenario)")
+    out = Path(args.out)
+    if out.exists() and (not out.is_dir() or any(out.iterdir())):
+        raise ConfigError("--out", str(out), "exists and is not an empty folder; a bag is never overwritten")
+    path = result_to_bag(result, sc, out)
+    from ..bag.reader import bag_info
+
+    info = bag_info(path)
+    print(f"wrote {path}: {info['message_count']} messages on {len(info['topics'])} topics, "
+          f"{info['duration_s']:.6g} s")
+    return 0
+
+
+def jsonable(x):
+    """Plain JSON values: non-finite floats as null / "inf" / "-inf", tuples as lists, keys as strings."""
+    if isinstance(x, float) and not math.isfinite(x):
+        return None if math.isnan(x) else ("inf" if x > 0 else "-inf")
+    if isinstance(x, dict):
+        return {str(k): jsonable(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [jsonable(v) for v in x]
+    if hasattr(x, "tolist"):
+        return jsonable(x.tolist())
+    return x

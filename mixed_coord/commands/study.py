@@ -1,0 +1,66 @@
+"""``mixed-coord study NAME|FILE``: run a sweep (resumable), and for the paper study its report."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from ..core.errors import ConfigError
+
+
+def add_arguments(p) -> None:
+    p.add_argument("study", help="built-in study name (paper) or a study YAML file")
+    p.add_argument("--out", type=Path, help="output folder (default: study-<name>/); rerunning resumes it")
+    p.add_argument("--jobs", type=_positive_int, default=1, help="local worker processes (default 1)")
+    p.add_argument("--batch-size", type=_positive_int, default=None,
+                   help="runs advanced together by the batched engine and recorded together (default 49)")
+    p.add_argument("--engine", choices=("batched", "reference"), default="batched")
+    p.add_argument("--ros", action="store_true", help="also run grid points through the ROS 2 graph (lock-step) "
+                   "and record the largest difference from the in-process run")
+    p.add_argument("--ros-sample", type=_positive_int, metavar="K",
+                   help="with --ros: only K grid points, spread evenly over the grid (default: all)")
+    p.add_argument("--no-report", action="store_true", help="skip figures and REPORT.md")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+
+
+def _positive_int(text: str) -> int:
+    import argparse
+
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"invalid value {text!r}: must be an integer >= 1") from None
+    if v < 1:
+        raise argparse.ArgumentTypeError(f"invalid value {text!r}: must be an integer >= 1")
+    return v
+
+
+def run(args) -> int:
+    from ..study.runner import run_study
+    from ..study.spec import load_study
+
+    study = load_study(args.study)
+    out = args.out or Path(f"study-{study.name}")
+    rows = run_study(study, out, jobs=args.jobs, batch_size=args.batch_size, engine=args.engine,
+                     progress=not args.quiet)
+    ros_checks = None
+    if args.ros:
+        from ..study.ros_check import ros_check
+
+        ros_checks = ros_check(study, out, rows, args.ros_sample, progress=not args.quiet)
+    failed = [r for r in rows if r["metrics"].get("status") != "completed"]
+    print(f"{len(rows)} runs in {out}/results.csv" + (f" ({len(failed)} diverged)" if failed else ""))
+    if study.report == "paper" and not args.no_report:
+        from ..study.paper import claims_table, write_paper_report
+
+        rep = write_paper_report(study, out, rows, ros_checks)
+        print(f"figures and REPORT.md in {out}/")
+        print(claims_table(rep["claims"]))
+    if ros_checks:
+        worst = max(c["max_abs_diff"] for c in ros_checks)
+        print(f"ROS 2 graph, {len(ros_checks)} grid points: largest difference from in-process {worst:.3g}")
+        (out / "ros_check.json").write_text(json.dumps(ros_checks, indent=2) + "\n")
+    return 0
+
+
+__all__ = ["ConfigError"]
