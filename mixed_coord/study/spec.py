@@ -166,7 +166,7 @@ def _build(raw, path: Path) -> Study:
                 if k not in columns:
                     columns.append(k)
             runs.append((idx, dict(r), {k: _label(v) for k, v in r.items()}))
-    study_data = {"name": d.get("name", path.stem), "mode": mode, "base": base_src, "report": report,
+    study_data = {"name": d.get("name", path.stem), "mode": mode, "base": base, "report": report,
                   "runs": [o for _, o, _ in runs], "columns": columns}
     specs = []
     for idx, over, cols in runs:
