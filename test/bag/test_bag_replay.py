@@ -1,0 +1,41 @@
+"""Replay: a separate plain rclpy process receives the replayed /robot_1/odom with the recorded values.
+
+The replay runs as ``mixed-coord bag replay`` in its own process; both join a
+private ROS domain (the ros_env fixture). Every wait is bounded and both
+processes are stopped by pid.
+"""
+
+import math
+import json
+import sys
+
+import pytest
+
+from rosutil import ChildProcess, start_python, wait_until
+
+pytestmark = pytest.mark.ros
+
+
+def test_replayed_odometry_arrives_with_the_recorded_values(short_run, short_bag, ros_env):
+    sc, orig = short_run
+    T = orig.q.shape[0]
+    with start_python("bag/odom_listener.py", "/robot_1/odom", T, 40, env=ros_env, name="listener") as sub:
+        assert wait_until(lambda: "READY" in sub.stdout() or sub.proc.poll() is not None, 30), sub.describe()
+        assert sub.proc.poll() is None, sub.describe()
+        argv = [sys.executable, "-m", "mixed_coord.cli", "bag", "replay", str(short_bag), "--rate", "4",
+                "--topics", "/robot_1/odom", "--wait-for-subscribers", "20"]
+        with ChildProcess(argv, env=ros_env, name="replay") as rep:
+            assert rep.wait(timeout_s=60) == 0, rep.describe()
+            assert f"published {T} messages on 1 topics" in rep.stdout(), rep.describe()
+        assert sub.wait(timeout_s=30) == 0, sub.describe()
+        got = [json.loads(ln) for ln in sub.stdout().splitlines() if ln.startswith("{")]
+    # 3 s of bag at rate 4 arrive over about 0.75 s: the timing is kept, not a burst.
+    span = got[-1]["received_s"] - got[0]["received_s"]
+    assert 0.6 < span < 3.0, span
+    assert [g["stamp_ns"] for g in got] == [round(k * sc.ts_s * 1e9) for k in range(T)]
+    for k in (0, 1, 150, T - 1):
+        g = got[k]
+        x, y, th = orig.q[k, 0]
+        assert (g["frame_id"], g["child_frame_id"]) == ("map", "robot_1/base_link")
+        assert (g["x"], g["y"], g["qz"], g["qw"]) == (x, y, math.sin(th / 2), math.cos(th / 2))
+        assert g["twist"] == (orig.twists[k, 0].tolist() if k < T - 1 else [0.0, 0.0, 0.0])
