@@ -39,8 +39,9 @@ def sinc(z):
     float or ndarray, same shape
     """
     z = np.asarray(z, dtype=float)
-    safe = np.where(z == 0.0, 1.0, z)
-    out = np.where(z == 0.0, 1.0, np.sin(safe) / safe)
+    zero = z == 0.0
+    safe = np.where(zero, 1.0, z)
+    out = np.where(zero, 1.0, np.sin(safe) / safe)
     return out if out.ndim else float(out)
 
 
@@ -84,6 +85,20 @@ def rotate_inv(theta, v):
     return np.stack([c * x + s * y, -s * x + c * y], -1)
 
 
+def zoh_components(x, y, th, u, s, r, h):
+    """The exact ZOH step on separate components (arrays of any one shape, or floats).
+
+    Δ(x, y) = h · sinc(r h / 2) · R(θ + r h / 2) · (u, s),  Δθ = r h.
+    The one implementation of the step: :func:`zoh_step` and the batched
+    engine both call it.
+    """
+    half = 0.5 * r * h
+    scale = h * sinc(half)
+    mid = th + half
+    c, sn = np.cos(mid), np.sin(mid)
+    return x + scale * (c * u - sn * s), y + scale * (sn * u + c * s), th + r * h
+
+
 def zoh_step(q, twist, h):
     """Exact integration of a body twist held constant for ``h`` seconds.
 
@@ -97,7 +112,7 @@ def zoh_step(q, twist, h):
         Poses (x, y, θ) in m, m, rad, world frame.
     twist : ndarray, shape (..., 3)
         Body twists (u, s, r) in m/s, m/s, rad/s.
-    h : float
+    h : float or ndarray broadcastable to (...)
         Hold time in s.
 
     Returns
@@ -107,14 +122,8 @@ def zoh_step(q, twist, h):
     """
     q = np.asarray(q, dtype=float)
     twist = np.asarray(twist, dtype=float)
-    half = 0.5 * twist[..., 2] * h
-    scale = h * sinc(half)
-    mid = q[..., 2] + half
-    c, s = np.cos(mid), np.sin(mid)
-    u, v = twist[..., 0], twist[..., 1]
-    dx = scale * (c * u - s * v)
-    dy = scale * (s * u + c * v)
-    return np.stack([q[..., 0] + dx, q[..., 1] + dy, q[..., 2] + twist[..., 2] * h], -1)
+    out = zoh_components(q[..., 0], q[..., 1], q[..., 2], twist[..., 0], twist[..., 1], twist[..., 2], h)
+    return np.stack(out, -1)
 
 
 def body_to_world_velocity(theta, twist):

@@ -19,6 +19,18 @@ SHARING_MODES = ("as-measured", "world-frame")
 OMNI_INJECTIONS = ("task-space", "wheel")
 
 
+def body_error(x, y, th, xr, yr, thr):
+    """Body-frame error components (e_x, e_y, e_θ) of poses (x, y, θ) w.r.t. references (arrays or floats)."""
+    dx, dy = xr - x, yr - y
+    c, s = np.cos(th), np.sin(th)
+    return c * dx + s * dy, -s * dx + c * dy, wrap_angle(thr - th)
+
+
+def world_error(x, y, th, xr, yr, thr):
+    """World-frame error components (x_r − x, y_r − y, wrap(θ_r − θ))."""
+    return xr - x, yr - y, wrap_angle(thr - th)
+
+
 def tracking_error_body(q, q_ref):
     """Unicycle tracking error in the body frame.
 
@@ -36,9 +48,7 @@ def tracking_error_body(q, q_ref):
     """
     q = np.asarray(q, dtype=float)
     q_ref = np.asarray(q_ref, dtype=float)
-    d = q_ref[..., :2] - q[..., :2]
-    exy = rotate_inv(q[..., 2], d)
-    return np.concatenate([exy, wrap_angle(q_ref[..., 2] - q[..., 2])[..., None]], -1)
+    return np.stack(body_error(q[..., 0], q[..., 1], q[..., 2], q_ref[..., 0], q_ref[..., 1], q_ref[..., 2]), -1)
 
 
 def tracking_error_world(q, q_ref):
@@ -54,8 +64,7 @@ def tracking_error_world(q, q_ref):
     """
     q = np.asarray(q, dtype=float)
     q_ref = np.asarray(q_ref, dtype=float)
-    d = q_ref[..., :2] - q[..., :2]
-    return np.concatenate([d, wrap_angle(q_ref[..., 2] - q[..., 2])[..., None]], -1)
+    return np.stack(world_error(q[..., 0], q[..., 1], q[..., 2], q_ref[..., 0], q_ref[..., 1], q_ref[..., 2]), -1)
 
 
 def tracking_error(q, q_ref, body_frame):
@@ -171,10 +180,16 @@ def unicycle_law(e, v_r, omega_r, gains, c):
     """
     kx, ky, kt = gains
     e = np.asarray(e, dtype=float)
-    ex, ey, et = e[..., 0], e[..., 1], e[..., 2]
-    v = v_r * np.cos(et) + kx * ex + c[..., 0]
-    w = omega_r + ky * v_r * ey * sinc(et) + kt * et + c[..., 1]
-    return np.stack([v, w], -1)
+    c = np.asarray(c, dtype=float)
+    return np.stack(unicycle_inputs(e[..., 0], e[..., 1], e[..., 2], v_r, omega_r, kx, ky, kt, c[..., 0], c[..., 1]),
+                    -1)
+
+
+def unicycle_inputs(ex, ey, et, v_r, omega_r, kx, ky, kt, cx, cy):
+    """Component form of :func:`unicycle_law`: returns (v, ω) (arrays of one shape, or floats)."""
+    v = v_r * np.cos(et) + kx * ex + cx
+    w = omega_r + ky * v_r * ey * sinc(et) + kt * et + cy
+    return v, w
 
 
 def omni_task_velocity(e, qdot_r, gains, c):
@@ -195,8 +210,29 @@ def omni_task_velocity(e, qdot_r, gains, c):
     -------
     ndarray, shape (..., 3)
     """
-    v = qdot_r + np.asarray(gains, dtype=float) * np.asarray(e, dtype=float)
-    return v + np.concatenate([c, np.zeros_like(c[..., :1])], -1)
+    e = np.asarray(e, dtype=float)
+    qdot_r = np.asarray(qdot_r, dtype=float)
+    K = np.asarray(gains, dtype=float)
+    c = np.asarray(c, dtype=float)
+    return np.stack(omni_task_components(e[..., 0], e[..., 1], e[..., 2], qdot_r[..., 0], qdot_r[..., 1],
+                                         qdot_r[..., 2], K[..., 0], K[..., 1], K[..., 2], c[..., 0], c[..., 1]), -1)
+
+
+def omni_task_components(ex, ey, et, xd_r, yd_r, thd_r, kx, ky, kt, cx, cy):
+    """Component form of :func:`omni_task_velocity`: (v_x, v_y, v_θ) = q̇_r + K e + (c_x, c_y, 0)."""
+    return (xd_r + kx * ex) + cx, (yd_r + ky * ey) + cy, thd_r + kt * et
+
+
+def mat3_apply(M, a, b, c):
+    """(M @ (a, b, c)) by components, summed left to right; M indexable as M[i][j] (floats or arrays)."""
+    return (M[0][0] * a + M[0][1] * b + M[0][2] * c, M[1][0] * a + M[1][1] * b + M[1][2] * c,
+            M[2][0] * a + M[2][1] * b + M[2][2] * c)
+
+
+def wheels_from_world(B_inv, th, vx, vy, vth):
+    """Wheel speeds A(θ)⁻¹ (v_x, v_y, v_θ) by components (B_inv indexable as B_inv[i][j])."""
+    c, s = np.cos(th), np.sin(th)
+    return mat3_apply(B_inv, c * vx + s * vy, -s * vx + c * vy, vth)
 
 
 def world_to_wheels(B_inv, theta, qdot):
@@ -213,8 +249,9 @@ def world_to_wheels(B_inv, theta, qdot):
     ndarray, shape (..., 3)
     """
     qdot = np.asarray(qdot, dtype=float)
-    body = np.concatenate([rotate_inv(theta, qdot[..., :2]), qdot[..., 2:3]], -1)
-    return np.einsum("...ij,...j->...i", B_inv, body)
+    B_inv = np.asarray(B_inv, dtype=float)
+    M = [[B_inv[..., i, j] for j in range(3)] for i in range(3)]
+    return np.stack(wheels_from_world(M, theta, qdot[..., 0], qdot[..., 1], qdot[..., 2]), -1)
 
 
 def omni_law(model, theta, e, qdot_r, gains, c, injection: str = "task-space"):

@@ -217,11 +217,17 @@ class OmniWheel3(RobotModel):
 
     def twist(self, inp):
         """Body twist B w; shape (..., 3) -> (..., 3)."""
-        return np.asarray(inp, dtype=float) @ self.B.T
+        from .laws import mat3_apply
+
+        inp = np.asarray(inp, dtype=float)
+        return np.stack(mat3_apply(self.B, inp[..., 0], inp[..., 1], inp[..., 2]), -1)
 
     def input_for_twist(self, twist):
         """Wheel rim speeds B⁻¹ (u, s, r); shape (..., 3) -> (..., 3)."""
-        return np.asarray(twist, dtype=float) @ self.B_inv.T
+        from .laws import mat3_apply
+
+        twist = np.asarray(twist, dtype=float)
+        return np.stack(mat3_apply(self.B_inv, twist[..., 0], twist[..., 1], twist[..., 2]), -1)
 
     def world_matrix(self, theta):
         """A(θ) = diag(R(θ), 1) · B; shape (...) -> (..., 3, 3)."""
@@ -241,9 +247,10 @@ class OmniWheel3(RobotModel):
 
     def input_for_world_velocity(self, theta, qdot):
         """Wheel speeds w = A(θ)⁻¹ q̇ for world velocities q̇ = (ẋ, ẏ, θ̇); (..., 3) -> (..., 3)."""
+        from .laws import wheels_from_world
+
         qdot = np.asarray(qdot, dtype=float)
-        body = np.concatenate([rotate_inv(theta, qdot[..., :2]), qdot[..., 2:3]], -1)
-        return self.input_for_twist(body)
+        return np.stack(wheels_from_world(self.B_inv, theta, qdot[..., 0], qdot[..., 1], qdot[..., 2]), -1)
 
     def world_velocity(self, theta, inp):
         """q̇ = A(θ) w; (..., 3) -> (..., 3)."""
