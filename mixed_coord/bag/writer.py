@@ -31,7 +31,9 @@ rclpy ``raw=True`` subscription delivers.
 
 from __future__ import annotations
 
+import functools
 import os
+import threading
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -113,6 +115,17 @@ def _normalise_qos(spec) -> list:
     return out
 
 
+def _locked(method):
+    """Run a BagWriter method under the writer's lock."""
+
+    @functools.wraps(method)
+    def wrapper(self, *args, **kwargs):
+        with self._lock:
+            return method(self, *args, **kwargs)
+
+    return wrapper
+
+
 @dataclass(frozen=True)
 class TopicHandle:
     """A topic added to a :class:`BagWriter` (pass it to ``write`` to skip the name lookup).
@@ -168,8 +181,8 @@ class BagWriter:
 
     Notes
     -----
-    Not thread-safe: call it from one thread (an rclpy node's callbacks in a
-    single-threaded executor). Without incoming messages nothing is flushed by
+    Thread-safe (one lock per writer), so callbacks of a multi-threaded
+    executor may share it. Without incoming messages nothing is flushed by
     itself; a node can call :meth:`maybe_flush` from a timer.
     """
 
@@ -186,6 +199,7 @@ class BagWriter:
             raise ValueError("chunk_size_bytes must be > 0")
         if flush_every_messages is not None and flush_every_messages < 1:
             raise ValueError("flush_every_messages must be >= 1 (or None)")
+        self._lock = threading.RLock()
         self.path = Path(path)
         if self.path.exists() and (not self.path.is_dir() or any(self.path.iterdir())):
             raise FileExistsError(f"{self.path} exists and is not an empty folder; a bag is never overwritten")
@@ -226,6 +240,7 @@ class BagWriter:
 
     # -- topics ---------------------------------------------------------------
 
+    @_locked
     def add_topic(self, topic: str, msgtype: str, qos_profile_yaml=None) -> TopicHandle:
         """Declare a topic; returns its handle. Adding the same topic and type again returns the same handle.
 
@@ -274,6 +289,7 @@ class BagWriter:
         """Topic name -> :class:`TopicHandle` of every added topic."""
         return dict(self._topics)
 
+    @_locked
     def set_custom_data(self, key: str, value: str) -> None:
         """Set one rosbag2 ``custom_data`` entry (strings only); written with the next metadata."""
         if not isinstance(key, str) or not isinstance(value, str):
@@ -282,6 +298,7 @@ class BagWriter:
 
     # -- messages -------------------------------------------------------------
 
+    @_locked
     def write(self, topic_or_handle, cdr_bytes, log_time_ns: int, publish_time_ns: int | None = None) -> None:
         """Append one serialised message.
 
@@ -352,6 +369,7 @@ class BagWriter:
     def _meta_due(self) -> bool:
         return self._meta_interval is not None and self._clock() - self._last_meta >= self._meta_interval
 
+    @_locked
     def maybe_flush(self) -> bool:
         """Flush if ``flush_interval_s`` has passed since the last flush; returns whether it did."""
         self._check_open()
@@ -360,6 +378,7 @@ class BagWriter:
         self.flush(metadata=self._meta_due())
         return True
 
+    @_locked
     def flush(self, metadata: bool = True) -> None:
         """Close the open chunk, hand everything to the OS and (by default) rewrite ``metadata.yaml``."""
         self._check_open()
@@ -373,6 +392,7 @@ class BagWriter:
         if metadata:
             self._write_metadata()
 
+    @_locked
     def close(self) -> None:
         """Finish the MCAP (summary, footer) and write the final ``metadata.yaml``; idempotent."""
         if self._closed:

@@ -278,3 +278,67 @@ def test_a_bare_mcap_file_is_a_bag(tmp_path):
     assert xs == list(range(10))
     info = bag_info(bag / "b_0.mcap")
     assert info["finished"] and info["message_count"] == 10 and info["rosbag2_version"] is None
+
+
+# --- what the supervisor records ---------------------------------------------
+
+
+@pytest.mark.ros
+def test_rclpy_serialised_messages_go_in_unchanged(tmp_path):
+    """The recording path: bytes from rclpy (as a raw=True subscription delivers them) into the writer."""
+    from mixed_coord_msgs.msg import TrackingError
+    from nav_msgs.msg import Odometry
+    from rclpy.serialization import serialize_message
+
+    od = Odometry()
+    od.header.stamp.sec, od.header.stamp.nanosec, od.header.frame_id = 3, 250_000_000, "map"
+    od.child_frame_id = "robot_2/base_link"
+    od.pose.pose.position.x, od.pose.pose.orientation.z, od.twist.twist.angular.z = 1.25, 0.5, -0.75
+    te = TrackingError(robot_id=2, sequence=325, sample_index=325, e_x=0.125, e_y=-2e-3, e_theta=0.3, frame=0)
+    te.header.frame_id = "robot_2/base_link"
+    raw_od, raw_te = serialize_message(od), serialize_message(te)
+    with BagWriter(tmp_path / "rec") as w:
+        w.add_topic("/robot_2/odom", "nav_msgs/msg/Odometry")
+        h = w.add_topic("/robot_2/tracking_error", "mixed_coord_msgs/msg/TrackingError")
+        w.write("/robot_2/odom", raw_od, 3_250_000_000)
+        w.write(h, raw_te, 3_250_000_000)
+    raw = {m.topic: m.message for m in open_bag(tmp_path / "rec", raw=True)}
+    assert raw == {"/robot_2/odom": raw_od, "/robot_2/tracking_error": raw_te}
+    got = {m.topic: m.message for m in open_bag(tmp_path / "rec")}
+    o, t = got["/robot_2/odom"], got["/robot_2/tracking_error"]
+    assert (o.header.stamp.sec, o.header.stamp.nanosec, o.child_frame_id) == (3, 250_000_000, "robot_2/base_link")
+    assert (o.pose.pose.position.x, o.pose.pose.orientation.z, o.twist.twist.angular.z) == (1.25, 0.5, -0.75)
+    assert (t.robot_id, t.sequence, t.e_x, t.e_y, t.e_theta, t.frame) == (2, 325, 0.125, -2e-3, 0.3, 0)
+
+
+def test_threads_may_share_a_writer(tmp_path):
+    import threading
+
+    with BagWriter(tmp_path / "thr", flush_every_messages=37) as w:
+        hs = [w.add_topic(f"/robot_{i}/cmd_vel", TWIST) for i in range(1, 5)]
+
+        def work(i):
+            for k in range(400):
+                w.write_msg(hs[i], twist(w.typestore, k, z=i), k * 1000)
+
+        threads = [threading.Thread(target=work, args=(i,)) for i in range(4)]
+        for t in threads:
+            t.start()
+        for t in threads:
+            t.join(timeout=30)
+    per = {}
+    for m in open_bag(tmp_path / "thr"):
+        per.setdefault(m.topic, []).append((m.log_time_ns, m.message.linear.x, m.message.angular.z))
+    for i in range(4):
+        assert sorted(per[f"/robot_{i + 1}/cmd_vel"]) == [(k * 1000, float(k), float(i)) for k in range(400)]
+
+
+def test_bag_modules_but_replay_import_no_rclpy():
+    import subprocess
+
+    code = ("import sys, mixed_coord.bag.types, mixed_coord.bag.writer, mixed_coord.bag.reader, "
+            "mixed_coord.bag.convert, mixed_coord.bag.analyse, mixed_coord.bag.replay, mixed_coord.commands.bag; "
+            "bad = sorted(m for m in sys.modules if m.split('.')[0] in ('rclpy', 'matplotlib')); "
+            "print(bad); sys.exit(1 if bad else 0)")
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
