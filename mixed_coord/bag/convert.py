@@ -419,4 +419,5 @@ def _status(custom: dict, finished: bool, T: int, N: int, gaps: dict) -> tuple[s
         return "diverged", message
     if gaps or T < N + 1:
         return "incomplete", message
-    return recorded if recorded in ("completed", "diverged") else "completed", message
+    # every sample is there: a writer killed after the last one still recorded 'running'
+    return (recorded if recorded and recorded != "running" else "completed"), message
