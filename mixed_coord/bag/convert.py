@@ -4,19 +4,15 @@ Topics of a mixed_coord bag (names and types from :mod:`mixed_coord.core.topics`
 robots 1-based; one message per robot per sample; log time = header stamp =
 t_k = k Ts in sim time):
 
-==============================  ===================================  ==================
-topic                           type                                 samples
-==============================  ===================================  ==================
-``/mixed_coord/scenario``       std_msgs/msg/String (scenario YAML)  once, at t = 0
-``/clock``                      rosgraph_msgs/msg/Clock              0..N
-``/robot_<i>/odom``             nav_msgs/msg/Odometry                0..N
-``/robot_<i>/reference``        geometry_msgs/msg/PoseStamped        0..N
-``/robot_<i>/tracking_error``   mixed_coord_msgs/msg/TrackingError   0..N
-``/robot_<i>/cmd_vel``          geometry_msgs/msg/Twist              0..N-1
-``/robot_<i>/coupling``         geometry_msgs/msg/Vector3Stamped     0..N-1
-``/robot_<i>/neighbour_errors`` mixed_coord_msgs/msg/NeighbourErrors 0..N-1
-``/formation/metrics``          mixed_coord_msgs/msg/FormationMetrics 0..N
-==============================  ===================================  ==================
+- ``/mixed_coord/scenario``: std_msgs/msg/String, the scenario YAML, once at t = 0;
+- ``/clock``: rosgraph_msgs/msg/Clock, samples 0..N;
+- ``/robot_<i>/odom``: nav_msgs/msg/Odometry, 0..N;
+- ``/robot_<i>/reference``: geometry_msgs/msg/PoseStamped, 0..N;
+- ``/robot_<i>/tracking_error``: mixed_coord_msgs/msg/TrackingError, 0..N;
+- ``/robot_<i>/cmd_vel``: geometry_msgs/msg/Twist, 0..N-1;
+- ``/robot_<i>/coupling``: geometry_msgs/msg/Vector3Stamped, 0..N-1;
+- ``/robot_<i>/neighbour_errors``: mixed_coord_msgs/msg/NeighbourErrors, 0..N-1;
+- ``/formation/metrics``: mixed_coord_msgs/msg/FormationMetrics, 0..N (running P^form).
 
 Frames (REP-103/105): poses and references in ``map``; odometry
 ``child_frame_id`` ``robot_<i>/base_link`` with ``twist.twist`` the body twist
