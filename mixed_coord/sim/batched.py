@@ -2,18 +2,19 @@
 
 It implements the reference engine's semantics (mixed types, as-measured and
 world-frame sharing, both omni injections, per-link delays, perturbations,
-saturation, divergence) for every member at once, calling the same core law
-functions on (B, m, ...) arrays. Types are masks, not branches: both laws
-are evaluated and the type selects, so one kernel runs mixed fleets.
+saturation, divergence) for every member at once, calling the core's
+component-form law functions on (B, m) arrays. Types are masks, not
+branches: both laws are evaluated and the type selects, so one kernel runs
+mixed fleets.
 
 Work grows with the edges: neighbours are padded lists (B, m, G), G the
 largest degree, and delayed values come from a ring buffer of the last
 D + 1 shared errors, D the largest delay. With ``histories=False`` only the
-metrics are accumulated as the run goes (memory O(B m G + B m D)).
+metrics are accumulated as the run goes (memory O(B m (G + D))).
 
 Members must share m and N; anything numeric may differ (gains, Ts, delays,
 model parameters, offsets, perturbations, references). References that
-members share are computed once (chunked in time).
+members share are computed once, then laid out per member in time chunks.
 """
 
 from __future__ import annotations
@@ -22,15 +23,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..core.geometry import rotate_inv, zoh_step
-from ..core.laws import (omni_task_velocity, paper_coupling, received_in_own_frame, shared_error,
-                         tracking_error_body, tracking_error_world, unicycle_law, world_to_wheels)
+from ..core.geometry import zoh_components
+from ..core.laws import (body_error, mat3_apply, omni_task_components, paper_coupling, unicycle_inputs,
+                         wheels_from_world, world_error)
 from ..core.metrics import SETTLE_TOLERANCE_M, pair_indices, settle_windows
 from ..core.models import saturation_scale
-from ..core.scenario import Scenario
 from .result import Result
 
-_REF_BUDGET_BYTES = 2e8
+_CHUNK_BYTES = 3e7
 
 
 @dataclass(frozen=True)
@@ -58,6 +58,11 @@ class BatchMetrics:
     message: list
 
 
+def _same(a):
+    """a[0] if every member/robot has the same value (a scalar is cheaper in the hot loop), else a."""
+    return a.flat[0] if a.size and np.all(a == a.flat[0]) else a
+
+
 class _Plan:
     """Arrays built once from the scenarios (validation happened at scenario load)."""
 
@@ -66,29 +71,31 @@ class _Plan:
         B, m, N = len(scs), scs[0].m, scs[0].steps
         if any(s.m != m or s.steps != N for s in scs):
             raise ValueError("every member of a batch must have the same number of robots and steps")
-        self.B, self.m, self.N = B, m, N
-        self.uni = np.array([s.body_frame for s in scs])                       # (B, m)
-        self.ts = np.array([s.ts_s for s in scs])[:, None]                      # (B, 1)
-        self.ug = tuple(np.array([s.unicycle_gains[a] for s in scs])[:, None] for a in range(3))
-        self.og = np.array([s.omni_gains for s in scs])[:, None, :]             # (B, 1, 3)
-        self.world_sharing = np.array([s.sharing == "world-frame" for s in scs])
-        self.wheel_injection = np.array([s.omni_injection == "wheel" for s in scs])
         if any(s.coupling_law != "paper" for s in scs):
             raise ValueError("the batched engine implements the 'paper' coupling law")
-        # Models: omni B, B^-1 per member and robot; unicycle limits.
-        eye = np.eye(3)
-        self.Bm = np.tile(eye, (B, m, 1, 1))
-        self.Binv = np.tile(eye, (B, m, 1, 1))
+        self.B, self.m, self.N = B, m, N
+        self.uni = np.array([s.body_frame for s in scs])                          # (B, m)
+        self.any_uni, self.any_omni = bool(self.uni.any()), bool((~self.uni).any())
+        self.ts = _same(np.array([[s.ts_s] for s in scs]))
+        ug = np.array([s.unicycle_gains for s in scs])
+        og = np.array([s.omni_gains for s in scs])
+        self.ug = [_same(ug[:, a:a + 1]) for a in range(3)]
+        self.og = [_same(og[:, a:a + 1]) for a in range(3)]
+        ws = np.array([s.sharing == "world-frame" for s in scs])
+        self.world_tx = ws[:, None] & self.uni if ws.any() else None                # (B, m)
+        wi = np.array([s.omni_injection == "wheel" for s in scs])
+        self.wheel_inj = wi[:, None] if wi.any() else None
+        Bm = np.tile(np.eye(3), (B, m, 1, 1))
+        Bi = np.tile(np.eye(3), (B, m, 1, 1))
         inf = np.inf
         self.u_lim = np.full((B, m, 2), inf)
         self.u_wheel = np.full((B, m, 2), inf)
-        self.u_r = np.ones((B, m))
-        self.u_b = np.ones((B, m))
+        self.u_r, self.u_b = np.ones((B, m)), np.ones((B, m))
         self.o_lim = np.full((B, m, 3), inf)
         for b, s in enumerate(scs):
             for i, mod in enumerate(s.models):
                 if s.types[i] == "omni3":
-                    self.Bm[b, i], self.Binv[b, i] = mod.B, mod.B_inv
+                    Bm[b, i], Bi[b, i] = mod.B, mod.B_inv
                     if mod.wheel_speed_max_mps is not None:
                         self.o_lim[b, i] = mod.wheel_speed_max_mps
                 else:
@@ -96,37 +103,46 @@ class _Plan:
                     self.u_lim[b, i] = (mod.v_max_mps or inf, mod.omega_max_radps or inf)
                     if mod.wheel_speed_max_radps is not None:
                         self.u_wheel[b, i] = mod.wheel_speed_max_radps
+        om = ~self.uni
+        self.Bm = [[_same(Bm[..., i, j][om]) if om.any() and np.all(Bm[..., i, j][om] == Bm[..., i, j][om][0])
+                    else Bm[..., i, j] for j in range(3)] for i in range(3)]
+        self.Bi = [[_same(Bi[..., i, j][om]) if om.any() and np.all(Bi[..., i, j][om] == Bi[..., i, j][om][0])
+                    else Bi[..., i, j] for j in range(3)] for i in range(3)]
         self.limited = bool(np.isfinite(self.u_lim).any() or np.isfinite(self.u_wheel).any()
                             or np.isfinite(self.o_lim).any())
-        # Neighbour lists, padded to the largest degree G.
+        # Neighbour lists, padded to the largest degree G; flat indices into (B * m) arrays.
         nbs = [[s.topology.neighbours(i) for i in range(m)] for s in scs]
         G = max([len(n) for row in nbs for n in row] + [0])
         self.G = G
-        self.nb = np.tile(np.arange(m)[None, :, None], (B, 1, max(G, 1)))
-        self.nb_k = np.zeros((B, m, max(G, 1), 2))
-        self.nb_d = np.zeros((B, m, max(G, 1)), dtype=np.int64)
-        self.nb_valid = np.zeros((B, m, max(G, 1)), dtype=bool)
-        self.nb_link = np.full((B, m, max(G, 1)), -1, dtype=np.int64)
+        Gp = max(G, 1)
+        nb = np.tile(np.arange(m)[None, :, None], (B, 1, Gp))
+        self.nb_kx = np.zeros((B, m, Gp))
+        self.nb_ky = np.zeros((B, m, Gp))
+        self.nb_d = np.zeros((B, m, Gp), dtype=np.int64)
+        self.nb_valid = np.zeros((B, m, Gp), dtype=bool)
+        self.nb_link = np.full((B, m, Gp), -1, dtype=np.int64)
         for b, s in enumerate(scs):
             topo = s.topology
             for i in range(m):
                 for g, j in enumerate(nbs[b][i]):
                     li = topo.link_index(i, j)
-                    self.nb[b, i, g] = j
-                    self.nb_k[b, i, g] = topo.gains[li]
+                    nb[b, i, g] = j
+                    self.nb_kx[b, i, g], self.nb_ky[b, i, g] = topo.gains[li]
                     self.nb_d[b, i, g] = s.link_delay_steps[li]
                     self.nb_valid[b, i, g] = True
                     self.nb_link[b, i, g] = li
+        self.nb = nb
+        self.flat_nb = (np.arange(B)[:, None, None] * m + nb)
         self.D = int(self.nb_d.max()) if G else 0
+        self.uniform_d = bool(G) and bool(np.all(self.nb_d[self.nb_valid] == self.nb_d[self.nb_valid][0]))
+        self.all_valid = bool(self.nb_valid.all())
         # Perturbations, padded to the largest count P.
         P = max(len(s.perturbations) for s in scs)
         self.P = P
-        self.p_robot = np.zeros((B, max(P, 1)), dtype=np.int64)
-        self.p_start = np.zeros((B, max(P, 1)), dtype=np.int64)
-        self.p_stop = np.zeros((B, max(P, 1)), dtype=np.int64)
-        self.p_drive = np.zeros((B, max(P, 1)), dtype=bool)
-        self.p_twist = np.zeros((B, max(P, 1), 3))
-        self.p_push = np.zeros((B, max(P, 1), 2))
+        shape = (B, max(P, 1))
+        self.p_robot, self.p_start = np.zeros(shape, np.int64), np.zeros(shape, np.int64)
+        self.p_stop, self.p_drive = np.zeros(shape, np.int64), np.zeros(shape, bool)
+        self.p_twist, self.p_push = np.zeros(shape + (3,)), np.zeros(shape + (2,))
         self.active_steps = np.zeros(N + 1, dtype=bool)
         for b, s in enumerate(scs):
             for n, p in enumerate(s.perturbations):
@@ -135,10 +151,9 @@ class _Plan:
                 self.p_twist[b, n], self.p_push[b, n] = p.twist, p.velocity_mps
                 self.active_steps[p.start_step:p.stop_step] = True
         self.windows = [settle_windows(s.perturbations, N) for s in scs]
-        self.max_err = np.array([s.max_error_m for s in scs])
-        # Unique references.
-        keys, self.ref_id = {}, np.zeros(B, dtype=np.int64)
-        self.ref_owner = []
+        self.max_err = np.array([s.max_error_m for s in scs])[:, None]
+        # Unique references (computed once each).
+        keys, self.ref_id, self.ref_owner = {}, np.zeros(B, dtype=np.int64), []
         for b, s in enumerate(scs):
             key = (s.path, s.formation, s.types, s.omni_heading, s.ts_s)
             if key not in keys:
@@ -148,22 +163,23 @@ class _Plan:
         self.R = len(keys)
 
 
-def _reference_chunk(plan: _Plan, k0: int, k1: int):
-    """References of every unique key for steps k0..k1-1: arrays (R, C, m, ...)."""
+def _reference_chunk(plan: _Plan, k0: int, k1: int) -> np.ndarray:
+    """(8, C, B or 1, m) components x_r, y_r, θ_r, ẋ_r, ẏ_r, θ̇_r, v_r, ω_r for steps k0..k1-1."""
     from ..core.fleet_reference import fleet_reference
 
-    qs, qds, vs, ws = [], [], [], []
+    comps = []
     for b in plan.ref_owner:
         s = plan.scs[b]
-        if k0 == 0 and k1 == plan.N + 1:
-            ref = s.reference
-        else:
-            ref = fleet_reference(s.path, s.formation, s.body_frame, np.arange(k0, k1) * s.ts_s, s.omni_heading)
-        qs.append(ref.q_ref)
-        qds.append(ref.qdot_ref)
-        vs.append(ref.v_ref)
-        ws.append(ref.omega_ref)
-    return np.stack(qs), np.stack(qds), np.stack(vs), np.stack(ws)
+        ref = s.reference if (k0 == 0 and k1 == plan.N + 1) else fleet_reference(
+            s.path, s.formation, s.body_frame, np.arange(k0, k1) * s.ts_s, s.omni_heading)
+        sl = slice(k0, k1) if ref.t.shape[0] == plan.N + 1 else slice(None)
+        comps.append(np.stack([ref.q_ref[sl, :, 0], ref.q_ref[sl, :, 1], ref.q_ref[sl, :, 2],
+                               ref.qdot_ref[sl, :, 0], ref.qdot_ref[sl, :, 1], ref.qdot_ref[sl, :, 2],
+                               ref.v_ref[sl], ref.omega_ref[sl]]))                   # (8, C, m)
+    U = np.stack(comps, 2)                                                         # (8, C, R, m)
+    if plan.R == 1:
+        return U
+    return np.ascontiguousarray(U[:, :, plan.ref_id])                              # (8, C, B, m)
 
 
 def simulate_batch(scenarios, histories: bool = False):
@@ -187,20 +203,21 @@ def simulate_batch(scenarios, histories: bool = False):
 
 
 def _run(plan: _Plan, histories: bool):
-    B, m, N, G, D = plan.B, plan.m, plan.N, max(plan.G, 1), plan.D
+    B, m, N, G, D = plan.B, plan.m, plan.N, plan.G, plan.D
     T = N + 1
     bix = np.arange(B)
-    q = np.stack([s.initial_state() for s in plan.scs])                          # (B, m, 3)
+    q0 = np.stack([s.initial_state() for s in plan.scs])
+    x, y, th = q0[..., 0].copy(), q0[..., 1].copy(), q0[..., 2].copy()
     uni = plan.uni
-    uni3 = uni[..., None]
     pairs = pair_indices(m)
+    pa, pb = pairs[:, 0], pairs[:, 1]
     sum_d2 = np.zeros((B, len(pairs)))
     sum_pe2 = np.zeros((B, m))
     max_pe = np.zeros((B, m))
     alive = np.ones(B, dtype=bool)
+    all_alive = True
     samples = np.zeros(B, dtype=np.int64)
-    status = ["completed"] * B
-    message = [""] * B
+    status, message = ["completed"] * B, [""] * B
     nw = max([len(w) for w in plan.windows] + [0])
     w_k0 = np.full((B, max(nw, 1)), N + 2, dtype=np.int64)
     w_k1 = np.full((B, max(nw, 1)), -1, dtype=np.int64)
@@ -208,84 +225,112 @@ def _run(plan: _Plan, histories: bool):
         for n, (a, z) in enumerate(ws):
             w_k0[b, n], w_k1[b, n] = a, z
     last_out = np.full((B, max(nw, 1), m), -1, dtype=np.int64)
-    ring = np.zeros((D + 1, B, m, 2))
-    world_rx = plan.world_sharing[:, None, None] & uni[:, :, None]               # (B, m, 1)
-    world_tx = plan.world_sharing[:, None] & uni                                  # (B, m)
+    BM = B * m
+    ringx, ringy = np.zeros((D + 1, BM)), np.zeros((D + 1, BM))
+    zeros = np.zeros((B, m))
     if histories:
         H = {"q": np.full((T, B, m, 3), np.nan), "e": np.full((T, B, m, 3), np.nan),
-             "inputs": np.zeros((N, B, m, 3)), "twists": np.zeros((N, B, m, 3)), "coupling": np.zeros((N, B, m, 2)),
-             "received": np.full((N, B, m, G, 2), np.nan), "q_ref": np.full((T, B, m, 3), np.nan)}
-    one_ref = plan.R == 1
-    per_ref = 8 * 8 * m * plan.R
-    chunk = int(max(1, min(T, _REF_BUDGET_BYTES // max(per_ref, 1))))
-    ref_k0, ref_k1 = 0, 0
+             "q_ref": np.full((T, B, m, 3), np.nan), "inputs": np.zeros((N, B, m, 3)),
+             "twists": np.zeros((N, B, m, 3)), "coupling": np.zeros((N, B, m, 2)),
+             "received": np.full((N, B, m, max(G, 1), 2), np.nan)}
+    per_step = 8 * 8 * m * (B if plan.R > 1 else 1)
+    chunk = int(max(1, min(T, _CHUNK_BYTES // per_step)))
+    ref_k1 = 0
     for k in range(T):
         if k >= ref_k1:
             ref_k0, ref_k1 = k, min(T, k + chunk)
-            RQ, RQD, RV, RW = _reference_chunk(plan, ref_k0, ref_k1)
-        kk = k - ref_k0
-        if one_ref:
-            qr = np.broadcast_to(RQ[0, kk], (B, m, 3))
-            qdr = np.broadcast_to(RQD[0, kk], (B, m, 3))
-            vr, wr = np.broadcast_to(RV[0, kk], (B, m)), np.broadcast_to(RW[0, kk], (B, m))
+            REF = _reference_chunk(plan, ref_k0, ref_k1)
+        xr, yr, thr, xdr, ydr, thdr, vr, wr = REF[:, k - ref_k0]
+        # Errors (body frame for unicycles, world frame for omni robots).
+        ex_b, ey_b, eth = body_error(x, y, th, xr, yr, thr)
+        dx, dy = xr - x, yr - y
+        ex = np.where(uni, ex_b, dx)
+        ey = np.where(uni, ey_b, dy)
+        # Divergence: the reference engine's check (first robot, non-finite first).
+        dist = np.hypot(ex, ey)
+        bad = ~(dist <= plan.max_err) | np.isnan(eth) | ~np.isfinite(th)
+        # Metrics of sample k.
+        pe = np.sqrt(dx * dx + dy * dy)
+        drx, dry = xr[..., pa] - xr[..., pb], yr[..., pa] - yr[..., pb]
+        dax, day = x[..., pa] - x[..., pb], y[..., pa] - y[..., pb]
+        delta = np.sqrt(drx * drx + dry * dry) - np.sqrt(dax * dax + day * day)
+        if all_alive:
+            sum_d2 += delta * delta
+            sum_pe2 += pe * pe
+            np.maximum(max_pe, pe, out=max_pe)
+            samples += 1
         else:
-            qr, qdr, vr, wr = RQ[plan.ref_id, kk], RQD[plan.ref_id, kk], RV[plan.ref_id, kk], RW[plan.ref_id, kk]
-        e = np.where(uni3, tracking_error_body(q, qr), tracking_error_world(q, qr))
-        # Divergence (the reference engine's check_error, first robot first).
-        bad_state = ~(np.isfinite(q).all(-1) & np.isfinite(e).all(-1))
-        dist = np.hypot(e[..., 0], e[..., 1])
-        bad = bad_state | (dist > plan.max_err[:, None])
-        newly = alive & bad.any(-1)
-        # Metrics of sample k (members alive at k, including those diverging at k).
-        live = alive
-        pe = np.hypot(qr[..., 0] - q[..., 0], qr[..., 1] - q[..., 1])
-        dr = qr[:, pairs[:, 0], :2] - qr[:, pairs[:, 1], :2]
-        da = q[:, pairs[:, 0], :2] - q[:, pairs[:, 1], :2]
-        delta = np.sqrt(np.sum(dr * dr, -1)) - np.sqrt(np.sum(da * da, -1))
-        sum_d2 += np.where(live[:, None], delta * delta, 0.0)
-        sum_pe2 += np.where(live[:, None], pe * pe, 0.0)
-        max_pe = np.where(live[:, None], np.maximum(max_pe, pe), max_pe)
-        samples += live
+            live = alive[:, None]
+            sum_d2 += np.where(live, delta * delta, 0.0)
+            sum_pe2 += np.where(live, pe * pe, 0.0)
+            max_pe = np.where(live, np.maximum(max_pe, pe), max_pe)
+            samples += alive
         if nw:
-            inw = live[:, None] & (w_k0 <= k) & (k <= w_k1)
-            upd = inw[..., None] & (pe[:, None, :] > SETTLE_TOLERANCE_M)
-            last_out = np.where(upd, (k - w_k0)[..., None], last_out)
+            inw = alive[:, None] & (w_k0 <= k) & (k <= w_k1)
+            if inw.any():
+                upd = inw[..., None] & (pe[:, None, :] > SETTLE_TOLERANCE_M)
+                last_out = np.where(upd, (k - w_k0)[..., None], last_out)
         if histories:
-            H["q"][k], H["e"][k], H["q_ref"][k] = q, e, qr
-        if newly.any():
+            H["q"][k] = np.stack([x, y, th], -1)
+            H["e"][k] = np.stack([ex, ey, eth], -1)
+            H["q_ref"][k] = np.stack([np.broadcast_to(xr, (B, m)), np.broadcast_to(yr, (B, m)),
+                                      np.broadcast_to(thr, (B, m))], -1)
+        if bad.any():
+            newly = alive & bad.any(-1)
             for b in np.nonzero(newly)[0]:
                 i = int(np.argmax(bad[b]))
-                t = k * plan.scs[b].ts_s
-                if bad_state[b, i]:
-                    reason = "its state is not finite"
-                else:
-                    reason = (f"its position error {dist[b, i]:.4g} m exceeds safety.max_error_m = "
-                              f"{plan.max_err[b]} m")
+                fin = np.isfinite([x[b, i], y[b, i], th[b, i], ex[b, i], ey[b, i], eth[b, i]]).all()
+                reason = ("its state is not finite" if not fin else
+                          f"its position error {dist[b, i]:.4g} m exceeds safety.max_error_m = "
+                          f"{plan.max_err[b, 0]} m")
                 status[b] = "diverged"
-                message[b] = f"robot {i + 1} diverged at t = {t:.4f} s (step {k}): {reason}"
+                message[b] = f"robot {i + 1} diverged at t = {k * plan.scs[b].ts_s:.4f} s (step {k}): {reason}"
             alive = alive & ~newly
+            all_alive = bool(alive.all())
         if k == N or not alive.any():
             break
-        # Share, deliver, couple.
-        sh = np.where(world_tx[..., None], shared_error(e, q[..., 2], True, "world-frame"), e[..., :2])
-        ring[k % (D + 1)] = sh
-        if plan.G:
-            if D == 0:
-                e_nb = sh[bix[:, None, None], plan.nb]
-                present = plan.nb_valid
-            else:
-                slot = (k - plan.nb_d) % (D + 1)
-                e_nb = ring[slot, bix[:, None, None], plan.nb]
-                present = plan.nb_valid & (k - plan.nb_d >= 0)
-            e_nb = np.where(world_rx[..., None], received_in_own_frame(e_nb, q[..., 2][..., None], True,
-                                                                       "world-frame"), e_nb)
-            term = paper_coupling(e[:, :, None, :2], e_nb, plan.nb_k)
-            c = np.sum(np.where(present[..., None], term, 0.0), axis=2)
+        # Share (as measured, or world frame for unicycles), deliver through the ring buffer, couple.
+        if plan.world_tx is not None:
+            c, s = np.cos(th), np.sin(th)
+            shx = np.where(plan.world_tx, c * ex - s * ey, ex)
+            shy = np.where(plan.world_tx, s * ex + c * ey, ey)
         else:
-            c = np.zeros((B, m, 2))
+            shx, shy = ex, ey
+        slot_now = k % (D + 1)
+        ringx[slot_now] = shx.ravel()
+        ringy[slot_now] = shy.ravel()
+        if G:
+            if plan.uniform_d:
+                d0 = int(plan.nb_d[plan.nb_valid][0])
+                present = plan.nb_valid if k >= d0 else np.zeros_like(plan.nb_valid)
+                srcx, srcy = ringx[(k - d0) % (D + 1)], ringy[(k - d0) % (D + 1)]
+                enbx, enby = srcx[plan.flat_nb], srcy[plan.flat_nb]
+            else:
+                flat = ((k - plan.nb_d) % (D + 1)) * BM + plan.flat_nb
+                enbx, enby = ringx.ravel()[flat], ringy.ravel()[flat]
+                present = plan.nb_valid & (k >= plan.nb_d)
+            if histories:
+                H["received"][k] = np.where(present[..., None], np.stack([enbx, enby], -1), np.nan)
+            if plan.world_tx is not None:  # a unicycle receiver rotates world errors into its body frame
+                c3, s3 = np.cos(th)[..., None], np.sin(th)[..., None]
+                rx = plan.world_tx[..., None]
+                enbx, enby = np.where(rx, c3 * enbx + s3 * enby, enbx), np.where(rx, -s3 * enbx + c3 * enby, enby)
+            tx = paper_coupling(ex[..., None], enbx, plan.nb_kx)
+            ty = paper_coupling(ey[..., None], enby, plan.nb_ky)
+            if not (plan.all_valid and k >= D):
+                tx = np.where(present, tx, 0.0)
+                ty = np.where(present, ty, 0.0)
+            if G <= 16:
+                cx, cy = tx[..., 0].copy(), ty[..., 0].copy()
+                for g in range(1, G):
+                    cx += tx[..., g]
+                    cy += ty[..., g]
+            else:
+                cx, cy = tx.sum(-1), ty.sum(-1)
+        else:
+            cx, cy = zeros, zeros
         # Perturbations active at k.
-        fixed = None
-        push = None
+        fixed = push = None
         if plan.active_steps[k]:
             act = (plan.p_start <= k) & (k < plan.p_stop)
             fixed = np.zeros((B, m), dtype=bool)
@@ -300,46 +345,72 @@ def _run(plan: _Plan, histories: bool):
                 ftw[bix[d], plan.p_robot[d, n]] = plan.p_twist[d, n]
                 pu = a & ~plan.p_drive[:, n]
                 push[bix[pu], plan.p_robot[pu, n]] += plan.p_push[pu, n]
-            c = np.where(fixed[..., None], 0.0, c)
-        # Laws: both, then the type selects.
-        inp_u = unicycle_law(e, vr, wr, plan.ug, c)
-        c_task = np.where(plan.wheel_injection[:, None, None], 0.0, c)
-        w = world_to_wheels(plan.Binv, q[..., 2], omni_task_velocity(e, qdr, plan.og, c_task))
-        w = np.where(plan.wheel_injection[:, None, None], w + np.concatenate([c, np.zeros((B, m, 1))], -1), w)
-        if fixed is not None:
-            inp_u = np.where(fixed[..., None], ftw[..., [0, 2]], inp_u)
-            w = np.where(fixed[..., None], np.einsum("...ij,...j->...i", plan.Binv, ftw), w)
+            cx = np.where(fixed, 0.0, cx)
+            cy = np.where(fixed, 0.0, cy)
+        # Both laws; the type selects.
+        if plan.any_uni:
+            v, w = unicycle_inputs(ex, ey, eth, vr, wr, plan.ug[0], plan.ug[1], plan.ug[2], cx, cy)
+            if fixed is not None:
+                v, w = np.where(fixed, ftw[..., 0], v), np.where(fixed, ftw[..., 2], w)
+        else:
+            v = w = zeros
+        if plan.any_omni:
+            if plan.wheel_inj is not None:
+                tcx, tcy = np.where(plan.wheel_inj, 0.0, cx), np.where(plan.wheel_inj, 0.0, cy)
+            else:
+                tcx, tcy = cx, cy
+            vx, vy, vt = omni_task_components(ex, ey, eth, xdr, ydr, thdr, plan.og[0], plan.og[1], plan.og[2],
+                                              tcx, tcy)
+            w1, w2, w3 = wheels_from_world(plan.Bi, th, vx, vy, vt)
+            if plan.wheel_inj is not None:
+                w1, w2 = np.where(plan.wheel_inj, w1 + cx, w1), np.where(plan.wheel_inj, w2 + cy, w2)
+            if fixed is not None:
+                f1, f2, f3 = mat3_apply(plan.Bi, ftw[..., 0], ftw[..., 1], ftw[..., 2])
+                w1, w2, w3 = np.where(fixed, f1, w1), np.where(fixed, f2, w2), np.where(fixed, f3, w3)
+        else:
+            w1 = w2 = w3 = zeros
         if plan.limited:
+            inp_u = np.stack([v, w], -1)
             su = saturation_scale(inp_u, plan.u_lim)
-            half = 0.5 * plan.u_b * inp_u[..., 1]
-            wheels = np.stack([(inp_u[..., 0] + half) / plan.u_r, (inp_u[..., 0] - half) / plan.u_r], -1)
+            half = 0.5 * plan.u_b * w
+            wheels = np.stack([(v + half) / plan.u_r, (v - half) / plan.u_r], -1)
             su = np.minimum(su, saturation_scale(wheels, plan.u_wheel))
-            inp_u = inp_u * su[..., None]
-            w = w * saturation_scale(w, plan.o_lim)[..., None]
-        tw_o = np.einsum("...ij,...j->...i", plan.Bm, w)
-        tw_u = np.stack([inp_u[..., 0], np.zeros((B, m)), inp_u[..., 1]], -1)
-        twist = np.where(uni3, tw_u, tw_o)
-        q_new = zoh_step(q, twist, plan.ts)
+            v, w = v * su, w * su
+            so = saturation_scale(np.stack([w1, w2, w3], -1), plan.o_lim)
+            w1, w2, w3 = w1 * so, w2 * so, w3 * so
+        if plan.any_omni:
+            uo, so_, ro = mat3_apply(plan.Bm, w1, w2, w3)
+            u = np.where(uni, v, uo)
+            s_ = np.where(uni, 0.0, so_)
+            r = np.where(uni, w, ro)
+        else:
+            u, s_, r = v, zeros, w
+        nx, ny, nth = zoh_components(x, y, th, u, s_, r, plan.ts)
         if push is not None:
-            q_new[..., :2] += push * plan.ts[..., None]
+            nx = nx + push[..., 0] * plan.ts
+            ny = ny + push[..., 1] * plan.ts
         if histories:
-            H["inputs"][k] = np.where(uni3, np.concatenate([inp_u, np.zeros((B, m, 1))], -1), w)
-            H["twists"][k], H["coupling"][k] = twist, c
-            if plan.G:
-                H["received"][k] = np.where(present[..., None], e_nb_raw(sh, ring, plan, k, bix), np.nan)
-        q = np.where(alive[:, None, None], q_new, q)
-    p_form = np.sum(np.sqrt(sum_d2 / np.maximum(samples, 1)[:, None]), -1)
-    rms = np.sqrt(sum_pe2 / np.maximum(samples, 1)[:, None])
+            H["inputs"][k] = np.stack([np.where(uni, v, w1), np.where(uni, w, w2), np.where(uni, 0.0, w3)], -1)
+            H["twists"][k] = np.stack([u, np.broadcast_to(s_, (B, m)), r], -1)
+            H["coupling"][k] = np.stack([np.broadcast_to(cx, (B, m)), np.broadcast_to(cy, (B, m))], -1)
+        if all_alive:
+            x, y, th = nx, ny, nth
+        else:
+            live = alive[:, None]
+            x, y, th = np.where(live, nx, x), np.where(live, ny, y), np.where(live, nth, th)
+    n = np.maximum(samples, 1)[:, None]
+    p_form = np.sum(np.sqrt(sum_d2 / n), -1)
+    rms = np.sqrt(sum_pe2 / n)
     rts = []
     for b, ws in enumerate(plan.windows):
         out = np.full((len(ws), m), np.inf)
-        for n, (k0, k1) in enumerate(ws):
+        for i_w, (k0, k1) in enumerate(ws):
             k1c = min(k1, samples[b] - 1)
             if k0 > k1c:
-                out[n] = np.nan
+                out[i_w] = np.nan
                 continue
-            lo = last_out[b, n]
-            out[n] = np.where(lo < 0, 0.0, np.where(lo == k1c - k0, np.inf, (lo + 1) * plan.scs[b].ts_s))
+            lo = last_out[b, i_w]
+            out[i_w] = np.where(lo < 0, 0.0, np.where(lo == k1c - k0, np.inf, (lo + 1) * plan.scs[b].ts_s))
         rts.append(out)
     metrics = BatchMetrics(p_form, rms, max_pe, rts, samples, status, message)
     if not histories:
@@ -347,17 +418,10 @@ def _run(plan: _Plan, histories: bool):
     return [_member_result(plan, H, b, samples[b], status[b], message[b]) for b in range(B)]
 
 
-def e_nb_raw(sh, ring, plan, k, bix):
-    """Neighbour values as received (before a receiver's world->body rotation), (B, m, G, 2)."""
-    if plan.D == 0:
-        return sh[bix[:, None, None], plan.nb]
-    return ring[(k - plan.nb_d) % (plan.D + 1), bix[:, None, None], plan.nb]
-
-
 def _member_result(plan, H, b, n_samples, status, message) -> Result:
     s = plan.scs[b]
     Tk = int(n_samples)
-    nk = min(Tk - 1, plan.N) if status == "completed" else Tk - 1
+    nk = Tk - 1
     links = s.topology.links
     rec = np.full((nk, len(links), 2), np.nan)
     for i in range(plan.m):
@@ -371,6 +435,3 @@ def _member_result(plan, H, b, n_samples, status, message) -> Result:
                   links=np.array(links, dtype=np.int64).reshape(-1, 2),
                   meta={"scenario": s.data, "types": list(s.types), "status": status, "message": message,
                         "engine": "batched"})
-
-
-__all__ = ["BatchMetrics", "simulate_batch", "rotate_inv"]
