@@ -64,7 +64,7 @@ setup(
         'rosbags',
     ],
     extras_require={
-        'test': ['pytest', 'hypothesis', 'matplotlib'],
+        'test': ['pytest', 'hypothesis', 'matplotlib', 'numba'],
         'plots': ['matplotlib'],
         'fast': ['numba'],
         'video': ['imageio-ffmpeg'],

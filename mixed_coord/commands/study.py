@@ -14,7 +14,9 @@ def add_arguments(p) -> None:
     p.add_argument("--jobs", type=_positive_int, default=1, help="local worker processes (default 1)")
     p.add_argument("--batch-size", type=_positive_int, default=None,
                    help="runs advanced together by the batched engine and recorded together (default 49)")
-    p.add_argument("--engine", choices=("batched", "reference"), default="batched")
+    p.add_argument("--engine", choices=("batched", "numba", "reference"), default="batched",
+                   help="batched (numpy, default), numba (the optional compiled kernel: pip install "
+                   "'mixed_coord[fast]'), or reference (the readable oracle loop)")
     p.add_argument("--ros", action="store_true", help="also run grid points through the ROS 2 graph (lock-step) "
                    "and record the largest difference from the in-process run")
     p.add_argument("--ros-sample", type=_positive_int, metavar="K",
@@ -39,6 +41,12 @@ def run(args) -> int:
     from ..study.runner import run_study
     from ..study.spec import load_study
 
+    if args.engine == "numba":
+        from ..sim.kernel import available
+
+        if not available():
+            raise ConfigError("--engine", "numba", "needs the optional 'fast' extra (pip install "
+                              "'mixed_coord[fast]'); use --engine batched", "--engine")
     study = load_study(args.study)
     out = args.out or Path(f"study-{study.name}")
     rows = run_study(study, out, jobs=args.jobs, batch_size=args.batch_size, engine=args.engine,

@@ -182,7 +182,7 @@ def _reference_chunk(plan: _Plan, k0: int, k1: int) -> np.ndarray:
     return np.ascontiguousarray(U[:, :, plan.ref_id])                              # (8, C, B, m)
 
 
-def simulate_batch(scenarios, histories: bool = False):
+def simulate_batch(scenarios, histories: bool = False, kernel: str = "numpy"):
     """Run B scenarios together.
 
     Parameters
@@ -192,12 +192,19 @@ def simulate_batch(scenarios, histories: bool = False):
     histories : bool
         If True return one :class:`Result` per member (as the reference engine
         would); otherwise only :class:`BatchMetrics` (no histories are kept).
+    kernel : {'numpy', 'numba'}
+        'numba' runs metrics-only batches through the optional compiled kernel
+        (:mod:`mixed_coord.sim.kernel`); histories always use numpy.
 
     Returns
     -------
     list of Result or BatchMetrics
     """
     plan = _Plan(list(scenarios))
+    if kernel == "numba" and not histories:
+        from .kernel import run_numba
+
+        return run_numba(plan)
     with np.errstate(all="ignore"):
         return _run(plan, histories)
 

@@ -41,10 +41,10 @@ def _clean(x):
 
 def run_metrics(scenarios, engine: str = "batched") -> list[dict]:
     """Metrics of each scenario (same m and steps), one dict per run."""
-    if engine == "batched":
+    if engine in ("batched", "numba"):
         from ..sim.batched import simulate_batch
 
-        bm = simulate_batch(list(scenarios))
+        bm = simulate_batch(list(scenarios), kernel="numba" if engine == "numba" else "numpy")
         out = []
         for b, sc in enumerate(scenarios):
             row = {"p_form": float(bm.p_form[b]), "status": bm.status[b], "samples": int(bm.samples[b])}

@@ -108,3 +108,27 @@ def test_batched_metrics_equal_the_summary_of_the_reference_engine():
         for i in range(4):
             w = want[n, i]
             assert (got[n, i] == math.inf) if w == "inf" else math.isclose(got[n, i], w, rel_tol=1e-12)
+
+
+@given(st.integers(2, 5).flatmap(lambda m: st.lists(scenario_dicts(m, 150), min_size=1, max_size=4)))
+@settings(max_examples=20, deadline=None, suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
+def test_compiled_kernel_equals_the_numpy_engine(dicts):
+    from mixed_coord.core.scenario import scenario_from_dict
+
+    scs = [scenario_from_dict(d) for d in dicts]
+    a = simulate_batch(scs, kernel="numba")
+    b = simulate_batch(scs)
+    assert a.status == b.status and a.message == b.message and np.array_equal(a.samples, b.samples)
+    assert np.allclose(a.p_form, b.p_form, rtol=1e-12, atol=1e-15)
+    assert np.allclose(a.rms_position_error_m, b.rms_position_error_m, rtol=1e-12, atol=1e-15)
+    assert np.allclose(a.max_position_error_m, b.max_position_error_m, rtol=1e-12, atol=1e-15)
+    for x, y in zip(a.resettling_time_s, b.resettling_time_s):
+        assert np.array_equal(x, y, equal_nan=True)
+
+
+def test_compiled_kernel_on_the_paper_grid_points():
+    from mixed_coord.study.spec import load_study
+
+    scs = list(load_study("paper").scenarios)[::7]
+    a, b = simulate_batch(scs, kernel="numba"), simulate_batch(scs)
+    assert np.allclose(a.p_form, b.p_form, rtol=1e-12, atol=0)
