@@ -64,8 +64,9 @@ def replay(path, rate: float = 1.0, topics=None, *, start_delay_s: float = 0.5,
     -------
     dict
         ``published`` (total), ``topics`` (topic -> published), ``skipped``
-        (topic -> why: a type without an installed Python class), ``wall_s``,
-        ``bag_duration_s``.
+        (topic -> why: a type without an installed Python class),
+        ``publish_span_s`` (first to last publish; at least the span of the
+        replayed log times divided by ``rate``), ``bag_duration_s``.
 
     Notes
     -----
@@ -102,7 +103,7 @@ def replay(path, rate: float = 1.0, topics=None, *, start_delay_s: float = 0.5,
     rclpy.init(context=context)
     node = None
     counts = {t: 0 for t in classes}
-    t_wall0 = time.monotonic()
+    first = last = None
     try:
         node = rclpy.create_node(node_name, context=context)
         pubs = {t: node.create_publisher(cls, t, qos_from_profiles(known[t]["offered_qos_profiles"]))
@@ -114,16 +115,15 @@ def replay(path, rate: float = 1.0, topics=None, *, start_delay_s: float = 0.5,
         time.sleep(max(0.0, start_delay_s))
         if log:
             log(f"replaying {len(pubs)} topics of {path} at rate {rate:g}")
-        t_wall0 = time.monotonic()
         t_log0 = None
         for msg in open_bag(path, topics=list(pubs), raw=True):
-            if t_log0 is None:
-                t_log0 = msg.log_time_ns
-            due = t_wall0 + (msg.log_time_ns - t_log0) * 1e-9 / rate
-            wait = due - time.monotonic()
+            if t_log0 is None:  # the schedule starts with the first message, not with opening the bag
+                t_log0, first = msg.log_time_ns, time.monotonic()
+            wait = first + (msg.log_time_ns - t_log0) * 1e-9 / rate - time.monotonic()
             if wait > 0:
                 time.sleep(wait)
             pubs[msg.topic].publish(bytes(msg.message))
+            last = time.monotonic()
             counts[msg.topic] += 1
         for p in pubs.values():  # let reliable readers fetch the tail before the publishers go
             p.wait_for_all_acked(Duration(seconds=2.0))
@@ -132,4 +132,4 @@ def replay(path, rate: float = 1.0, topics=None, *, start_delay_s: float = 0.5,
             node.destroy_node()
         rclpy.try_shutdown(context=context)
     return {"published": sum(counts.values()), "topics": counts, "skipped": skipped,
-            "wall_s": time.monotonic() - t_wall0, "bag_duration_s": info["duration_s"]}
+            "publish_span_s": (last - first) if first is not None else 0.0, "bag_duration_s": info["duration_s"]}

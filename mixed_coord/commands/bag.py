@@ -104,8 +104,8 @@ def _replay(args) -> int:
                  wait_for_subscribers_s=args.wait_for_subscribers, log=lambda s: print(s, flush=True))
     for topic, why in out["skipped"].items():
         print(f"skipped {topic}: {why}", file=sys.stderr)
-    print(f"published {out['published']} messages on {len(out['topics'])} topics in {out['wall_s']:.3f} s "
-          f"(bag duration {out['bag_duration_s']:.3f} s)")
+    print(f"published {out['published']} messages on {len(out['topics'])} topics over {out['publish_span_s']:.3f} s "
+          f"(bag duration {out['bag_duration_s']:.3f} s, rate {args.rate:g})")
     return 0
 
 

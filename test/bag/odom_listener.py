@@ -4,7 +4,7 @@
 
 Prints ``READY`` once subscribed, then collects messages until COUNT have
 arrived or TIMEOUT_S has passed, prints each as one JSON line (stamp in ns,
-frames, position, orientation z/w, body twist, monotonic receive time) and exits 0, or 3 if fewer
+frames, position, orientation z/w, body twist) and exits 0, or 3 if fewer
 than COUNT arrived. Reliable, volatile, keep-last 1000: nothing is dropped
 on this side.
 """
@@ -24,25 +24,19 @@ def main(topic, count, timeout_s):
     got = []
     qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.VOLATILE)
-    arrived = []
-
-    def on_odom(msg):
-        got.append(msg)
-        arrived.append(time.monotonic())
-
-    node.create_subscription(Odometry, topic, on_odom, qos)
+    node.create_subscription(Odometry, topic, got.append, qos)
     print("READY", flush=True)
     deadline = time.monotonic() + timeout_s
     try:
         while len(got) < count and time.monotonic() < deadline:
             rclpy.spin_once(node, timeout_sec=0.05)
-        for m, t_recv in zip(got, arrived):
+        for m in got:
             p, tw = m.pose.pose, m.twist.twist
             print(json.dumps({
                 "stamp_ns": m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec,
                 "frame_id": m.header.frame_id, "child_frame_id": m.child_frame_id,
                 "x": p.position.x, "y": p.position.y, "qz": p.orientation.z, "qw": p.orientation.w,
-                "twist": [tw.linear.x, tw.linear.y, tw.angular.z], "received_s": t_recv}), flush=True)
+                "twist": [tw.linear.x, tw.linear.y, tw.angular.z]}), flush=True)
         return 0 if len(got) >= count else 3
     finally:
         node.destroy_node()

@@ -7,6 +7,7 @@ processes are stopped by pid.
 
 import math
 import json
+import re
 import sys
 
 import pytest
@@ -26,12 +27,14 @@ def test_replayed_odometry_arrives_with_the_recorded_values(short_run, short_bag
                 "--topics", "/robot_1/odom", "--wait-for-subscribers", "20"]
         with ChildProcess(argv, env=ros_env, name="replay") as rep:
             assert rep.wait(timeout_s=60) == 0, rep.describe()
-            assert f"published {T} messages on 1 topics" in rep.stdout(), rep.describe()
+            out = rep.stdout()
+            assert f"published {T} messages on 1 topics" in out, rep.describe()
         assert sub.wait(timeout_s=30) == 0, sub.describe()
         got = [json.loads(ln) for ln in sub.stdout().splitlines() if ln.startswith("{")]
-    # 3 s of bag at rate 4 arrive over about 0.75 s: the timing is kept, not a burst.
-    span = got[-1]["received_s"] - got[0]["received_s"]
-    assert 0.6 < span < 3.0, span
+    # 3 s of bag at rate 4 go out over at least 0.75 s: the timing is kept, not a burst.
+    # (Receive times are not checked: a loaded machine may delay and bunch them.)
+    span = float(re.search(r"over ([0-9.]+) s", out).group(1))
+    assert 0.75 <= span < 5.0, out
     assert [g["stamp_ns"] for g in got] == [round(k * sc.ts_s * 1e9) for k in range(T)]
     for k in (0, 1, 150, T - 1):
         g = got[k]
