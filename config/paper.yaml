@@ -49,3 +49,5 @@ perturbations:                      # drive-away: the robot applies a fixed body
   - {kind: drive-away, robot: 4, start_step: 3500, stop_step: 3700, twist: [0.5, 0.0, 0.0]}
 safety:
   max_error_m: 100.0                # a position error above this stops the run as diverged
+metrics:
+  formation_pairs: all              # P_T^form over every pair (the spec) or the graph's edges

@@ -8,6 +8,14 @@ import pytest
 # Before any test imports matplotlib: no display, no GUI backend.
 os.environ["MPLBACKEND"] = "Agg"
 
+# Property tests draw the same examples on every run (CI must not depend on luck);
+# HYPOTHESIS_PROFILE=explore draws new ones.
+from hypothesis import settings  # noqa: E402
+
+settings.register_profile("ci", derandomize=True, print_blob=True)
+settings.register_profile("explore", derandomize=False)
+settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "ci"))
+
 
 @pytest.fixture(scope="session")
 def ros_env():

@@ -22,7 +22,7 @@ def add_arguments(p) -> None:
 
 
 def summary_for(sc, result) -> dict:
-    s = summarize(result, sc.perturbations, sc.ts_s)
+    s = summarize(result, sc.perturbations, sc.ts_s, sc.metric_pairs)
     head = {"scenario": sc.name, "types": sc.type_string, "topology": sc.topology.name,
             "formation": sc.formation.name, "tau_s": sc.tau_s, "engine": result.meta.get("engine")}
     return {**head, **s}

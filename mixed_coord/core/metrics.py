@@ -27,13 +27,15 @@ def pair_indices(m: int) -> np.ndarray:
     return np.array([(i, j) for i in range(m) for j in range(i + 1, m)], dtype=np.int64).reshape(-1, 2)
 
 
-def pair_distance_errors(pos, pos_ref) -> np.ndarray:
-    """δ_ij = ‖p_ref,i − p_ref,j‖ − ‖p_i − p_j‖ for every pair i < j.
+def pair_distance_errors(pos, pos_ref, pairs=None) -> np.ndarray:
+    """δ_ij = ‖p_ref,i − p_ref,j‖ − ‖p_i − p_j‖ for every pair i < j (or the given pairs).
 
     Parameters
     ----------
     pos, pos_ref : ndarray, shape (..., m, >=2)
         Positions (the first two components are used) and reference positions.
+    pairs : ndarray of int, shape (P, 2), optional
+        Default: every pair, :func:`pair_indices`.
 
     Returns
     -------
@@ -41,25 +43,27 @@ def pair_distance_errors(pos, pos_ref) -> np.ndarray:
     """
     pos = np.asarray(pos, dtype=float)[..., :2]
     pos_ref = np.asarray(pos_ref, dtype=float)[..., :2]
-    pr = pair_indices(pos.shape[-2])
+    pr = pair_indices(pos.shape[-2]) if pairs is None else np.asarray(pairs, dtype=np.int64).reshape(-1, 2)
     dr = pos_ref[..., pr[:, 0], :] - pos_ref[..., pr[:, 1], :]
     da = pos[..., pr[:, 0], :] - pos[..., pr[:, 1], :]
     return np.sqrt(np.sum(dr * dr, -1)) - np.sqrt(np.sum(da * da, -1))
 
 
-def p_form(q, q_ref) -> float:
+def p_form(q, q_ref, pairs=None) -> float:
     """P_T^form of a history.
 
     Parameters
     ----------
     q, q_ref : ndarray, shape (T, m, >=2)
+    pairs : ndarray of int, shape (P, 2), optional
+        Default: every pair.
 
     Returns
     -------
     float
         Σ over pairs of the RMS of δ_ij over the T = l samples (m).
     """
-    d = pair_distance_errors(q, q_ref)
+    d = pair_distance_errors(q, q_ref, pairs)
     return float(np.sum(np.sqrt(np.mean(d * d, axis=0))))
 
 
@@ -150,10 +154,10 @@ class MetricsAccumulator:
         Re-settling windows (:func:`settle_windows`).
     """
 
-    def __init__(self, m: int, ts_s: float, windows=()):
+    def __init__(self, m: int, ts_s: float, windows=(), pairs=None):
         self.m = m
         self.ts_s = ts_s
-        self.pairs = pair_indices(m)
+        self.pairs = pair_indices(m) if pairs is None else np.asarray(pairs, dtype=np.int64).reshape(-1, 2)
         self.samples = 0
         self.sum_delta2 = np.zeros(len(self.pairs))
         self.sum_pos2 = np.zeros(m)
@@ -167,7 +171,7 @@ class MetricsAccumulator:
 
     def update(self, k: int, pos, pos_ref, e=None, c=None) -> None:
         """Add sample k: positions (m, >=2), reference positions (m, >=2), errors (m, 3), coupling (m, 2)."""
-        d = pair_distance_errors(pos, pos_ref)
+        d = pair_distance_errors(pos, pos_ref, self.pairs)
         self.last_delta = d
         self.sum_delta2 += d * d
         pe = position_errors(pos, pos_ref)
@@ -203,7 +207,7 @@ class MetricsAccumulator:
         return out
 
 
-def summarize(result, perturbations=None, ts_s: float | None = None) -> dict:
+def summarize(result, perturbations=None, ts_s: float | None = None, pairs=None) -> dict:
     """Summary of a Result: p_form, per-robot RMS and max error, re-settling times.
 
     Parameters
@@ -211,13 +215,15 @@ def summarize(result, perturbations=None, ts_s: float | None = None) -> dict:
     result : Result
     perturbations : sequence of Perturbation, optional
         The scenario's; re-settling times are computed for each.
+    pairs : ndarray of int, shape (P, 2), optional
+        The pairs P_T^form sums over (``Scenario.metric_pairs``); default every pair.
     ts_s : float, optional
         Sampling time (taken from ``result.t`` if not given).
     """
     q, qr = result.q, result.q_ref
     ts = ts_s if ts_s is not None else (float(result.t[1] - result.t[0]) if len(result.t) > 1 else 0.0)
     out = {
-        "p_form": p_form(q, qr),
+        "p_form": p_form(q, qr, pairs),
         "samples": int(q.shape[0]),
         "rms_position_error_m": rms_position_error(q, qr).tolist(),
         "max_position_error_m": max_position_error(q, qr).tolist(),

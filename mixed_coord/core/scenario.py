@@ -58,6 +58,7 @@ DEFAULTS: dict[str, Any] = {
         {"kind": "drive-away", "robot": 4, "start_step": 3500, "stop_step": 3700, "twist": [0.5, 0.0, 0.0]},
     ],
     "safety": {"max_error_m": 100.0},
+    "metrics": {"formation_pairs": "all"},
 }
 
 _SECTIONS = tuple(DEFAULTS)
@@ -107,6 +108,9 @@ class Scenario:
         Initial headings (rad); None means each robot's θ_r(0).
     max_error_m : float
         A position error above this stops the run (divergence).
+    formation_pairs : {'all', 'edges'}
+        Pairs P_T^form sums over: every pair (the spec) or the communication
+        graph's edges (O(edges), for large fleets).
     data : dict
         The full normalised mapping (topology inline), as ``scenario show`` prints it.
     """
@@ -133,6 +137,7 @@ class Scenario:
     initial_offsets_m: tuple
     initial_heading: tuple | None
     max_error_m: float
+    formation_pairs: str
     data: dict = field(repr=False, compare=False)
     source: str | None = field(default=None, compare=False)
 
@@ -158,6 +163,15 @@ class Scenario:
     @cached_property
     def reference(self) -> FleetReference:
         return fleet_reference(self.path, self.formation, self.body_frame, self.times, self.omni_heading)
+
+    @property
+    def metric_pairs(self) -> np.ndarray:
+        """(P, 2) robot pairs (i < j, 0-based) that P_T^form sums over."""
+        from .metrics import pair_indices
+
+        if self.formation_pairs == "all":
+            return pair_indices(self.m)
+        return np.array(self.topology.edges(), dtype=np.int64).reshape(-1, 2)
 
     def initial_state(self) -> np.ndarray:
         """(m, 3) initial poses: p_i(0) + o_i, heading θ_r,i(0) (or the given headings)."""
@@ -302,7 +316,7 @@ def _build(raw, base_dir) -> Scenario:
     check_keys(raw, _SECTIONS, "")
     if "schema_version" in raw and raw["schema_version"] != SCHEMA_VERSION:
         raise ConfigError("schema_version", raw["schema_version"], f"this version reads schema_version {SCHEMA_VERSION}")
-    for sec in ("robots", "models", "time", "reference", "gains", "coupling", "communication", "safety"):
+    for sec in ("robots", "models", "time", "reference", "gains", "coupling", "communication", "safety", "metrics"):
         if sec in raw:
             check_keys(raw[sec], DEFAULTS[sec], sec)
     for sec in ("models", "gains"):
@@ -367,6 +381,7 @@ def _build(raw, base_dir) -> Scenario:
 
     safety = d["safety"]
     max_err = number(safety["max_error_m"], "safety.max_error_m", positive=True)
+    formation_pairs = choice(d["metrics"]["formation_pairs"], "metrics.formation_pairs", ("all", "edges"))
 
     # Normalised, fully explicit data (topology inline) for `scenario show` and Result metadata.
     d["schema_version"] = SCHEMA_VERSION
@@ -377,7 +392,7 @@ def _build(raw, base_dir) -> Scenario:
     d = to_plain(d)
 
     sc = Scenario(name, types, models, ts, steps, path, formation, omni_heading, ug, og, law, sharing, injection,
-                  kxy, topo, tau, link_tau, delays, perturbations, offsets, heading, max_err, d)
+                  kxy, topo, tau, link_tau, delays, perturbations, offsets, heading, max_err, formation_pairs, d)
     _ = sc.reference  # validates the references (a unicycle's reference speed must stay > 0)
     return sc
 

@@ -26,7 +26,7 @@ import numpy as np
 from ..core.geometry import zoh_components
 from ..core.laws import (body_error, mat3_apply, omni_task_components, paper_coupling, unicycle_inputs,
                          wheels_from_world, world_error)
-from ..core.metrics import SETTLE_TOLERANCE_M, pair_indices, settle_windows
+from ..core.metrics import SETTLE_TOLERANCE_M, settle_windows
 from ..core.models import saturation_scale
 from .result import Result
 
@@ -74,6 +74,9 @@ class _Plan:
         if any(s.coupling_law != "paper" for s in scs):
             raise ValueError("the batched engine implements the 'paper' coupling law")
         self.B, self.m, self.N = B, m, N
+        self.pairs = scs[0].metric_pairs
+        if any(not np.array_equal(s.metric_pairs, self.pairs) for s in scs):
+            raise ValueError("every member of a batch must sum P_T^form over the same pairs")
         self.uni = np.array([s.body_frame for s in scs])                          # (B, m)
         self.any_uni, self.any_omni = bool(self.uni.any()), bool((~self.uni).any())
         self.ts = _same(np.array([[s.ts_s] for s in scs]))
@@ -216,7 +219,7 @@ def _run(plan: _Plan, histories: bool):
     q0 = np.stack([s.initial_state() for s in plan.scs])
     x, y, th = q0[..., 0].copy(), q0[..., 1].copy(), q0[..., 2].copy()
     uni = plan.uni
-    pairs = pair_indices(m)
+    pairs = plan.pairs
     pa, pb = pairs[:, 0], pairs[:, 1]
     sum_d2 = np.zeros((B, len(pairs)))
     sum_pe2 = np.zeros((B, m))

@@ -251,7 +251,6 @@ def get_kernel():
 
 def run_numba(plan):
     """Metrics-only run of a batched plan through the compiled kernel -> BatchMetrics."""
-    from ..core.metrics import pair_indices
     from .batched import BatchMetrics, _reference_chunk
 
     k = get_kernel()
@@ -282,7 +281,7 @@ def run_numba(plan):
     for b, ws in enumerate(plan.windows):
         for n, (a, z) in enumerate(ws):
             w_k0[b, n], w_k1[b, n] = a, z
-    pairs = pair_indices(m)
+    pairs = plan.pairs
     out = dict(sum_d2=np.zeros((B, len(pairs))), sum_pe2=np.zeros((B, m)), max_pe=np.zeros((B, m)),
                samples=np.zeros(B, np.int64), status=np.zeros(B, np.int64), bad_robot=np.zeros(B, np.int64),
                bad_step=np.zeros(B, np.int64), bad_dist=np.zeros(B), last_out=np.full((B, nw, m), -1, np.int64))

@@ -60,7 +60,8 @@ def run_metrics(scenarios, engine: str = "batched") -> list[dict]:
     out = []
     for sc in scenarios:
         r = simulate(sc)
-        row = {"p_form": p_form(r.q, r.q_ref), "status": r.meta["status"], "samples": int(r.q.shape[0])}
+        row = {"p_form": p_form(r.q, r.q_ref, sc.metric_pairs), "status": r.meta["status"],
+               "samples": int(r.q.shape[0])}
         if r.meta.get("message"):
             row["message"] = r.meta["message"]
         rs = resettling_times(position_errors(r.q, r.q_ref), sc.ts_s, settle_windows(sc.perturbations, sc.steps))
@@ -205,7 +206,7 @@ def run_study(study: Study, out: Path, jobs: int = 1, batch_size: int | None = N
     groups: dict[tuple, list] = {}
     for r in pending:
         sc = study.scenarios[r.index]
-        groups.setdefault((sc.m, sc.steps), []).append(r)
+        groups.setdefault((sc.m, sc.steps, sc.metric_pairs.tobytes()), []).append(r)
     size = batch_size or DEFAULT_BATCH
     batches = [g[i:i + size] for g in groups.values() for i in range(0, len(g), size)]
 

@@ -86,3 +86,16 @@ def test_accumulator_running_p_form(n):
     for k in range(n):
         acc.update(k, q[k], q_ref[k])
     assert math.isclose(acc.p_form(), 0.2, rel_tol=1e-12)
+
+
+def test_p_form_over_the_graph_edges_only():
+    from mixed_coord.core.scenario import load_scenario
+
+    sc = load_scenario("paper", {"metrics.formation_pairs": "edges", "communication.topology": "path"})
+    assert sc.metric_pairs.tolist() == [[0, 1], [1, 2], [2, 3]]
+    rng = np.random.default_rng(5)
+    q_ref, q = rng.normal(size=(30, 4, 2)), rng.normal(size=(30, 4, 2))
+    full = pair_distance_errors(q, q_ref)          # pairs (0,1) (0,2) (0,3) (1,2) (1,3) (2,3)
+    want = sum(math.sqrt(np.mean(full[:, n] ** 2)) for n in (0, 3, 5))
+    assert math.isclose(p_form(q, q_ref, sc.metric_pairs), want, rel_tol=1e-14)
+    assert load_scenario("paper").metric_pairs.shape == (6, 2)

@@ -136,4 +136,4 @@ def test_unreadable_and_malformed_files(tmp_path):
 
 def test_defaults_are_complete_sections():
     assert list(DEFAULTS) == ["schema_version", "name", "robots", "models", "time", "reference", "gains",
-                              "coupling", "communication", "perturbations", "safety"]
+                              "coupling", "communication", "perturbations", "safety", "metrics"]

@@ -46,7 +46,7 @@ def scenario_dicts(draw, m, steps):
          "gains": {"unicycle": {"k_x": draw(st.floats(0.1, 2)), "k_y": draw(st.floats(1, 100)), "k_theta": 0.5},
                    "omni": {"k_x": draw(st.floats(0.5, 3)), "k_y": 1.0, "k_theta": draw(st.floats(0.5, 2))}},
          "communication": {"topology": topo, "tau_s": draw(st.sampled_from([0.0, 0.5 * ts, 3 * ts]))},
-         "perturbations": []}
+         "perturbations": [], "metrics": {"formation_pairs": draw(st.sampled_from(["all", "edges"]))}}
     if topo == "path" and m >= 2 and draw(st.booleans()):
         d["communication"]["link_tau_s"] = [{"between": [1, 2], "tau_s": 5 * ts}]
     if draw(st.booleans()):
@@ -72,6 +72,9 @@ def scenario_dicts(draw, m, steps):
 def test_batched_equals_reference_on_random_scenarios(dicts):
     from mixed_coord.core.scenario import scenario_from_dict
 
+    for d in dicts[1:]:  # one batch sums P_T^form over one set of pairs
+        d["metrics"] = dicts[0]["metrics"]
+        d["communication"] = dict(dicts[0]["communication"], tau_s=d["communication"]["tau_s"])
     scs = [scenario_from_dict(d) for d in dicts]
     batch = simulate_batch(scs, histories=True)
     metrics = simulate_batch(scs)
@@ -79,7 +82,7 @@ def test_batched_equals_reference_on_random_scenarios(dicts):
                                    metrics.max_position_error_m):
         ref = simulate(sc)
         assert_results_equal(ref, rb)
-        assert math.isclose(pf, p_form(ref.q, ref.q_ref), rel_tol=1e-12, abs_tol=1e-15)
+        assert math.isclose(pf, p_form(ref.q, ref.q_ref, sc.metric_pairs), rel_tol=1e-12, abs_tol=1e-15)
         assert np.allclose(rms, rms_position_error(ref.q, ref.q_ref), rtol=1e-12, atol=1e-15)
         assert np.allclose(mx, max_position_error(ref.q, ref.q_ref), rtol=1e-12, atol=1e-15)
 
@@ -115,6 +118,9 @@ def test_batched_metrics_equal_the_summary_of_the_reference_engine():
 def test_compiled_kernel_equals_the_numpy_engine(dicts):
     from mixed_coord.core.scenario import scenario_from_dict
 
+    for d in dicts[1:]:
+        d["metrics"] = dicts[0]["metrics"]
+        d["communication"] = dict(dicts[0]["communication"], tau_s=d["communication"]["tau_s"])
     scs = [scenario_from_dict(d) for d in dicts]
     a = simulate_batch(scs, kernel="numba")
     b = simulate_batch(scs)

@@ -1,0 +1,193 @@
+"""Benchmarks behind ``mixed-coord bench``: medians of repeated, side-by-side measurements.
+
+Speed is measured here, never in tests. Every figure is a median of at least
+``reps`` repetitions; compile and start-up times are reported separately;
+ratios are taken between figures measured in the same run.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import platform
+import statistics
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+
+def _timed(fn, reps: int) -> list[float]:
+    out = []
+    for _ in range(reps):
+        t0 = time.perf_counter()
+        fn()
+        out.append(time.perf_counter() - t0)
+    return out
+
+
+def fleet_scenario(m: int, topology: str, steps: int, pairs: str = "all"):
+    """The paper scenario scaled to m robots (types alternate u, o; a grid formation)."""
+    from .core.scenario import load_scenario
+
+    types = "-".join("uo"[i % 2] for i in range(m))
+    over = {"robots.types": types, "communication.topology": topology, "time.steps": steps,
+            "reference.formation": {"kind": "grid", "spacing_m": 0.5} if m != 4 else {"kind": "triangle"},
+            "robots.initial_offsets_m": [[0.1 * ((-1) ** i), -0.1 * ((-1) ** (i // 2))] for i in range(m)],
+            "perturbations": [{"kind": "drive-away", "robot": 2, "start_step": steps // 4,
+                               "stop_step": steps // 4 + steps // 30 + 1, "twist": [0.5, 0.0, 0.0]}]}
+    if pairs != "all":
+        over["metrics.formation_pairs"] = pairs
+    return load_scenario("paper", over)
+
+
+def bench_reference(reps: int, steps: int) -> dict:
+    from .sim.engine import simulate
+
+    sc = fleet_scenario(4, "complete", steps)
+    times = _timed(lambda: simulate(sc), reps)
+    med = statistics.median(times)
+    return {"engine": "reference", "B": 1, "m": 4, "topology": "complete", "steps": steps, "seconds": times,
+            "median_s": med, "robot_steps_per_s": 4 * steps / med}
+
+
+def bench_batched(B: int, m: int, topology: str, steps: int, reps: int, kernel: str = "numpy",
+                  pairs: str = "all") -> dict:
+    from .sim.batched import simulate_batch
+
+    sc = fleet_scenario(m, topology, steps, pairs)
+    scs = [sc] * B
+    setup = time.perf_counter()
+    if kernel == "numba":
+        simulate_batch(scs[:1], kernel="numba")   # compile (or load from the cache)
+    setup = time.perf_counter() - setup
+    times = _timed(lambda: simulate_batch(scs, kernel=kernel), reps)
+    med = statistics.median(times)
+    return {"engine": f"batched-{kernel}", "B": B, "m": m, "topology": topology, "pairs": pairs, "steps": steps,
+            "setup_s": setup, "seconds": times, "median_s": med, "robot_steps_per_s": B * m * steps / med}
+
+
+def bench_paper_study(reps: int, kernel: str = "numpy") -> dict:
+    from .sim.batched import simulate_batch
+    from .study.spec import load_study
+
+    t0 = time.perf_counter()
+    study = load_study("paper")
+    load = time.perf_counter() - t0
+    scs = list(study.scenarios)
+    if kernel == "numba":
+        simulate_batch(scs[:1], kernel="numba")
+    times = _timed(lambda: simulate_batch(scs, kernel=kernel), reps)
+    med = statistics.median(times)
+    return {"engine": f"batched-{kernel}", "what": "paper study, 196 runs x 6000 steps, metrics only",
+            "load_and_validate_s": load, "seconds": times, "median_s": med,
+            "robot_steps_per_s": 196 * 4 * 6000 / med}
+
+
+def peer_irsim(steps: int, reps: int) -> dict | None:
+    """Run bench/peers/run_irsim.sh (its own venv with IR-SIM) if the script is there."""
+    script = Path(__file__).resolve().parents[1] / "bench" / "peers" / "run_irsim.sh"
+    if not script.is_file():
+        return None
+    p = subprocess.run(["bash", str(script), "--steps", str(steps), "--reps", str(reps)], capture_output=True,
+                       text=True, timeout=1800)
+    if p.returncode != 0:
+        return {"tool": "ir-sim", "error": (p.stderr or p.stdout).strip().splitlines()[-1:]}
+    lines = [ln for ln in p.stdout.splitlines() if ln.startswith("{")]
+    return json.loads(lines[-1]) if lines else {"tool": "ir-sim", "error": "no JSON output"}
+
+
+def machine() -> dict:
+    return {"python": platform.python_version(), "platform": platform.platform(), "cpus": os.cpu_count(),
+            "numpy": np.__version__, "processor": platform.processor() or platform.machine()}
+
+
+def run_benchmarks(quick: bool = False, peers: bool = False, ros: bool = True, log=print) -> dict:
+    """All measurements; ``quick`` shrinks sizes and repetitions (for a smoke run)."""
+    from .sim.kernel import available as numba_available
+
+    reps = 3 if quick else 5
+    steps = 300 if quick else 1000
+    out: dict = {"machine": machine(), "reps": reps, "results": []}
+
+    def add(r):
+        out["results"].append(r)
+        log(_line(r))
+
+    add(bench_reference(reps, steps))
+    kernels = ["numpy"] + (["numba"] if numba_available() else [])
+    sizes = [(1, 4, "complete"), (196, 4, "complete"), (10000, 4, "complete"), (1, 64, "ring"),
+             (196, 64, "ring"), (1, 64, "complete"), (1, 1024, "ring"), (1, 1024, "complete")]
+    if quick:
+        sizes = [(1, 4, "complete"), (196, 4, "complete"), (1, 64, "ring"), (1, 1024, "ring")]
+    for kernel in kernels:
+        for B, m, topo in sizes:
+            n = steps if B * m <= 4096 else max(50, steps // 10)
+            add(bench_batched(B, m, topo, n, reps, kernel))
+            if m >= 64 and topo == "ring":
+                add(bench_batched(B, m, topo, n, reps, kernel, pairs="edges"))
+        add(bench_paper_study(reps if not quick else 1, kernel))
+    if peers:
+        r = peer_irsim(6000 if not quick else 600, reps)
+        if r:
+            r["engine"] = "peer:ir-sim"
+            add(r)
+    if ros:
+        try:
+            from .nodes.bench import ros_benchmarks
+        except ImportError as exc:  # the ROS graph is optional for the in-process figures
+            log(f"ROS benchmarks skipped: {exc}")
+        else:
+            for r in ros_benchmarks(quick, reps, log):
+                add(r)
+    out["ratios"] = ratios(out["results"])
+    for k, v in out["ratios"].items():
+        log(f"ratio {k}: {v:.3g}")
+    return out
+
+
+def _line(r: dict) -> str:
+    if "error" in r:
+        return f"{r.get('engine', r.get('tool'))}: error {r['error']}"
+    if "robot_steps_per_s" in r:
+        sz = f"B={r.get('B', '-')} m={r.get('m', 4)} {r.get('topology', '')} {r.get('pairs', '')}".rstrip()
+        extra = f", setup {r['setup_s']:.2f} s" if r.get("setup_s") else ""
+        return (f"{r['engine']:<16} {sz:<34} {r['robot_steps_per_s'] / 1e6:9.3f} M robot-steps/s "
+                f"(median {r['median_s']:.3f} s of {len(r.get('seconds', []))}{extra})")
+    return f"{r.get('engine')}: {json.dumps({k: v for k, v in r.items() if k != 'engine'})}"
+
+
+def ratios(results: list[dict]) -> dict:
+    def rate(engine, B=None, m=None, topo=None, pairs="all"):
+        for r in results:
+            if r.get("engine") == engine and (B is None or r.get("B") == B) and (m is None or r.get("m") == m) \
+                    and (topo is None or r.get("topology") == topo) and r.get("pairs", "all") == pairs \
+                    and "robot_steps_per_s" in r:
+                return r["robot_steps_per_s"]
+        return None
+
+    out = {}
+    ref = rate("reference")
+    for kernel in ("numpy", "numba"):
+        e = f"batched-{kernel}"
+        b196 = rate(e, 196, 4, "complete")
+        if b196 and ref:
+            out[f"{e} B=196 m=4 / reference"] = b196 / ref
+        m4, m1024 = rate(e, 1, 4, "complete"), rate(e, 1, 1024, "ring", "edges")
+        r64 = rate(e, 1, 64, "ring", "edges")
+        if m1024 and r64:
+            out[f"{e} per-robot cost m=1024 / m=64 (ring, edge pairs)"] = r64 / m1024
+        if m1024 and m4:
+            out[f"{e} per-robot cost m=1024 ring (edge pairs) / m=4 complete"] = m4 / m1024
+        peer = rate("peer:ir-sim")
+        if b196 and peer:
+            out[f"{e} B=196 / ir-sim"] = b196 / peer
+    if rate("batched-numba", 196, 4, "complete") and rate("batched-numpy", 196, 4, "complete"):
+        out["numba / numpy (B=196 m=4)"] = rate("batched-numba", 196, 4, "complete") / rate("batched-numpy", 196, 4,
+                                                                                              "complete")
+    return out
+
+
+__all__ = ["run_benchmarks", "sys"]
