@@ -26,6 +26,7 @@ COMMANDS = {
     "study": ("mixed_coord.commands.study", "run a study (a sweep of scenarios), resumable; the paper study"),
     "plot": ("mixed_coord.commands.plot", "plot a run (result.npz or bag)"),
     "animate": ("mixed_coord.commands.animate", "animate a run into a GIF or MP4"),
+    "bench": ("mixed_coord.commands.bench", "measure engine and ROS graph speed (medians, side by side)"),
 }
 
 

@@ -1,0 +1,25 @@
+"""``mixed-coord bench [--quick] [--json FILE] [--peers] [--no-ros]``: speed, measured side by side."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+
+def add_arguments(p) -> None:
+    p.add_argument("--quick", action="store_true", help="small sizes and 3 repetitions (a smoke run)")
+    p.add_argument("--json", type=Path, help="also write every figure to this JSON file")
+    p.add_argument("--peers", action="store_true", help="also time IR-SIM on the same loop "
+                   "(bench/peers/run_irsim.sh: its own venv, installed from PyPI on first use)")
+    p.add_argument("--no-ros", action="store_true", help="skip the ROS 2 graph benchmarks")
+
+
+def run(args) -> int:
+    from ..benchmarks import run_benchmarks
+    from ..core.io import atomic_write_text
+
+    out = run_benchmarks(quick=args.quick, peers=args.peers, ros=not args.no_ros)
+    if args.json:
+        atomic_write_text(args.json, json.dumps(out, indent=2) + "\n")
+        print(f"wrote {args.json}")
+    return 0
