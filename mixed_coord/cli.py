@@ -22,6 +22,7 @@ from .core.errors import ConfigError
 COMMANDS = {
     "run": ("mixed_coord.commands.run", "run a scenario in-process and print its summary"),
     "scenario": ("mixed_coord.commands.scenario", "show or list scenarios"),
+    "launch": ("mixed_coord.commands.launch", "run a scenario on the ROS 2 graph (one process per node)"),
     "bag": ("mixed_coord.commands.bag", "inspect, analyse, replay or export bags (rosbag2 / MCAP)"),
     "study": ("mixed_coord.commands.study", "run a study (a sweep of scenarios), resumable; the paper study"),
     "plot": ("mixed_coord.commands.plot", "plot a run (result.npz or bag)"),

@@ -1,0 +1,247 @@
+"""``mixed-coord launch``: run a scenario on the ROS 2 graph, one process per node.
+
+Writes the resolved scenario into the output folder, starts ``robot_node``
+(one per robot), ``delay_relay`` and ``supervisor`` as separate processes in
+a private ROS domain with localhost-only discovery (unless told otherwise),
+waits for the supervisor, stops every node (SIGINT, then SIGTERM, then
+SIGKILL, each after a bounded wait; Ctrl-C does the same), converts the
+recorded bag into a Result and writes, in ``--out DIR``:
+
+- ``scenario.yaml``: the resolved scenario every node loaded;
+- ``bag/``: the rosbag2 (MCAP) recording;
+- ``result.npz``, ``summary.json``: as ``mixed-coord run`` writes them, the
+  summary with a ``graph`` section (status, samples/s, gaps, node counters);
+- ``graph_status.json``: the supervisor's verdict; ``graph.json``: the
+  command line, pid and exit status of every node (a node can be restarted
+  by hand with the same command); ``logs/<node>.log``: each node's output.
+
+Exit status: 0 the run completed, 1 it failed (a node stopped answering,
+divergence), 2 bad input, 130 interrupted.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import sys
+import time
+from pathlib import Path
+
+from ..core.errors import ConfigError
+from ..core.io import atomic_write_text
+from .common import add_scenario_arguments, scenario_from_args
+from .run import _jsonable, format_table, summary_for
+
+DISCOVERY_RANGES = ("LOCALHOST", "SUBNET", "OFF", "SYSTEM_DEFAULT")
+MODES = ("lockstep", "realtime")
+
+
+def add_arguments(p) -> None:
+    add_scenario_arguments(p)
+    p.add_argument("--mode", choices=MODES, default="lockstep",
+                   help="lockstep (default): simulated time on /clock, one barrier per sample, the same numbers as "
+                   "'mixed-coord run'; realtime: every node ticks at Ts on the wall clock")
+    p.add_argument("--out", type=Path, default=None,
+                   help="output folder (default runs/<scenario>-<mode>); must not hold a bag already")
+    p.add_argument("--timeout", type=_positive, default=10.0, metavar="S",
+                   help="lock-step: a node that does not answer within S seconds ends the run as failed "
+                   "(default 10)")
+    p.add_argument("--startup-timeout", type=_positive, default=60.0, metavar="S",
+                   help="how long the nodes may take to start and discover each other (default 60)")
+    p.add_argument("--start-delay", type=_positive, default=5.0, metavar="S",
+                   help="real-time: sample 0 starts S seconds after launch (default 5)")
+    p.add_argument("--stale-after", type=_nonneg, default=0.0, metavar="S",
+                   help="robots drop held neighbour values older than S seconds (default 0: keep the last one)")
+    p.add_argument("--discovery-range", choices=DISCOVERY_RANGES, default=None,
+                   help="ROS_AUTOMATIC_DISCOVERY_RANGE of the nodes (default LOCALHOST, or the environment's)")
+    p.add_argument("--domain-id", type=int, default=None,
+                   help="ROS_DOMAIN_ID of the graph (default: $ROS_DOMAIN_ID, else a free one from 10..99)")
+    p.add_argument("--json", action="store_true", help="print the summary as JSON instead of a table")
+
+
+def _positive(text: str) -> float:
+    import argparse
+
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"invalid value {text!r}: must be a number of seconds > 0") from None
+    if not v > 0 or v != v or v == float("inf"):
+        raise argparse.ArgumentTypeError(f"invalid value {text!r}: must be a finite number of seconds > 0")
+    return v
+
+
+def _nonneg(text: str) -> float:
+    import argparse
+
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"invalid value {text!r}: must be a number of seconds >= 0") from None
+    if not v >= 0 or v == float("inf"):
+        raise argparse.ArgumentTypeError(f"invalid value {text!r}: must be a finite number of seconds >= 0")
+    return v
+
+
+def graph_env(args, base=None) -> dict:
+    """The environment of the node processes: private domain, discovery range, the venv as ament prefix."""
+    from ..nodes.processes import pick_domain
+
+    env = dict(os.environ if base is None else base)
+    if args.domain_id is not None:
+        if not 0 <= args.domain_id <= 232:
+            raise ConfigError("--domain-id", args.domain_id, "must be a ROS domain id in 0..232", "--domain-id")
+        env["ROS_DOMAIN_ID"] = str(args.domain_id)
+    elif not env.get("ROS_DOMAIN_ID"):
+        env["ROS_DOMAIN_ID"] = str(pick_domain(os.getpid()))
+    if args.discovery_range:
+        env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = args.discovery_range
+    else:
+        env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    if env["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "LOCALHOST":
+        env.pop("ROS_STATIC_PEERS", None)
+    env.pop("ROS_LOCALHOST_ONLY", None)  # deprecated in Jazzy in favour of the range
+    if not env.get("AMENT_PREFIX_PATH"):
+        env["AMENT_PREFIX_PATH"] = sys.prefix  # a venv with the ROS wheels is its own prefix
+    env.setdefault("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp")
+    env["PYTHONUNBUFFERED"] = "1"
+    return env
+
+
+def node_commands(sc_path: Path, bag: Path, status: Path, m: int, mode: str, start_time_ns: int, args) -> dict:
+    """Node name -> argv (``python -m mixed_coord.nodes.<module> --ros-args ...``)."""
+    def ros(module, name, **params):
+        argv = [sys.executable, "-m", f"mixed_coord.nodes.{module}", "--ros-args", "-r", f"__node:={name}"]
+        for k, v in params.items():
+            argv += ["-p", f"{k}:={_param(v)}"]
+        return argv
+
+    node_timeout = max(args.timeout, args.startup_timeout) + 10.0
+    common = {"scenario": str(sc_path), "mode": mode, "start_time_ns": int(start_time_ns),
+              "timeout_s": float(node_timeout)}
+    cmds = {f"robot_{i}": ros("robot_node", f"robot_{i}", robot_id=i, stale_after_s=float(args.stale_after),
+                              **common) for i in range(1, m + 1)}
+    cmds["delay_relay"] = ros("delay_relay", "delay_relay", **common)
+    cmds["supervisor"] = ros("supervisor", "supervisor", **common, bag_path=str(bag), status_path=str(status),
+                             step_timeout_s=float(args.timeout), startup_timeout_s=float(args.startup_timeout))
+    return cmds
+
+
+def _param(v) -> str:
+    if isinstance(v, float):
+        return repr(v)
+    if isinstance(v, str):
+        # ROS parses parameter values as YAML: quote what would not stay a string.
+        return json.dumps(v) if any(c in v for c in ":#{}[],&*!|>'\"%@`") or v.strip() != v else v
+    return str(v)
+
+
+class _Interrupted:
+    def __init__(self):
+        self.signal = None
+
+    def __call__(self, signum, frame):
+        self.signal = signum
+
+
+def run(args) -> int:
+    from ..nodes.processes import NodeProcess, stop_all
+
+    sc = scenario_from_args(args)
+    out = Path(args.out) if args.out else Path("runs") / f"{sc.name}-{args.mode}"
+    bag = out / "bag"
+    if bag.exists() and (not bag.is_dir() or any(bag.iterdir())):
+        raise ConfigError("--out", str(out), "already holds a recorded bag (bag/); choose a new folder or remove it",
+                          "--out")
+    out.mkdir(parents=True, exist_ok=True)
+    out = out.resolve()
+    bag, status_path = out / "bag", out / "graph_status.json"
+    status_path.unlink(missing_ok=True)
+    sc_path = out / "scenario.yaml"
+    atomic_write_text(sc_path, sc.to_yaml())
+    env = graph_env(args)
+    start_ns = time.monotonic_ns() + int(args.start_delay * 1e9) if args.mode == "realtime" else 0
+    cmds = node_commands(sc_path, bag, status_path, sc.m, args.mode, start_ns, args)
+    nodes = [NodeProcess(name, argv, out / "logs" / f"{name}.log") for name, argv in cmds.items()]
+    by_name = {n.name: n for n in nodes}
+
+    stop = _Interrupted()
+    old = {s: signal.signal(s, stop) for s in (signal.SIGINT, signal.SIGTERM)}
+    t0 = time.monotonic()
+    try:
+        for n in nodes:
+            n.start(env)
+        _write_graph(out, nodes, env, args.mode, start_ns)
+        print(f"launched {len(nodes)} nodes ({args.mode}, ROS_DOMAIN_ID={env['ROS_DOMAIN_ID']}, "
+              f"discovery {env['ROS_AUTOMATIC_DISCOVERY_RANGE']}); logs in {out / 'logs'}", file=sys.stderr, flush=True)
+        sup = by_name["supervisor"]
+        deadline = None
+        if args.mode == "realtime":
+            deadline = t0 + args.start_delay + sc.steps * sc.ts_s + args.startup_timeout + 30.0
+        while sup.running() and stop.signal is None:
+            if deadline is not None and time.monotonic() > deadline:
+                break
+            time.sleep(0.05)
+    finally:
+        stop_all(nodes, grace_s=0.0 if stop.signal is not None else 3.0)
+        for s, h in old.items():
+            signal.signal(s, h)
+        _write_graph(out, nodes, env, args.mode, start_ns)
+    wall = time.monotonic() - t0
+    if stop.signal is not None:
+        print(f"mixed-coord launch: interrupted ({signal.Signals(stop.signal).name}); all nodes stopped",
+              file=sys.stderr)
+        return 130
+    return _finish(sc, args, out, bag, status_path, nodes, wall)
+
+
+def _write_graph(out: Path, nodes, env: dict, mode: str, start_ns: int) -> None:
+    keys = ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE", "RMW_IMPLEMENTATION", "AMENT_PREFIX_PATH")
+    doc = {"mode": mode, "start_time_ns": start_ns, "env": {k: env.get(k) for k in keys},
+           "nodes": [{"name": n.name, "pid": n.pid, "returncode": n.returncode, "argv": n.argv,
+                      "log": str(n.log_path), "signals": n.signals_sent} for n in nodes]}
+    atomic_write_text(out / "graph.json", json.dumps(doc, indent=2) + "\n")
+
+
+def _finish(sc, args, out: Path, bag: Path, status_path: Path, nodes, wall: float) -> int:
+    from ..bag.convert import bag_to_result
+
+    try:
+        graph = json.loads(status_path.read_text())
+    except (OSError, ValueError):
+        sup = next(n for n in nodes if n.name == "supervisor")
+        graph = {"status": "failed", "message": f"the supervisor exited ({sup.returncode}) without a verdict; "
+                 f"see {sup.log_path}"}
+    graph["launch_wall_s"] = wall
+    graph["nodes"] = {n.name: {"pid": n.pid, "returncode": n.returncode, "stats": n.stats()} for n in nodes}
+    result = None
+    try:
+        result = bag_to_result(bag, sc)
+    except ConfigError as exc:
+        graph["message"] = (graph.get("message") or "") + f" (no result: {exc})"
+    if result is not None:
+        meta = dict(result.meta)
+        if graph.get("status") in ("failed", "diverged", "interrupted"):
+            meta["status"] = graph["status"]
+            meta["message"] = "; ".join(x for x in (graph.get("message"), meta.get("message")) if x)
+        result = type(result)(**{k: getattr(result, k) for k in ("t", "q", "q_ref", "e", "inputs", "twists",
+                                                                "coupling", "received", "links")}, meta=meta)
+        result.save(out / "result.npz")
+        s = summary_for(sc, result)
+    else:
+        s = {"scenario": sc.name, "types": sc.type_string, "topology": sc.topology.name,
+             "formation": sc.formation.name, "tau_s": sc.tau_s, "engine": f"ros-{args.mode}",
+             "status": graph.get("status", "failed"), "message": graph.get("message", "")}
+    s["graph"] = graph
+    atomic_write_text(out / "summary.json", json.dumps(_jsonable(s), indent=2) + "\n")
+    if args.json:
+        print(json.dumps(_jsonable(s), indent=2))
+    elif result is not None:
+        print(format_table(sc, s))
+    rate = graph.get("samples_per_s")
+    print(f"graph: {graph.get('status')} ({args.mode}), {graph.get('samples', 0)} samples"
+          + (f" at {rate:.0f} samples/s" if rate else "")
+          + (f"; {graph['message']}" if graph.get("message") else ""), file=sys.stderr)
+    print(f"wrote {out}/result.npz, summary.json, scenario.yaml, bag/", file=sys.stderr)
+    return 0 if graph.get("status") == "completed" and result is not None else 1

@@ -1,0 +1,135 @@
+"""What the three nodes share: parameters, the scenario, the time modes, readiness, exit.
+
+Exit status of every node: 0 finished, 1 the run failed (a peer stopped
+answering, a protocol error), 2 bad parameters or scenario, 130 stopped by
+SIGINT / SIGTERM before the end.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+import time
+
+import rclpy
+from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.node import Node
+
+from ..core.errors import ConfigError
+from ..core.scenario import load_scenario
+from .loop import WaitLoop
+from .messages import StepDone, step_done_msg
+from .names import FINISHED_TOPIC, MODES, READY_TOPIC, STATS_PREFIX
+from .qos import LATCHED
+
+EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130
+
+
+class BadParameter(ConfigError):
+    pass
+
+
+class Ticker:
+    """Real-time sample clock: sample k starts at ``start_ns + k Ts`` on CLOCK_MONOTONIC.
+
+    Every process on the machine reads the same CLOCK_MONOTONIC, so nodes
+    started with the same ``start_time_ns`` agree on k without exchanging a
+    message (``time.monotonic_ns()`` in Python).
+    """
+
+    def __init__(self, start_ns: int, ts_s: float):
+        self.start_ns = int(start_ns)
+        self.ts_ns = int(round(ts_s * 1e9))
+
+    def deadline_ns(self, k: int) -> int:
+        return self.start_ns + k * self.ts_ns
+
+    def k_now(self, now_ns: int | None = None) -> int:
+        """The current sample (−1 before the start)."""
+        now_ns = time.monotonic_ns() if now_ns is None else now_ns
+        return (now_ns - self.start_ns) // self.ts_ns if now_ns >= self.start_ns else -1
+
+
+class GraphNode(Node):
+    """A node of the graph: declares the common parameters and loads the scenario.
+
+    Parameters (ROS parameters, read-only, declared with descriptions):
+    ``scenario`` (path to a scenario YAML), ``mode`` (lockstep | realtime),
+    ``start_time_ns`` (real-time mode: CLOCK_MONOTONIC time of sample 0, ns),
+    ``timeout_s`` (how long to wait for the graph before giving up).
+    """
+
+    def __init__(self, name: str, default_timeout_s: float = 30.0):
+        super().__init__(name)
+        self.scenario_path = self.param("scenario", "", "path to the scenario YAML file (as written by "
+                                        "'mixed-coord launch' into its output folder)")
+        self.mode = self.param("mode", "lockstep", "time mode: 'lockstep' (simulated time on /clock, one "
+                               "barrier per sample, results identical to 'mixed-coord run') or 'realtime' (each "
+                               "node ticks at Ts on CLOCK_MONOTONIC from start_time_ns)")
+        self.start_time_ns = self.param("start_time_ns", 0, "real-time mode: CLOCK_MONOTONIC time of sample 0 "
+                                        "in ns (time.monotonic_ns()); 0: two seconds after this node starts")
+        self.timeout_s = self.param("timeout_s", float(default_timeout_s), "seconds without progress after "
+                                    "which this node gives up and exits with status 1")
+        if self.mode not in MODES:
+            raise BadParameter("mode", self.mode, f"must be one of {', '.join(MODES)}", f"node {name}")
+        if not self.scenario_path:
+            raise BadParameter("scenario", "", "a scenario YAML file is required (-p scenario:=FILE)", f"node {name}")
+        if not self.timeout_s > 0:
+            raise BadParameter("timeout_s", self.timeout_s, "must be > 0 s", f"node {name}")
+        self.sc = load_scenario(self.scenario_path)
+        self.ts = self.sc.ts_s
+        self.N = self.sc.steps
+        self.m = self.sc.m
+        self.realtime = self.mode == "realtime"
+        if self.realtime and self.start_time_ns <= 0:
+            self.start_time_ns = time.monotonic_ns() + 2_000_000_000
+        self.ticker = Ticker(self.start_time_ns, self.ts)
+        self.loop = WaitLoop(self)
+        self.finished = False
+        self._ready_pub = self.create_publisher(StepDone, READY_TOPIC, LATCHED)
+        self.loop.subscribe(StepDone, FINISHED_TOPIC, self._on_finished, LATCHED)
+
+    def param(self, name: str, default, description: str):
+        desc = ParameterDescriptor(description=description, read_only=True)
+        return self.declare_parameter(name, default, desc).value
+
+    def _on_finished(self, msg) -> None:
+        self.finished = True
+
+    def announce_ready(self, node_id: int) -> None:
+        self._ready_pub.publish(step_done_msg(node_id, self.get_name(), 0, self.ts))
+
+    def wait_matched(self, checks, timeout_s: float) -> list:
+        """Spin until every check ``(what, fn)`` has ``fn() is True``; returns the ``what`` still failing."""
+        def failing():
+            return [what for what, fn in checks if not fn()]
+
+        self.loop.spin_until(lambda: not failing(), timeout_s)
+        return failing()
+
+    def print_stats(self, stats: dict) -> None:
+        """The node's final counters, one JSON line on stdout (the orchestrator collects them)."""
+        print(STATS_PREFIX + json.dumps({"node": self.get_name(), **stats}, sort_keys=True), flush=True)
+
+
+def run_node(factory, args=None) -> int:
+    """``main()`` of a node: init, build, run, shut down; returns the exit status."""
+    rclpy.init(args=args)
+    node = None
+    try:
+        try:
+            node = factory()
+        except ConfigError as exc:
+            print(f"error: {exc}", file=sys.stderr, flush=True)
+            return EXIT_BAD_INPUT
+        return int(node.run())
+    except KeyboardInterrupt:
+        return EXIT_INTERRUPTED
+    finally:
+        if node is not None:
+            try:
+                node.loop.destroy()
+                node.destroy_node()
+            except Exception:
+                pass
+        rclpy.try_shutdown()

@@ -1,0 +1,234 @@
+"""delay_relay: the communication channel, holding each tracking error for its link's delay.
+
+It subscribes every robot's ``/robot_<j>/tracking_error`` and puts each
+sample into the core :class:`~mixed_coord.core.delay.DelayLine` (links from
+``scenario.topology.links``, delay d_ij = ``scenario.link_delay_steps`` in
+samples, d = ⌈τ/Ts⌉), then publishes to each receiver i the samples whose
+arrival has come as one ``/robot_<i>/neighbour_errors`` (NeighbourErrors,
+each entry the sender's TrackingError forwarded unchanged: the numbers are
+those the sender's ``RobotAgent.shared`` produced, so no conversion happens
+here).
+
+Input is validated (:mod:`mixed_coord.nodes.validation`: finite, the
+``robot_id`` matches the topic, the frame matches the sharing mode, not from
+the future); duplicates and samples older than the newest seen from that
+sender are dropped. Both are counted and reported in LinkStats on
+``/delay_relay/link_stats`` (per link; ``rejected`` counts the sender's
+refused messages, the same number on each of its links) and on exit.
+
+Lock-step: once all m errors of sample k are in, push them into the line,
+pop the arrivals at k and publish exactly one NeighbourErrors per receiver
+for sample k, empty or not (the receiver's "deliveries complete" marker).
+Nothing is published for k = N (robots only measure then).
+
+Real-time: the relay keeps its own sample clock (CLOCK_MONOTONIC from
+``start_time_ns``, like every node). A sample sampled at t_k is released at
+the first moment both it has been received and the relay's clock has
+reached sample k + d: at once on receipt if that sample has passed (τ = 0:
+immediately), otherwise at the relay's tick k + d. So the delay is in whole
+samples of a shared clock, as in the spec, plus the transport latency;
+NeighbourErrors are published only when something is released. A relay
+restarted mid-run starts with an empty line at the current sample.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+
+from ..core.delay import DelayLine
+from ..core.topics import robot_topic, sample_time_ns
+from .base import EXIT_FAILED, EXIT_INTERRUPTED, EXIT_OK, GraphNode, run_node
+from .messages import LinkStats, NeighbourErrors, TrackingError, link_stats_msg, stamp
+from .names import RELAY_ID, RELAY_LINK_STATS_TOPIC, RELAY_NODE
+from .qos import DATA, STATS
+from .validation import EntryChecker
+
+
+class DelayRelay(GraphNode):
+    def __init__(self):
+        super().__init__(RELAY_NODE)
+        sc, m = self.sc, self.m
+        self.links = list(sc.topology.links)
+        self.link_delay = list(sc.link_delay_steps)
+        self.line = DelayLine(self.links, self.link_delay)
+        self.checker = EntryChecker(sc, {j: 0 for j in range(m)})
+        self.subs = [self.loop.subscribe(TrackingError, robot_topic(j + 1, "tracking_error"),
+                                         self._receiver_for(j + 1), DATA) for j in range(m)]
+        self.pubs = [self.create_publisher(NeighbourErrors, robot_topic(i + 1, "neighbour_errors"), DATA)
+                     for i in range(m)]
+        self.pub_stats = self.create_publisher(LinkStats, RELAY_LINK_STATS_TOPIC, STATS)
+        self.k = 0                      # lock-step: the sample being assembled
+        self.buffer = {}                # lock-step: sample -> {sender: TrackingError}
+        self.newest = [-1] * m          # newest sample seen per sender
+        self.rejected = [0] * m         # per sender (claimed by the topic)
+        self.stale = [0] * m
+        self.delivered = [0] * len(self.links)
+        self.last_delay = [0.0] * len(self.links)
+        self.published = 0
+        self.done = False
+        self.late = self.skipped = 0
+
+    def _receiver_for(self, topic_robot: int):
+        return lambda msg: self.on_error(topic_robot, msg)
+
+    def now_k(self) -> int:
+        return self.ticker.k_now() if self.realtime else self.k
+
+    def on_error(self, topic_robot: int, msg) -> None:
+        j = topic_robot - 1
+        if msg.robot_id != topic_robot:
+            self.checker.count("foreign")
+            self.rejected[j] += 1
+            return
+        now_k = self.now_k()
+        if self.checker.check(msg.robot_id, msg.sample_index, msg.e_x, msg.e_y, msg.e_theta, msg.frame,
+                              msg.header.frame_id, now_k) is not None:
+            self.rejected[j] += 1
+            return
+        ks = msg.sample_index
+        if ks <= self.newest[j]:
+            self.stale[j] += 1
+            return
+        self.newest[j] = ks
+        if self.realtime:
+            if ks < self.N:
+                self.line.send(j, ks, msg)
+            self._release(now_k)
+            return
+        self.buffer.setdefault(ks, {})[j] = msg
+        while len(self.buffer.get(self.k, ())) == self.m and not self.done:
+            self._complete(self.k)
+
+    def _complete(self, k: int) -> None:
+        got = self.buffer.pop(k)
+        if k >= self.N:
+            self.done = True
+            self.k = k + 1
+            self.publish_stats()  # before the supervisor closes its bag
+            return
+        for j in range(self.m):
+            self.line.send(j, k, got[j])
+        self._publish(k, self.line.pop_arrivals(k), every_receiver=True)
+        self.k = k + 1
+
+    def _release(self, now_k: int) -> None:
+        if now_k >= 0:
+            self._publish(now_k, self.line.pop_arrivals(now_k), every_receiver=False)
+
+    def _publish(self, k: int, arrivals, every_receiver: bool) -> None:
+        per = [[] for _ in range(self.m)]
+        wall_ns = time.monotonic_ns()
+        for link, ks, msg in arrivals:
+            per[self.links[link][0]].append(msg)
+            self.delivered[link] += 1
+            if self.realtime:
+                self.last_delay[link] = (wall_ns - self.ticker.deadline_ns(ks)) / 1e9
+            else:
+                self.last_delay[link] = (k - ks) * self.ts
+        for i, entries in enumerate(per):
+            if entries or every_receiver:
+                out = NeighbourErrors()
+                out.header.stamp = stamp(sample_time_ns(k, self.ts))
+                out.receiver = i + 1
+                out.sample_index = k
+                out.errors = entries
+                self.pubs[i].publish(out)
+                self.published += 1
+
+    def publish_stats(self) -> None:
+        k = self.now_k()
+        for n, (r, s) in enumerate(self.links):
+            self.pub_stats.publish(link_stats_msg(k, self.ts, r + 1, s + 1, self.delivered[n], 0, self.rejected[s],
+                                                  self.last_delay[n]))
+
+    def stats(self) -> dict:
+        return {"mode": self.mode, "samples": self.k if not self.realtime else None, "published": self.published,
+                "rejected_by_sender": {str(j + 1): n for j, n in enumerate(self.rejected)},
+                "rejected_reasons": dict(self.checker.counts),
+                "stale_by_sender": {str(j + 1): n for j, n in enumerate(self.stale)},
+                "delivered_by_link": {f"{s + 1}->{r + 1}": n for (r, s), n in zip(self.links, self.delivered)},
+                "in_flight": self.line.in_flight(), "overruns": self.late + self.skipped, "late_ticks": self.late,
+                "skipped_ticks": self.skipped}
+
+    def run(self) -> int:
+        try:
+            status = self._run_realtime() if self.realtime else self._run_lockstep()
+        finally:
+            self.print_stats(self.stats())
+        return status
+
+    def _run_lockstep(self) -> int:
+        log = self.get_logger()
+        checks = [(f"robot_{j + 1}'s tracking_error", (lambda s: lambda: s.get_publisher_count() >= 1)(s))
+                  for j, s in enumerate(self.subs)]
+        checks += [(f"robot_{i + 1} and the supervisor on neighbour_errors",
+                    (lambda p: lambda: p.get_subscription_count() >= 2)(p)) for i, p in enumerate(self.pubs)]
+        missing = self.wait_matched(checks, self.timeout_s)
+        if missing:
+            log.error(f"gave up after {self.timeout_s:g} s waiting for: {'; '.join(missing)}")
+            return EXIT_FAILED if self.loop.ok() else EXIT_INTERRUPTED
+        self.announce_ready(RELAY_ID)
+        last, k = time.monotonic(), self.k
+        while not self.done:
+            if not self.loop.spin_once(0.5):
+                return EXIT_INTERRUPTED
+            if self.finished:
+                log.warning(f"the supervisor ended the run at sample {self.k}")
+                return EXIT_OK
+            now = time.monotonic()
+            if self.k != k:
+                last, k = now, self.k
+            elif now - last > self.timeout_s:
+                have = self.buffer.get(self.k, {})
+                missing = [f"robot_{j + 1}" for j in range(self.m) if j not in have]
+                log.error(f"no progress for {self.timeout_s:g} s: waiting for the tracking_error of "
+                          f"{', '.join(missing)} for sample {self.k}")
+                return EXIT_FAILED
+        self.loop.spin_until(lambda: self.finished, self.timeout_s)
+        return EXIT_OK if self.loop.ok() or self.finished else EXIT_INTERRUPTED
+
+    def _run_realtime(self) -> int:
+        t = self.ticker
+        stats_every = max(1, int(round(1.0 / self.ts)))
+        next_k = None
+        while not self.finished:
+            now = time.monotonic_ns()
+            kn = t.k_now(now)
+            if next_k is None:
+                if kn < 0:
+                    if not self.loop.spin_once((t.deadline_ns(0) - now) / 1e9):
+                        return EXIT_INTERRUPTED
+                    continue
+                next_k = kn
+            deadline = t.deadline_ns(next_k)
+            if now < deadline:
+                if not self.loop.spin_once((deadline - now) / 1e9):
+                    return EXIT_INTERRUPTED
+                continue
+            if kn > next_k:
+                self.skipped += kn - next_k
+                next_k = kn
+            if now - t.deadline_ns(next_k) > t.ts_ns // 2:
+                self.late += 1
+            self._release(next_k)
+            if next_k % stats_every == 0:
+                self.publish_stats()
+            next_k += 1
+            if next_k > self.N:
+                break
+            if not self.loop.spin_once(0.0):
+                return EXIT_INTERRUPTED
+        self.done = True
+        if self.loop.ok():
+            self.publish_stats()
+        self.loop.spin_until(lambda: self.finished, self.timeout_s)
+        return EXIT_OK if self.loop.ok() or self.finished else EXIT_INTERRUPTED
+
+
+def main(args=None) -> int:
+    return run_node(DelayRelay, args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,49 @@
+"""Names and ids of the ROS graph's own plumbing (plain strings, no rclpy).
+
+The data topics (``/robot_<i>/odom`` ...) and their types are in
+:mod:`mixed_coord.core.topics`; this module adds the node names, the
+lock-step barrier topics and the link-statistics topics that only the graph
+uses.
+"""
+
+from __future__ import annotations
+
+from ..core.topics import robot_topic
+
+RELAY_NODE = "delay_relay"
+SUPERVISOR_NODE = "supervisor"
+
+#: StepDone.node_id of the relay and the supervisor (robots use 1..m)
+RELAY_ID = 0
+SUPERVISOR_ID = 0xFFFFFFFF
+
+#: each node announces, once all its endpoints are matched, that it is ready
+#: for sample 0 (StepDone, transient local, one per node)
+READY_TOPIC = "/lockstep/ready"
+#: robots acknowledge each finished lock-step sample (StepDone)
+STEP_DONE_TOPIC = "/lockstep/step_done"
+#: the supervisor announces the end of the run (StepDone, transient local);
+#: robots and relay exit cleanly when they see it
+FINISHED_TOPIC = "/lockstep/finished"
+#: the relay's per-link counters (LinkStats, transient local)
+RELAY_LINK_STATS_TOPIC = "/delay_relay/link_stats"
+
+#: the line prefix under which every node prints its final counters as JSON
+STATS_PREFIX = "MIXED_COORD_STATS "
+
+MODES = ("lockstep", "realtime")
+
+
+def robot_node_name(robot: int) -> str:
+    """ROS node name of robot ``robot`` (1-based): ``robot_<i>``."""
+    return f"robot_{robot}"
+
+
+def robot_link_stats_topic(robot: int) -> str:
+    """``/robot_<i>/link_stats``: robot i's receive counters per incoming link (LinkStats)."""
+    return robot_topic(robot, "link_stats")
+
+
+def sample_of_ns(t_ns: int, ts_s: float) -> int:
+    """Sample index k of a stamp t_k = k Ts given in integer nanoseconds (nearest sample)."""
+    return int(round(t_ns / (ts_s * 1e9)))

@@ -1,0 +1,468 @@
+"""supervisor: records the run into a bag, computes the formation metrics, and (lock-step) keeps time.
+
+It subscribes, as raw CDR (``raw=True``, written into the bag unchanged),
+every robot's odom, reference, tracking_error, cmd_vel, coupling,
+neighbour_errors and link_stats, and the relay's link_stats; it publishes and
+records ``/clock`` (rosgraph_msgs/Clock) and ``/formation/metrics``
+(FormationMetrics, from the core :class:`~mixed_coord.core.metrics.MetricsAccumulator`
+once a sample is complete), and records the scenario YAML on
+``/mixed_coord/scenario``. The bag's custom data name the engine, the final
+status and its message; ``status_path`` gets the same as JSON plus timing,
+gaps and the names of nodes that stopped answering.
+
+Lock-step (the clock master): after every node has announced on
+``/lockstep/ready`` that its endpoints are matched, it publishes t_k on
+/clock and waits until it has, for every robot, tracking_error, reference
+and odom of sample k and, for k < N, cmd_vel, coupling, the relay's
+neighbour_errors and the robot's StepDone; then metrics, divergence check
+(the reference engine's rule), and t_{k+1}. Log times are t_k (cmd_vel,
+which has no header: its n-th message is sample n - 1). If sample k is not
+complete within ``step_timeout_s`` the run ends as failed, naming what is
+missing: a robot without its tracking error stopped answering; all errors
+in but deliveries missing: the relay; deliveries in but no StepDone: that
+robot. At the end (any status) it publishes ``/lockstep/finished``.
+
+Real-time: it ticks at Ts like every node, publishes /clock, records with
+wall-clock log times, finalises sample k ``collect_lag_s`` after its tick
+(metrics only over samples where every robot reported) and notes gaps (per
+robot, the sample ranges whose odom or tracking error never came). The run
+completes after sample N whatever is missing.
+
+Exit status: 0 completed, 1 failed or diverged, 130 interrupted.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+from rclpy.serialization import serialize_message
+
+from ..core import topics as tp
+from ..core.errors import SimulationDiverged
+from ..core.io import atomic_write_text
+from ..core.metrics import MetricsAccumulator, settle_windows
+from ..sim.engine import check_error
+from . import cdr
+from .base import EXIT_FAILED, EXIT_INTERRUPTED, EXIT_OK, BadParameter, GraphNode, run_node
+from .messages import (Clock, FormationMetrics, LinkStats, NeighbourErrors, Odometry, PoseStamped, StepDone,
+                       TrackingError, Twist, Vector3Stamped, clock_msg, stamp, step_done_msg)
+from .names import (FINISHED_TOPIC, READY_TOPIC, RELAY_ID, RELAY_LINK_STATS_TOPIC, RELAY_NODE, STEP_DONE_TOPIC,
+                    SUPERVISOR_ID, SUPERVISOR_NODE, robot_link_stats_topic, robot_node_name, sample_of_ns)
+from .qos import DATA, DATA_DEPTH, LATCHED, LATCHED_READER, STATS
+from .recorder import open_recorder, qos_yaml
+
+SCENARIO_TOPIC = "/mixed_coord/scenario"
+SCENARIO_TYPE = "std_msgs/msg/String"
+
+_MSG = {"odom": Odometry, "reference": PoseStamped, "tracking_error": TrackingError, "cmd_vel": Twist,
+        "coupling": Vector3Stamped, "neighbour_errors": NeighbourErrors}
+#: what the barrier needs of every robot at a sample k < N (at k = N only the first three)
+PER_SAMPLE = ("tracking_error", "reference", "odom", "cmd_vel", "coupling", "neighbour_errors", "step_done")
+LAST_SAMPLE = ("tracking_error", "reference", "odom")
+
+
+class Sample:
+    """What has arrived of one sample: flags per topic and robot, and the values the metrics need."""
+
+    def __init__(self, m: int, last: bool):
+        self.need = LAST_SAMPLE if last else PER_SAMPLE
+        self.have = {name: np.zeros(m, bool) for name in PER_SAMPLE}
+        self.missing = m * len(self.need)
+        self.q = np.full((m, 3), np.nan)
+        self.e = np.full((m, 3), np.nan)
+        self.c = np.full((m, 2), np.nan)
+
+    def mark(self, name: str, i: int) -> None:
+        have = self.have[name]
+        if not have[i]:
+            have[i] = True
+            if name in self.need:
+                self.missing -= 1
+
+    def absent(self, name: str) -> list:
+        return [i for i in np.nonzero(~self.have[name])[0]]
+
+
+class Supervisor(GraphNode):
+    def __init__(self):
+        super().__init__(SUPERVISOR_NODE)
+        self.bag_path = self.param("bag_path", "", "folder of the rosbag2 (MCAP) bag to record; must not exist")
+        self.status_path = self.param("status_path", "", "where to write the run's final status as JSON "
+                                      "(default: graph_status.json next to the bag)")
+        self.step_timeout_s = self.param("step_timeout_s", 10.0, "lock-step: a sample not complete after this "
+                                         "long ends the run as failed, naming the node that stopped answering")
+        self.startup_timeout_s = self.param("startup_timeout_s", 60.0, "lock-step: how long to wait for every "
+                                            "node to become ready")
+        self.collect_lag_s = self.param("collect_lag_s", 0.1, "real-time: how long after its tick a sample is "
+                                        "finalised (later messages are recorded but not in the metrics)")
+        if not self.bag_path:
+            raise BadParameter("bag_path", "", "a bag folder is required (-p bag_path:=DIR)", "node supervisor")
+        for name in ("step_timeout_s", "startup_timeout_s"):
+            if not getattr(self, name) > 0:
+                raise BadParameter(name, getattr(self, name), "must be > 0 s", "node supervisor")
+        if not self.collect_lag_s >= 0:
+            raise BadParameter("collect_lag_s", self.collect_lag_s, "must be >= 0 s", "node supervisor")
+        if not self.status_path:
+            self.status_path = str(Path(self.bag_path).parent / "graph_status.json")
+        sc, m = self.sc, self.m
+        self.q_ref = sc.reference.q_ref
+        self.metrics = MetricsAccumulator(m, self.ts, settle_windows(sc.perturbations, sc.steps))
+        pairs = self.metrics.pairs
+        self.pair_i, self.pair_j = [int(a) + 1 for a in pairs[:, 0]], [int(b) + 1 for b in pairs[:, 1]]
+        self.engine = f"ros-{self.mode}"
+
+        self.bag = open_recorder(self.bag_path, {"mixed_coord.engine": self.engine,
+                                                 "mixed_coord.status": "running", "mixed_coord.message": ""})
+        data_qos = qos_yaml(depth=DATA_DEPTH)
+        self.bag.add_topic(SCENARIO_TOPIC, SCENARIO_TYPE, qos_yaml("transient_local", 1))
+        self.h_clock = self.bag.add_topic(tp.CLOCK_TOPIC, tp.CLOCK_TYPE, data_qos)
+        self.h_metrics = self.bag.add_topic(tp.METRICS_TOPIC, tp.METRICS_TYPE, data_qos)
+        self.subs = {}
+        for i in range(m):
+            r = i + 1
+            for name, cls in _MSG.items():
+                topic = tp.robot_topic(r, name)
+                h = self.bag.add_topic(topic, tp.ROBOT_TOPICS[name], data_qos)
+                self.subs[(i, name)] = self.loop.subscribe(cls, topic, self._raw_cb(i, name, h), DATA, raw=True)
+            topic = robot_link_stats_topic(r)
+            h = self.bag.add_topic(topic, tp.LINK_STATS_TYPE, qos_yaml("transient_local", 100))
+            self.loop.subscribe(LinkStats, topic, self._stats_cb(h), STATS, raw=True)
+        h = self.bag.add_topic(RELAY_LINK_STATS_TOPIC, tp.LINK_STATS_TYPE, qos_yaml("transient_local", 100))
+        self.loop.subscribe(LinkStats, RELAY_LINK_STATS_TOPIC, self._stats_cb(h), STATS, raw=True)
+        self.pub_clock = self.create_publisher(Clock, tp.CLOCK_TOPIC, DATA)
+        self.pub_metrics = self.create_publisher(FormationMetrics, tp.METRICS_TOPIC, DATA)
+        self.pub_finished = self.create_publisher(StepDone, FINISHED_TOPIC, LATCHED)
+        if not self.realtime:
+            self.sub_done = self.loop.subscribe(StepDone, STEP_DONE_TOPIC, self.on_step_done, DATA)
+            self.ready = set()
+            self.loop.subscribe(StepDone, READY_TOPIC, self.on_ready, LATCHED_READER)
+
+        self.k = 0
+        self.to_write = []         # recorded messages not yet in the bag (written off the barrier's path)
+        self.cmd_count = [0] * m
+        self.samples = {}          # k -> Sample (lock-step: the current one; real-time: not yet finalised)
+        self.finalised = -1
+        self.off_sample = 0        # lock-step: messages of another sample than the current one
+        self.stats_seen = 0
+        self.gaps = {}             # robot (1-based) -> [[first, last], ...]
+        self.status, self.message, self.missing_nodes = "running", "", []
+        self.late = self.skipped = 0
+        self.t_start = self.t_end = None
+
+    # --- recording ---------------------------------------------------------
+
+    def log_time(self, k: int) -> int:
+        return time.time_ns() if self.realtime else tp.sample_time_ns(max(k, 0), self.ts)
+
+    def _raw_cb(self, i: int, name: str, handle):
+        def cb(raw):
+            self.on_data(i, name, handle, raw)
+        return cb
+
+    def _stats_cb(self, handle):
+        def cb(raw):
+            self.stats_seen += 1
+            self.to_write.append((handle, raw, self.log_time(self.k)))
+        return cb
+
+    def write_pending(self) -> None:
+        """Put the messages received so far into the bag (lock-step: while the robots work on the next sample)."""
+        todo, self.to_write = self.to_write, []
+        write = self.bag.write
+        for handle, raw, t_ns in todo:
+            write(handle, raw, t_ns)
+
+    def sample(self, k: int):
+        """The Sample record of k if k is still being collected, else None."""
+        s = self.samples.get(k)
+        if s is None and self.finalised < k <= self.N and (self.realtime or k == self.k):
+            s = self.samples[k] = Sample(self.m, k == self.N)
+        return s
+
+    def on_data(self, i: int, name: str, handle, raw) -> None:
+        if name == "cmd_vel":
+            k = self.cmd_count[i]
+            self.cmd_count[i] += 1
+            if self.realtime:  # no header: the sample it belongs to is the one its robot last reported
+                k = None
+        else:
+            k = sample_of_ns(cdr.stamp_ns(raw), self.ts)
+        self.to_write.append((handle, raw, self.log_time(k if k is not None else self.k)))
+        if k is None:
+            return
+        s = self.sample(k)
+        if s is None:
+            self.off_sample += 1
+            return
+        if name == "odom":
+            s.q[i] = cdr.odom_pose(raw)
+        elif name == "tracking_error":
+            s.e[i] = cdr.tracking_error_values(raw)[1:]
+        elif name == "coupling":
+            s.c[i] = cdr.vector3_stamped(raw)[:2]
+        s.mark(name, i)
+
+    def on_step_done(self, msg) -> None:
+        i = msg.node_id - 1
+        if 0 <= i < self.m:
+            s = self.sample(int(msg.sample_index))
+            if s is not None:
+                s.mark("step_done", i)
+
+    def on_ready(self, msg) -> None:
+        self.ready.add(int(msg.node_id))
+
+    # --- one sample --------------------------------------------------------
+
+    def publish_clock(self, k: int) -> None:
+        msg = clock_msg(k, self.ts)
+        self.pub_clock.publish(msg)
+        self.bag.write(self.h_clock, serialize_message(msg), self.log_time(k))
+
+    def finalise(self, k: int) -> bool:
+        """Metrics of sample k (if complete) and the divergence check; False if the run diverged."""
+        s = self.samples.pop(k)
+        self.finalised = k
+        ok = np.isfinite(s.q[:, 0]) & np.isfinite(s.e[:, 0])
+        if self.realtime:
+            for i in np.nonzero(~ok)[0]:
+                rng = self.gaps.setdefault(int(i) + 1, [])
+                if rng and rng[-1][1] == k - 1:
+                    rng[-1][1] = k
+                else:
+                    rng.append([k, k])
+        if ok.all():
+            c = s.c if k < self.N and np.isfinite(s.c).all() else None
+            self.metrics.update(k, s.q, self.q_ref[k], s.e, c)
+            self.publish_metrics(k)
+        try:
+            for i in np.nonzero(ok)[0]:
+                check_error(self.sc, int(i), k, s.q[i], s.e[i])
+        except SimulationDiverged as exc:
+            self.status, self.message = "diverged", str(exc)
+            return False
+        return True
+
+    def publish_metrics(self, k: int) -> None:
+        a = self.metrics
+        msg = FormationMetrics()
+        msg.header.stamp = stamp(tp.sample_time_ns(k, self.ts))
+        msg.header.frame_id = tp.WORLD_FRAME
+        msg.sample_index = k
+        msg.p_form = a.p_form()
+        msg.pair_i = self.pair_i
+        msg.pair_j = self.pair_j
+        msg.pair_distance_errors = [float(x) for x in a.last_delta]
+        msg.lyapunov_v = a.last_v
+        msg.coupling_power = a.last_phi
+        msg.samples = a.samples
+        self.pub_metrics.publish(msg)
+        self.bag.write(self.h_metrics, serialize_message(msg), self.log_time(k))
+
+    # --- lock-step ---------------------------------------------------------
+
+    def _startup_checks(self):
+        checks = []
+        for (i, name), sub in self.subs.items():
+            who = f"robot_{i + 1}" if name != "neighbour_errors" else RELAY_NODE
+            checks.append((f"{who} on {tp.robot_topic(i + 1, name)}",
+                           (lambda s: lambda: s.get_publisher_count() >= 1)(sub)))
+        checks.append((f"{self.m} robots on /clock", lambda: self.pub_clock.get_subscription_count() >= self.m))
+        checks.append((f"{self.m} robots on {STEP_DONE_TOPIC}",
+                       lambda: self.sub_done.get_publisher_count() >= self.m))
+        for r in range(1, self.m + 1):
+            checks.append((f"{robot_node_name(r)} ready", (lambda r: lambda: r in self.ready)(r)))
+        checks.append((f"{RELAY_NODE} ready", lambda: RELAY_ID in self.ready))
+        return checks
+
+    def blame(self, k: int) -> tuple[list, str]:
+        """(names of the nodes that stopped answering, what is missing) at an incomplete sample k."""
+        s = self.samples.get(k) or Sample(self.m, k == self.N)
+        silent = sorted(set(s.absent("tracking_error")) | set(s.absent("reference")) |
+                        (set(s.absent("odom")) if k == self.N else set()))
+        if silent:
+            names = [robot_node_name(i + 1) for i in silent]
+            return names, f"no tracking error / reference of sample {k} from {', '.join(names)}"
+        undelivered = s.absent("neighbour_errors")
+        if undelivered:
+            return [RELAY_NODE], (f"all tracking errors of sample {k} are in but {RELAY_NODE} delivered nothing "
+                                  f"to {', '.join(robot_node_name(i + 1) for i in undelivered)}")
+        stuck = sorted(set(s.absent("step_done")) | set(s.absent("cmd_vel")) | set(s.absent("coupling")) |
+                       set(s.absent("odom")))
+        names = [robot_node_name(i + 1) for i in stuck]
+        return names, f"{', '.join(names)} did not finish sample {k} (deliveries were published)"
+
+    def _absent_from_graph(self, names) -> list:
+        try:
+            present = set(self.get_node_names())
+        except Exception:
+            return []
+        return [n for n in names if n not in present]
+
+    def _fail(self, names, what: str, when: str) -> None:
+        gone = self._absent_from_graph(names)
+        note = f" ({', '.join(gone)} no longer in the ROS graph)" if gone else ""
+        self.status = "failed"
+        self.missing_nodes = list(names)
+        self.message = f"{when}: {', '.join(names) or 'a node'} stopped answering: {what}{note}"
+
+    def _run_lockstep(self) -> int:
+        log = self.get_logger()
+        checks = self._startup_checks()
+        missing = self.wait_matched(checks, self.startup_timeout_s)
+        if not self.loop.ok():
+            return self._end("interrupted", "stopped before the start")
+        if missing:
+            nodes = sorted({w.split()[0] for w in missing if w.split()[0].startswith(("robot_", RELAY_NODE))})
+            self._fail(nodes, f"not ready after {self.startup_timeout_s:g} s: {'; '.join(missing)}",
+                       "lock-step start")
+            return self._end()
+        log.info(f"all {self.m} robots and the relay are ready; running {self.N} steps in lock-step")
+        self.t_start = time.monotonic()
+        k = self.k = 0
+        self.sample(0)
+        self.publish_clock(0)
+        t_k = time.monotonic()
+        while True:
+            s = self.samples[k]
+            if s.missing == 0:
+                if not self.finalise(k):
+                    return self._end()
+                if k == self.N:
+                    self.status = "completed"
+                    return self._end()
+                k = self.k = k + 1
+                self.sample(k)
+                self.publish_clock(k)
+                t_k = time.monotonic()
+                self.write_pending()
+                continue
+            left = self.step_timeout_s - (time.monotonic() - t_k)
+            if left <= 0:
+                names, what = self.blame(k)
+                self._fail(names, f"{what} within {self.step_timeout_s:g} s",
+                           f"lock-step run stopped at sample {k} (t = {k * self.ts:g} s)")
+                return self._end()
+            if not self.loop.spin_once(min(left, 0.5)):
+                return self._end("interrupted", f"interrupted at sample {k}")
+
+    # --- real-time ---------------------------------------------------------
+
+    def _run_realtime(self) -> int:
+        t = self.ticker
+        lag = int(np.ceil(self.collect_lag_s / self.ts))
+        next_k = None
+        self.t_start = time.monotonic()
+        while True:
+            now = time.monotonic_ns()
+            kn = t.k_now(now)
+            if next_k is None:
+                if kn < 0:
+                    if not self.loop.spin_once((t.deadline_ns(0) - now) / 1e9):
+                        return self._end("interrupted", "stopped before the start")
+                    continue
+                next_k = kn
+                self.finalised = max(-1, min(kn, self.N + 1) - lag - 1)
+            deadline = t.deadline_ns(next_k)
+            if now < deadline:
+                if not self.loop.spin_once((deadline - now) / 1e9):
+                    return self._end("interrupted", f"interrupted at sample {next_k}")
+                continue
+            if kn > next_k:
+                self.skipped += kn - next_k
+                next_k = kn
+            if now - t.deadline_ns(next_k) > t.ts_ns // 2:
+                self.late += 1
+            self.k = min(next_k, self.N)
+            if next_k <= self.N:
+                self.sample(next_k)
+                self.publish_clock(next_k)
+            for k in range(self.finalised + 1, min(next_k - lag, self.N) + 1):
+                self.sample(k)
+                if not self.finalise(k):
+                    return self._end()
+            if self.finalised >= self.N:
+                self.status = "completed"
+                if self.gaps:
+                    self.message = "missing samples: " + "; ".join(
+                        f"robot {r} " + ", ".join(f"{a}..{b}" for a, b in rs) for r, rs in sorted(self.gaps.items()))
+                return self._end()
+            next_k += 1
+            self.write_pending()
+            self.bag.maybe_flush()
+            if not self.loop.spin_once(0.0):
+                return self._end("interrupted", f"interrupted at sample {next_k}")
+
+    # --- the end -----------------------------------------------------------
+
+    def run(self) -> int:
+        self.bag.write(SCENARIO_TOPIC, _string_cdr(self.sc.to_yaml()), self.log_time(0))
+        try:
+            return self._run_realtime() if self.realtime else self._run_lockstep()
+        except BaseException as exc:
+            if self.status == "running":
+                self.status, self.message = "failed", f"supervisor error: {exc!r}"
+            self._end()
+            raise
+
+    def _end(self, status: str | None = None, message: str | None = None) -> int:
+        if status is not None:
+            self.status = status
+        if message is not None:
+            self.message = message
+        if self.status == "running":
+            self.status = "failed"
+        self.t_end = time.monotonic()
+        if self.loop.ok():
+            try:
+                self.pub_finished.publish(step_done_msg(SUPERVISOR_ID, self.get_name(), max(self.k, 0), self.ts))
+                # The robots' final link statistics (published with their last sample) are recorded too.
+                self.loop.spin_until(lambda: self.stats_seen >= self.m + 2 * len(self.sc.topology.links), 0.5)
+            except Exception:
+                pass
+        log = self.get_logger()
+        (log.info if self.status == "completed" else log.error)(
+            f"run {self.status}" + (f": {self.message}" if self.message else ""))
+        status = self.status_dict()
+        if not self.bag.closed:
+            self.write_pending()
+            for key in ("status", "message"):
+                self.bag.set_custom_data(f"mixed_coord.{key}", str(status[key]))
+            self.bag.close()
+        atomic_write_text(Path(self.status_path), json.dumps(status, indent=2) + "\n")
+        self.print_stats(status)
+        if self.status == "completed":
+            return EXIT_OK
+        return EXIT_INTERRUPTED if self.status == "interrupted" else EXIT_FAILED
+
+    def status_dict(self) -> dict:
+        wall = (self.t_end - self.t_start) if self.t_start is not None and self.t_end is not None else None
+        done = self.finalised + 1
+        out = {"status": self.status, "message": self.message, "mode": self.mode, "engine": self.engine,
+               "samples": done, "steps": self.N, "robots": self.m, "wall_s": wall,
+               "samples_per_s": (done / wall) if wall else None, "p_form": self.metrics.p_form(),
+               "missing_nodes": self.missing_nodes, "bag": str(self.bag_path)}
+        if self.realtime:
+            out.update(gaps={str(r): rs for r, rs in sorted(self.gaps.items())}, overruns=self.late + self.skipped,
+                       late_ticks=self.late, skipped_ticks=self.skipped)
+        else:
+            out["off_sample_messages"] = self.off_sample
+        return out
+
+
+def _string_cdr(text: str) -> bytes:
+    from std_msgs.msg import String
+
+    return serialize_message(String(data=text))
+
+
+def main(args=None) -> int:
+    return run_node(Supervisor, args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
