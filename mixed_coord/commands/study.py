@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 from ..core.errors import ConfigError
@@ -66,8 +65,8 @@ def run(args) -> int:
         print(claims_table(rep["claims"]))
     if ros_checks:
         worst = max(c["max_abs_diff"] for c in ros_checks)
-        print(f"ROS 2 graph, {len(ros_checks)} grid points: largest difference from in-process {worst:.3g}")
-        (out / "ros_check.json").write_text(json.dumps(ros_checks, indent=2) + "\n")
+        print(f"ROS 2 graph, {len(ros_checks)} grid points: largest difference from in-process {worst:.3g} "
+              f"(details in {out}/ros_check.json, bags in {out}/ros/)")
     return 0
 
 
