@@ -23,7 +23,9 @@ in but deliveries missing: the relay; deliveries in but no StepDone: that
 robot. At the end (any status) it publishes ``/lockstep/finished``.
 
 Real-time: it ticks at Ts like every node, publishes /clock, records with
-wall-clock log times, finalises sample k ``collect_lag_s`` after its tick
+wall-clock log times (receive time; the MCAP publish time is the nominal wall
+time of the message's sample, start + k Ts, cmd_vel taking the sample its
+robot reported last), finalises sample k ``collect_lag_s`` after its tick
 (metrics only over samples where every robot reported) and notes gaps (per
 robot, the sample ranges whose odom or tracking error never came). The run
 completes after sample N whatever is missing.
@@ -144,6 +146,9 @@ class Supervisor(GraphNode):
         self.k = 0
         self.to_write = []         # recorded messages not yet in the bag (written off the barrier's path)
         self.cmd_count = [0] * m
+        self.last_k = [0] * m      # real time: the newest sample each robot reported
+        # real time: wall-clock (time.time_ns) instant of sample 0, the bag's publish times are k Ts after it
+        self.wall_start_ns = time.time_ns() - (time.monotonic_ns() - self.start_time_ns)
         self.samples = {}          # k -> Sample (lock-step: the current one; real-time: not yet finalised)
         self.finalised = -1
         self.off_sample = 0        # lock-step: messages of another sample than the current one
@@ -155,8 +160,14 @@ class Supervisor(GraphNode):
 
     # --- recording ---------------------------------------------------------
 
-    def log_time(self, k: int) -> int:
-        return time.time_ns() if self.realtime else tp.sample_time_ns(max(k, 0), self.ts)
+    def record(self, handle, raw, k: int) -> None:
+        """Queue one message for the bag: log time t_k (lock-step) or the wall-clock receive time (real time)."""
+        k = max(k, 0)
+        if self.realtime:
+            self.to_write.append((handle, raw, time.time_ns(), self.wall_start_ns + k * self.ticker.ts_ns))
+        else:
+            t_k = tp.sample_time_ns(k, self.ts)
+            self.to_write.append((handle, raw, t_k, t_k))
 
     def _raw_cb(self, i: int, name: str, handle):
         def cb(raw):
@@ -166,15 +177,15 @@ class Supervisor(GraphNode):
     def _stats_cb(self, handle):
         def cb(raw):
             self.stats_seen += 1
-            self.to_write.append((handle, raw, self.log_time(self.k)))
+            self.record(handle, raw, self.k)
         return cb
 
     def write_pending(self) -> None:
         """Put the messages received so far into the bag (lock-step: while the robots work on the next sample)."""
         todo, self.to_write = self.to_write, []
         write = self.bag.write
-        for handle, raw, t_ns in todo:
-            write(handle, raw, t_ns)
+        for handle, raw, log_ns, pub_ns in todo:
+            write(handle, raw, log_ns, pub_ns)
 
     def sample(self, k: int):
         """The Sample record of k if k is still being collected, else None."""
@@ -185,14 +196,16 @@ class Supervisor(GraphNode):
 
     def on_data(self, i: int, name: str, handle, raw) -> None:
         if name == "cmd_vel":
-            k = self.cmd_count[i]
+            # No header: in lock-step its n-th message is sample n - 1; in real time it belongs to
+            # the sample its robot reported last (the robot publishes it right after that sample's error).
+            k = self.cmd_count[i] if not self.realtime else self.last_k[i]
             self.cmd_count[i] += 1
-            if self.realtime:  # no header: the sample it belongs to is the one its robot last reported
-                k = None
         else:
             k = sample_of_ns(cdr.stamp_ns(raw), self.ts)
-        self.to_write.append((handle, raw, self.log_time(k if k is not None else self.k)))
-        if k is None:
+            if self.realtime and name in ("tracking_error", "reference"):
+                self.last_k[i] = max(self.last_k[i], k)
+        self.record(handle, raw, k)
+        if name == "cmd_vel" and self.realtime:
             return
         s = self.sample(k)
         if s is None:
@@ -221,7 +234,7 @@ class Supervisor(GraphNode):
     def publish_clock(self, k: int) -> None:
         msg = clock_msg(k, self.ts)
         self.pub_clock.publish(msg)
-        self.bag.write(self.h_clock, serialize_message(msg), self.log_time(k))
+        self.record(self.h_clock, serialize_message(msg), k)
 
     def finalise(self, k: int) -> bool:
         """Metrics of sample k (if complete) and the divergence check; False if the run diverged."""
@@ -261,7 +274,7 @@ class Supervisor(GraphNode):
         msg.coupling_power = a.last_phi
         msg.samples = a.samples
         self.pub_metrics.publish(msg)
-        self.bag.write(self.h_metrics, serialize_message(msg), self.log_time(k))
+        self.record(self.h_metrics, serialize_message(msg), k)
 
     # --- lock-step ---------------------------------------------------------
 
@@ -400,7 +413,8 @@ class Supervisor(GraphNode):
     # --- the end -----------------------------------------------------------
 
     def run(self) -> int:
-        self.bag.write(SCENARIO_TOPIC, _string_cdr(self.sc.to_yaml()), self.log_time(0))
+        self.record(self.bag.topics[SCENARIO_TOPIC], _string_cdr(self.sc.to_yaml()), 0)
+        self.write_pending()
         try:
             return self._run_realtime() if self.realtime else self._run_lockstep()
         except BaseException as exc:
@@ -444,7 +458,7 @@ class Supervisor(GraphNode):
         done = self.finalised + 1
         out = {"status": self.status, "message": self.message, "mode": self.mode, "engine": self.engine,
                "samples": done, "steps": self.N, "robots": self.m, "wall_s": wall,
-               "samples_per_s": (done / wall) if wall else None, "p_form": self.metrics.p_form(),
+               "samples_per_s": (done / wall) if wall and not self.realtime else None, "p_form": self.metrics.p_form(),
                "missing_nodes": self.missing_nodes, "bag": str(self.bag_path)}
         if self.realtime:
             out.update(gaps={str(r): rs for r, rs in sorted(self.gaps.items())}, overruns=self.late + self.skipped,

@@ -1,0 +1,138 @@
+"""Helpers of the ROS graph tests: run ``mixed-coord launch`` as a child, compare with simulate().
+
+Every wait is bounded; every process is stopped by its pid (the launch child
+by :class:`rosutil.ChildProcess`, the nodes by the orchestrator, which the
+tests then check).
+"""
+
+import json
+import math
+import os
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from rosutil import ChildProcess, wait_until
+
+
+def write_scenario(path: Path, overrides: dict) -> Path:
+    """The paper scenario with ``overrides`` (dotted fields), fully resolved, as YAML at ``path``."""
+    from mixed_coord.core.scenario import load_scenario
+
+    path.write_text(load_scenario("paper", overrides).to_yaml())
+    return path
+
+
+def start_launch(out: Path, env: dict, scenario, *args, name="launch") -> ChildProcess:
+    argv = [sys.executable, "-m", "mixed_coord.cli", "launch", str(scenario), "--out", str(out), *map(str, args)]
+    return ChildProcess(argv, env=env, name=name)
+
+
+def run_launch(out: Path, env: dict, scenario, *args, timeout_s=120.0):
+    """Run a launch to its end; returns (exit status, summary dict or None, the ChildProcess)."""
+    child = start_launch(out, env, scenario, *args)
+    try:
+        rc = child.wait(timeout_s)
+    finally:
+        child.close()
+    return rc, read_json(out / "summary.json"), child
+
+
+def read_json(path: Path):
+    try:
+        return json.loads(Path(path).read_text())
+    except (OSError, ValueError):
+        return None
+
+
+def graph_nodes(out: Path) -> dict:
+    """Node name -> entry of ``graph.json`` (pid, argv, returncode ...)."""
+    doc = read_json(out / "graph.json") or {"nodes": []}
+    return {n["name"]: n for n in doc["nodes"]}
+
+
+def pid_alive(pid: int) -> bool:
+    """True if ``pid`` is a live (not zombie) process."""
+    try:
+        with open(f"/proc/{pid}/stat") as fh:
+            state = fh.read().rsplit(")", 1)[1].split()[0]
+    except (OSError, IndexError):
+        return False
+    return state not in ("Z", "X")
+
+
+def assert_no_node_left(out: Path) -> None:
+    nodes = graph_nodes(out)
+    assert nodes, f"no graph.json in {out}"
+    alive = {name: n["pid"] for name, n in nodes.items() if pid_alive(n["pid"])}
+    assert not alive, f"node processes still running: {alive}"
+
+
+def wait_for_log(out: Path, node: str, text: str, timeout_s: float) -> bool:
+    log = out / "logs" / f"{node}.log"
+
+    def found():
+        try:
+            return text in log.read_text(errors="replace")
+        except OSError:
+            return False
+    return bool(wait_until(found, timeout_s))
+
+
+def wait_for_sample(out: Path, k: int, timeout_s: float) -> bool:
+    """Wait until the supervisor's bag holds /clock of sample >= k (read from metadata-free MCAP)."""
+    from mixed_coord.bag.reader import open_bag
+
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        try:
+            last = -1
+            for msg in open_bag(out / "bag", topics=["/clock"]):
+                c = msg.message.clock
+                last = int(round((c.sec * 1e9 + c.nanosec) / 1e7))
+            if last >= k:
+                return True
+        except Exception:
+            pass
+        time.sleep(0.2)
+    return False
+
+
+def assert_equals_simulate(out: Path, compare_received: bool = True) -> None:
+    """The launch's result.npz equals simulate() of its scenario.yaml: positions, errors, twists and
+    coupling bit for bit, headings modulo 2π to 1e-12, p_form to 1e-12.
+
+    The recorded tracking errors are what the robots share (``RobotAgent.shared``): with world-frame
+    sharing a unicycle's (e_x, e_y) is R(θ) e, so they are compared with that, computed from the
+    reference engine's own e and θ by the core function the robots call.
+    """
+    from mixed_coord.commands.run import summary_for
+    from mixed_coord.core.scenario import load_scenario
+    from mixed_coord.sim.engine import simulate
+    from mixed_coord.sim.result import Result
+
+    sc = load_scenario(out / "scenario.yaml")
+    ref = simulate(sc)
+    got = Result.load(out / "result.npz")
+    assert got.meta["status"] == "completed", got.meta
+    assert got.q.shape == ref.q.shape
+    np.testing.assert_array_equal(got.q[..., :2], ref.q[..., :2])
+    dth = (got.q[..., 2] - ref.q[..., 2] + math.pi) % (2 * math.pi) - math.pi
+    assert np.max(np.abs(dth)) <= 1e-12
+    np.testing.assert_array_equal(got.q_ref[..., :2], ref.q_ref[..., :2])
+    want_e = ref.e.copy()
+    if sc.sharing != "as-measured":
+        from mixed_coord.core.laws import shared_error
+
+        want_e[..., :2] = shared_error(ref.e, ref.q[..., 2], sc.body_frame[None, :], sc.sharing)
+    np.testing.assert_array_equal(got.e, want_e)
+    np.testing.assert_array_equal(got.twists, ref.twists)
+    np.testing.assert_array_equal(got.coupling, ref.coupling)
+    np.testing.assert_allclose(got.inputs, ref.inputs, rtol=0, atol=1e-12)
+    if compare_received:
+        np.testing.assert_array_equal(got.received, ref.received)
+    s = read_json(out / "summary.json")
+    assert abs(s["p_form"] - summary_for(sc, ref)["p_form"]) <= 1e-12
+    assert abs(s["graph"]["p_form"] - summary_for(sc, ref)["p_form"]) <= 1e-12

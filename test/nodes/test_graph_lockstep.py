@@ -1,0 +1,149 @@
+"""Lock-step runs of the ROS graph equal the in-process reference engine, and the relay delays by d samples.
+
+Each scenario runs once (module fixture) through ``mixed-coord launch`` in a
+private ROS domain; the tests compare its result.npz with ``simulate()`` of
+the same scenario file, read its bag, and check that every node process is gone.
+"""
+
+import json
+import os
+
+import pytest
+
+from graph_util import assert_equals_simulate, assert_no_node_left, graph_nodes, run_launch, write_scenario
+from rosutil import start_python, wait_until
+
+pytestmark = pytest.mark.ros
+
+STEPS = 300
+
+SCENARIOS = {
+    # tau = 0: same-sample values; a drive-away inside the run
+    "uoou-complete-tau0": {
+        "robots.types": "u-o-o-u", "communication.topology": "complete", "communication.tau_s": 0.0,
+        "perturbations": [{"kind": "drive-away", "robot": 2, "start_step": 100, "stop_step": 150,
+                           "twist": [0.5, 0.0, 0.0]}]},
+    # tau = 0.5 Ts: d = 1; platoon on a ring; a push
+    "ouuo-ring-tau5ms-platoon": {
+        "robots.types": "o-u-u-o", "communication.topology": "ring", "communication.tau_s": 0.005,
+        "reference.formation": {"kind": "platoon"},
+        "perturbations": [{"kind": "push", "robot": 3, "start_step": 80, "stop_step": 140,
+                           "velocity_mps": [0.2, -0.1]}]},
+    # tau = 3 Ts (d = 3), one link pair at d = 5, world-frame sharing, a star
+    "uuoo-star-tau30ms-world": {
+        "robots.types": "u-u-o-o", "communication.topology": "star", "communication.tau_s": 0.03,
+        "communication.link_tau_s": [{"between": [1, 2], "tau_s": 0.05}],
+        "coupling.sharing": "world-frame",
+        "perturbations": [{"kind": "drive-away", "robot": 4, "start_step": 150, "stop_step": 220,
+                           "twist": [0.5, 0.0, 0.0]}]},
+}
+
+
+@pytest.fixture(scope="module")
+def lockstep_runs(ros_env, tmp_path_factory):
+    """name -> output folder of a finished lock-step launch (each in its own ROS domain)."""
+    out = {}
+    base = int(ros_env["ROS_DOMAIN_ID"])
+    for n, (name, over) in enumerate(SCENARIOS.items()):
+        folder = tmp_path_factory.mktemp(name)
+        scenario = write_scenario(folder / "input.yaml", {"time.steps": STEPS, **over})
+        env = dict(ros_env, ROS_DOMAIN_ID=str(100 + (base - 100 + 31 * (n + 1)) % 101))
+        rc, summary, child = run_launch(folder / "run", env, scenario, "--timeout", 20, timeout_s=150)
+        assert rc == 0, child.describe()
+        out[name] = folder / "run"
+    return out
+
+
+@pytest.mark.parametrize("name", list(SCENARIOS))
+def test_lockstep_equals_simulate(lockstep_runs, name):
+    assert_equals_simulate(lockstep_runs[name])
+
+
+@pytest.mark.parametrize("name", list(SCENARIOS))
+def test_orchestrator_leaves_no_process(lockstep_runs, name):
+    out = lockstep_runs[name]
+    assert_no_node_left(out)
+    nodes = graph_nodes(out)
+    assert sorted(nodes) == ["delay_relay", "robot_1", "robot_2", "robot_3", "robot_4", "supervisor"]
+    # a clean run: every node finished by itself, nothing needed a signal
+    assert all(n["returncode"] == 0 for n in nodes.values()), nodes
+    assert all(not n["signals"] for n in nodes.values()), nodes
+
+
+def test_summary_and_counters(lockstep_runs):
+    out = lockstep_runs["uoou-complete-tau0"]
+    s = json.loads((out / "summary.json").read_text())
+    g = s["graph"]
+    assert g["status"] == "completed" and g["samples"] == STEPS + 1 and g["samples_per_s"] > 0
+    for i in range(1, 5):
+        st = g["nodes"][f"robot_{i}"]["stats"]
+        # complete graph, d = 0: three neighbours deliver every sample 0..N-1
+        assert st["accepted"] == 3 * STEPS and st["rejected"] == 0 and st["dropped"] == 0, st
+    relay = g["nodes"]["delay_relay"]["stats"]
+    assert relay["published"] == 4 * STEPS and sum(relay["rejected_by_sender"].values()) == 0
+
+
+def test_relay_delays_by_exactly_d_samples(lockstep_runs):
+    """Every NeighbourErrors of sample n carries sender j's sample n - d_ij, one message per receiver and sample."""
+    from mixed_coord.bag.reader import open_bag
+    from mixed_coord.core.scenario import load_scenario
+
+    out = lockstep_runs["uuoo-star-tau30ms-world"]
+    sc = load_scenario(out / "scenario.yaml")
+    topo = sc.topology
+    d = {lk: int(n) for lk, n in zip(topo.links, sc.link_delay_steps)}
+    assert d[(0, 1)] == d[(1, 0)] == 5 and d[(0, 2)] == 3
+    for i in range(sc.m):
+        topic = f"/robot_{i + 1}/neighbour_errors"
+        msgs = [b.message for b in open_bag(out / "bag", topics=[topic])]
+        assert [int(mm.sample_index) for mm in msgs] == list(range(STEPS))
+        for mm in msgs:
+            n = int(mm.sample_index)
+            assert mm.receiver == i + 1
+            got = {int(x.robot_id) - 1: int(x.sample_index) for x in mm.errors}
+            want = {j: n - d[(i, j)] for j in topo.neighbours(i) if n - d[(i, j)] >= 0}
+            assert got == want, (topic, n, got, want)
+            for x in mm.errors:
+                assert x.frame == 1 and x.header.frame_id == "map"  # world-frame sharing
+
+
+def test_external_subscriber_receives_documented_types(graph_env, tmp_path):
+    """A separate plain rclpy process, subscribed best-effort like rviz, gets the graph's topics and types."""
+    topics = {
+        "/robot_1/odom": "nav_msgs/msg/Odometry", "/robot_1/cmd_vel": "geometry_msgs/msg/Twist",
+        "/robot_1/reference": "geometry_msgs/msg/PoseStamped",
+        "/robot_1/coupling": "geometry_msgs/msg/Vector3Stamped",
+        "/robot_2/tracking_error": "mixed_coord_msgs/msg/TrackingError",
+        "/robot_2/neighbour_errors": "mixed_coord_msgs/msg/NeighbourErrors",
+        "/formation/metrics": "mixed_coord_msgs/msg/FormationMetrics", "/clock": "rosgraph_msgs/msg/Clock",
+    }
+    scenario = write_scenario(tmp_path / "input.yaml", {"time.steps": 1500, "robots.types": "u-u-o-o",
+                                                        "perturbations": []})
+    spec = [f"{t}={ty}" for t, ty in topics.items()]
+    with start_python("nodes/topic_listener.py", 90, *spec, env=graph_env, name="listener") as listener:
+        assert wait_until(lambda: "READY" in listener.stdout() or listener.proc.poll() is not None, 30), \
+            listener.describe()
+        rc, summary, child = run_launch(tmp_path / "run", graph_env, scenario, timeout_s=150)
+        assert rc == 0, child.describe()
+        assert listener.wait(timeout_s=30) == 0, listener.describe()
+        got = {}
+        for line in listener.stdout().splitlines():
+            if line.startswith("{"):
+                item = json.loads(line)
+                got[item["topic"]] = item
+    assert sorted(got) == sorted(topics)
+    for topic, ty in topics.items():
+        assert got[topic]["type"] == ty
+    odom = got["/robot_1/odom"]["msg"]
+    assert odom["header"]["frame_id"] == "map" and odom["child_frame_id"] == "robot_1/base_link"
+    q = odom["pose"]["pose"]["orientation"]
+    assert q["x"] == 0.0 and q["y"] == 0.0 and abs(q["z"] ** 2 + q["w"] ** 2 - 1.0) < 1e-12
+    te = got["/robot_2/tracking_error"]["msg"]
+    assert te["robot_id"] == 2 and te["frame"] == 0 and te["header"]["frame_id"] == "robot_2/base_link"
+    ref = got["/robot_1/reference"]["msg"]
+    assert ref["header"]["frame_id"] == "map"
+    assert got["/robot_1/coupling"]["msg"]["header"]["frame_id"] == "robot_1/base_link"
+    fm = got["/formation/metrics"]["msg"]
+    assert fm["pair_i"] == [1, 1, 1, 2, 2, 3] and fm["pair_j"] == [2, 3, 4, 3, 4, 4]
+    assert_no_node_left(tmp_path / "run")
+    assert os.path.isdir(tmp_path / "run" / "bag")
