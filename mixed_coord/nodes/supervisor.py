@@ -112,7 +112,7 @@ class Supervisor(GraphNode):
             self.status_path = str(Path(self.bag_path).parent / "graph_status.json")
         sc, m = self.sc, self.m
         self.q_ref = sc.reference.q_ref
-        self.metrics = MetricsAccumulator(m, self.ts, settle_windows(sc.perturbations, sc.steps))
+        self.metrics = MetricsAccumulator(m, self.ts, settle_windows(sc.perturbations, sc.steps), pairs=sc.metric_pairs)
         pairs = self.metrics.pairs
         self.pair_i, self.pair_j = [int(a) + 1 for a in pairs[:, 0]], [int(b) + 1 for b in pairs[:, 1]]
         self.engine = f"ros-{self.mode}"
