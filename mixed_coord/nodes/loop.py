@@ -58,8 +58,13 @@ class WaitLoop:
     def ok(self) -> bool:
         return self.context.ok()
 
-    def spin_once(self, timeout_s: float) -> bool:
+    def spin_once(self, timeout_s: float, wake_on=None) -> bool:
         """Wait at most ``timeout_s`` for messages and handle all that are ready.
+
+        ``wake_on``: only these subscriptions wake the wait (default: all); once
+        awake, every subscription is drained. A node that knows which message
+        comes last (the supervisor: the robots' StepDone) so handles a sample's
+        messages in one go instead of waking for each.
 
         Returns False once the context is shut down (SIGINT, SIGTERM).
         """
@@ -72,8 +77,12 @@ class WaitLoop:
         ws = self._ws
         ws.clear_entities()
         add = ws.add_subscription
-        for handle, _ in self._handles:
-            add(handle)
+        if wake_on is None:
+            for handle, _ in self._handles:
+                add(handle)
+        else:
+            for sub in wake_on:
+                add(sub.handle)
         ws.add_guard_condition(self._sigint_handle)
         timeout_ns = max(0, int(timeout_s * 1e9))
         now = time.monotonic_ns()
@@ -86,7 +95,10 @@ class WaitLoop:
                 return False
             raise
         ready = ws.get_ready_entities("subscription")
-        if ready:
+        if ready and wake_on is not None:
+            for handle, sub in self._handles:
+                self._drain(handle, sub)
+        elif ready:
             for handle, sub in self._handles:
                 if handle.pointer in ready:
                     self._drain(handle, sub)

@@ -140,6 +140,7 @@ class Supervisor(GraphNode):
         self.pub_finished = self.create_publisher(StepDone, FINISHED_TOPIC, LATCHED)
         if not self.realtime:
             self.sub_done = self.loop.subscribe(StepDone, STEP_DONE_TOPIC, self.on_step_done, DATA)
+            self.wake_on = [self.sub_done]
             self.ready = set()
             self.loop.subscribe(StepDone, READY_TOPIC, self.on_ready, LATCHED_READER)
 
@@ -360,7 +361,11 @@ class Supervisor(GraphNode):
                 self._fail(names, f"{what} within {self.step_timeout_s:g} s",
                            f"lock-step run stopped at sample {k} (t = {k * self.ts:g} s)")
                 return self._end()
-            if not self.loop.spin_once(min(left, 0.5)):
+            # The robots' StepDone comes after everything else of theirs: wake on it alone, then take
+            # all that has arrived at once; only if something is still missing wait on every topic.
+            acked = s.have["step_done"].all() or k == self.N
+            wake = None if acked else self.wake_on
+            if not self.loop.spin_once(min(left, 0.5 if wake is not None else 0.002), wake_on=wake):
                 return self._end("interrupted", f"interrupted at sample {k}")
 
     # --- real-time ---------------------------------------------------------
