@@ -41,7 +41,8 @@ that were missed altogether are overruns too, and the previous command is
 held through them (zero-order hold). A node that starts after sample 0
 (restarted, or started late) joins at the current sample from its reference
 pose, i.e. with zero error. ``stale_after_s`` > 0 drops held neighbour values
-older than that (default 0: keep the last value, as the spec says).
+older than that in real time (default 0: keep the last value, as the spec
+says; lock-step always keeps it).
 """
 
 from __future__ import annotations
@@ -69,8 +70,9 @@ class RobotNode(GraphNode):
     def __init__(self):
         super().__init__("robot_node")
         self.robot_id = self.param("robot_id", 0, "this robot's number, 1..m (robot_<i> in topic names)")
-        self.stale_after_s = self.param("stale_after_s", 0.0, "drop held neighbour values older than this "
-                                        "(s); 0 keeps the last value for ever (the spec's semantics)")
+        self.stale_after_s = self.param("stale_after_s", 0.0, "real-time mode: drop held neighbour values older "
+                                        "than this (s); 0 keeps the last value for ever (the spec's semantics; "
+                                        "lock-step always does)")
         if not 1 <= self.robot_id <= self.m:
             raise BadParameter("robot_id", self.robot_id, f"must be a robot of the scenario, 1..{self.m}",
                                f"node {self.get_name()}")
@@ -199,7 +201,7 @@ class RobotNode(GraphNode):
             got = self.inbox.latest(j)
             if got is None:
                 continue
-            if self.stale_after_s > 0 and (k - got[0]) * self.ts > self.stale_after_s:
+            if self.realtime and self.stale_after_s > 0 and (k - got[0]) * self.ts > self.stale_after_s:
                 continue
             held[j] = got[1]
         return held

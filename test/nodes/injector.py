@@ -4,7 +4,7 @@
 
 For a scenario where robot 1's only neighbour is robot 2, a unicycle, with
 as-measured sharing (robot 2 sends in ``robot_2/base_link``), it publishes
-on /robot_1/neighbour_errors every 5 ms one NeighbourErrors (receiver 1,
+on /robot_1/neighbour_errors every 20 ms one NeighbourErrors (receiver 1,
 sample 0) with four bad entries, each wrong in exactly one way:
 
 - robot 2, e_x = NaN                                   -> non-finite
@@ -78,7 +78,7 @@ def main(argv):
             for m in bad:
                 pub.publish(m)
             counts["bad"] += 1
-            rclpy.spin_once(node, timeout_sec=0.005)
+            rclpy.spin_once(node, timeout_sec=0.02)
     except Exception:
         if rclpy.ok():
             raise

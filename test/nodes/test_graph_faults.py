@@ -123,3 +123,29 @@ def test_ctrl_c_stops_every_node(graph_env, tmp_path):
     assert all(n["returncode"] is not None for n in nodes.values())
     # the supervisor closed its bag on the way out
     assert sum(1 for _ in open_bag(out / "bag", topics=["/clock"])) > 1
+
+
+def test_divergence_stops_where_the_reference_engine_stops(graph_env, tmp_path):
+    from mixed_coord.core.scenario import load_scenario
+    from mixed_coord.sim.engine import simulate
+    from mixed_coord.sim.result import Result
+
+    scenario = write_scenario(tmp_path / "input.yaml", {
+        "time.steps": 300, "safety.max_error_m": 0.3,
+        "perturbations": [{"kind": "drive-away", "robot": 2, "start_step": 50, "stop_step": 200,
+                           "twist": [0.5, 0.0, 0.0]}]})
+    out = tmp_path / "run"
+    rc, summary, child = run_launch(out, graph_env, scenario, timeout_s=120)
+    assert rc == 1, child.describe()
+    ref = simulate(load_scenario(out / "scenario.yaml"))
+    assert ref.meta["status"] == "diverged" and "robot 2 diverged" in ref.meta["message"]
+    g = summary["graph"]
+    assert g["status"] == "diverged" and g["message"] == ref.meta["message"], g
+    got = Result.load(out / "result.npz")
+    assert got.meta["status"] == "diverged" and summary["status"] == "diverged"
+    T = ref.q.shape[0]
+    assert got.q.shape[0] == T and got.twists.shape[0] >= T - 1
+    np.testing.assert_array_equal(got.q[:T - 1, :, :2], ref.q[:T - 1, :, :2])
+    np.testing.assert_array_equal(got.q[T - 1, :2, :2], ref.q[T - 1, :2, :2])  # robots 1..2 were measured
+    np.testing.assert_array_equal(got.twists[:T - 1], ref.twists)
+    assert_no_node_left(out)

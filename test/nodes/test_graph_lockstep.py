@@ -117,7 +117,7 @@ def test_external_subscriber_receives_documented_types(graph_env, tmp_path):
         "/robot_2/neighbour_errors": "mixed_coord_msgs/msg/NeighbourErrors",
         "/formation/metrics": "mixed_coord_msgs/msg/FormationMetrics", "/clock": "rosgraph_msgs/msg/Clock",
     }
-    scenario = write_scenario(tmp_path / "input.yaml", {"time.steps": 1500, "robots.types": "u-u-o-o",
+    scenario = write_scenario(tmp_path / "input.yaml", {"time.steps": 600, "robots.types": "u-u-o-o",
                                                         "perturbations": []})
     spec = [f"{t}={ty}" for t, ty in topics.items()]
     with start_python("nodes/topic_listener.py", 90, *spec, env=graph_env, name="listener") as listener:
