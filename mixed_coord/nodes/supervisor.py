@@ -43,6 +43,7 @@ from pathlib import Path
 import numpy as np
 from rclpy.serialization import serialize_message
 
+from ..bag.reader import SCENARIO_TOPIC
 from ..core import topics as tp
 from ..core.errors import SimulationDiverged
 from ..core.io import atomic_write_text
@@ -57,7 +58,6 @@ from .names import (FINISHED_TOPIC, READY_TOPIC, RELAY_ID, RELAY_LINK_STATS_TOPI
 from .qos import DATA, DATA_DEPTH, LATCHED, LATCHED_READER, STATS
 from .recorder import open_recorder, qos_yaml
 
-SCENARIO_TOPIC = "/mixed_coord/scenario"
 SCENARIO_TYPE = "std_msgs/msg/String"
 
 _MSG = {"odom": Odometry, "reference": PoseStamped, "tracking_error": TrackingError, "cmd_vel": Twist,
@@ -112,7 +112,8 @@ class Supervisor(GraphNode):
             self.status_path = str(Path(self.bag_path).parent / "graph_status.json")
         sc, m = self.sc, self.m
         self.q_ref = sc.reference.q_ref
-        self.metrics = MetricsAccumulator(m, self.ts, settle_windows(sc.perturbations, sc.steps), pairs=sc.metric_pairs)
+        self.metrics = MetricsAccumulator(m, self.ts, settle_windows(sc.perturbations, sc.steps),
+                                          pairs=sc.metric_pairs)
         pairs = self.metrics.pairs
         self.pair_i, self.pair_j = [int(a) + 1 for a in pairs[:, 0]], [int(b) + 1 for b in pairs[:, 1]]
         self.engine = f"ros-{self.mode}"

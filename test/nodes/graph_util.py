@@ -7,7 +7,6 @@ tests then check).
 
 import json
 import math
-import os
 import sys
 import time
 from pathlib import Path
