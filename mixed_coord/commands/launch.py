@@ -41,7 +41,7 @@ def add_arguments(p) -> None:
     add_scenario_arguments(p)
     p.add_argument("--mode", choices=MODES, default="lockstep",
                    help="lockstep (default): simulated time on /clock, one barrier per sample, the same numbers as "
-                   "'mixed-coord run'; realtime: every node ticks at Ts on the wall clock")
+                   "'mixed-coord run'; realtime: every node ticks at Ts on the machine's monotonic clock")
     p.add_argument("--out", type=Path, default=None,
                    help="output folder (default runs/<scenario>-<mode>); must not hold a bag already")
     p.add_argument("--timeout", type=_positive, default=10.0, metavar="S",
@@ -52,7 +52,8 @@ def add_arguments(p) -> None:
     p.add_argument("--start-delay", type=_positive, default=5.0, metavar="S",
                    help="real-time: sample 0 starts S seconds after launch (default 5)")
     p.add_argument("--stale-after", type=_nonneg, default=0.0, metavar="S",
-                   help="robots drop held neighbour values older than S seconds (default 0: keep the last one)")
+                   help="real-time: robots drop held neighbour values older than S seconds (default 0: keep the last "
+                   "one, as lock-step always does)")
     p.add_argument("--discovery-range", choices=DISCOVERY_RANGES, default=None,
                    help="ROS_AUTOMATIC_DISCOVERY_RANGE of the nodes (default LOCALHOST, or the environment's)")
     p.add_argument("--domain-id", type=int, default=None,
