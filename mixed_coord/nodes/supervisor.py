@@ -400,6 +400,9 @@ class Supervisor(GraphNode):
             if next_k <= self.N:
                 self.sample(next_k)
                 self.publish_clock(next_k)
+            # take what has queued up before judging samples complete (matters after a stall)
+            if not self.loop.spin_once(0.0):
+                return self._end("interrupted", f"interrupted at sample {next_k}")
             for k in range(self.finalised + 1, min(next_k - lag, self.N) + 1):
                 self.sample(k)
                 if not self.finalise(k):

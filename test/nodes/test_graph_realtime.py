@@ -18,7 +18,7 @@ from rosutil import ChildProcess, wait_until
 
 pytestmark = pytest.mark.ros
 
-STEPS = 600
+STEPS = 700
 KILL_AT, RESTART_AT = 150, 250
 START_DELAY_S = 4.0
 
@@ -70,8 +70,9 @@ def test_killed_robot_leaves_a_gap_and_rejoins(graph_env, tmp_path):
     gaps = s["graph"]["gaps"]
     assert "2" in gaps, gaps
     a, b = max(gaps["2"], key=lambda r: r[1] - r[0])
-    # robot 2 is missing from about the kill to about the restart (joining takes a Python start-up)
-    assert KILL_AT - 5 <= a <= KILL_AT + 15 and RESTART_AT <= b <= RESTART_AT + 150, gaps["2"]
+    # robot 2 is missing from about the kill to a while after the restart (a Python start-up, then
+    # discovery: what it publishes before the supervisor has matched it is lost)
+    assert KILL_AT - 5 <= a <= KILL_AT + 15 and RESTART_AT <= b <= RESTART_AT + 300, gaps["2"]
     for other in ("1", "3", "4"):  # the others went on (a loaded machine may drop a few samples)
         assert _present_share(gaps.get(other, []), KILL_AT, STEPS) > 0.8, gaps
     # it rejoined at the sample it found when it came up, from its reference pose, and ran to the end;
