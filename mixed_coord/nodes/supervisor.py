@@ -302,10 +302,16 @@ class Supervisor(GraphNode):
         if silent:
             names = [robot_node_name(i + 1) for i in silent]
             return names, f"no tracking error / reference of sample {k} from {', '.join(names)}"
-        undelivered = s.absent("neighbour_errors")
+        undelivered = [i for i in s.absent("neighbour_errors") if not s.have["step_done"][i]]
         if undelivered:
             return [RELAY_NODE], (f"all tracking errors of sample {k} are in but {RELAY_NODE} delivered nothing "
                                   f"to {', '.join(robot_node_name(i + 1) for i in undelivered)}")
+        unrecorded = s.absent("neighbour_errors")
+        if unrecorded:  # the robots finished, so the relay did deliver: the supervisor lost the message
+            names = [robot_node_name(i + 1) for i in unrecorded]
+            return [SUPERVISOR_NODE], (f"{', '.join(names)} finished sample {k} but the supervisor never received "
+                                       f"its neighbour_errors of that sample (pushed out of its queue of "
+                                       f"{DATA_DEPTH} by other publishers on the topic?)")
         stuck = sorted(set(s.absent("step_done")) | set(s.absent("cmd_vel")) | set(s.absent("coupling")) |
                        set(s.absent("odom")))
         names = [robot_node_name(i + 1) for i in stuck]

@@ -24,13 +24,42 @@ def write_scenario(path: Path, overrides: dict) -> Path:
     return path
 
 
-def start_launch(out: Path, env: dict, scenario, *args, name="launch") -> ChildProcess:
+class LaunchChild:
+    """A ``mixed-coord launch`` child: a :class:`rosutil.ChildProcess` whose description (its output and
+    the tail of every node log) survives :meth:`close`, for assertion messages."""
+
+    def __init__(self, out: Path, child: ChildProcess):
+        self.out, self.child, self._text = Path(out), child, None
+
+    @property
+    def pid(self):
+        return self.child.pid
+
+    def wait(self, timeout_s):
+        return self.child.wait(timeout_s)
+
+    def describe(self) -> str:
+        if self._text is not None:
+            return self._text
+        text = self.child.describe()
+        for log in sorted((self.out / "logs").glob("*.log")):
+            tail = log.read_text(errors="replace").splitlines()[-8:]
+            text += f"\n--- {log.name} (last lines):\n" + "\n".join(tail)
+        return text
+
+    def close(self) -> None:
+        if self._text is None:
+            self._text = self.describe()
+            self.child.close()
+
+
+def start_launch(out: Path, env: dict, scenario, *args, name="launch") -> LaunchChild:
     argv = [sys.executable, "-m", "mixed_coord.cli", "launch", str(scenario), "--out", str(out), *map(str, args)]
-    return ChildProcess(argv, env=env, name=name)
+    return LaunchChild(out, ChildProcess(argv, env=env, name=name))
 
 
 def run_launch(out: Path, env: dict, scenario, *args, timeout_s=120.0):
-    """Run a launch to its end; returns (exit status, summary dict or None, the ChildProcess)."""
+    """Run a launch to its end; returns (exit status, summary dict or None, the LaunchChild)."""
     child = start_launch(out, env, scenario, *args)
     try:
         rc = child.wait(timeout_s)

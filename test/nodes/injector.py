@@ -73,12 +73,16 @@ def main(argv):
     bad = bad_messages()
     print("READY", flush=True)
     deadline = time.monotonic() + duration_s
+    next_bad = time.monotonic()
     try:
         while rclpy.ok() and time.monotonic() < deadline:
-            for m in bad:
-                pub.publish(m)
-            counts["bad"] += 1
-            rclpy.spin_once(node, timeout_sec=0.02)
+            now = time.monotonic()
+            if now >= next_bad:  # by the clock: its own messages wake spin_once too
+                for m in bad:
+                    pub.publish(m)
+                counts["bad"] += 1
+                next_bad = now + 0.02
+            rclpy.spin_once(node, timeout_sec=max(0.0, next_bad - time.monotonic()))
     except Exception:
         if rclpy.ok():
             raise
