@@ -185,6 +185,8 @@ def run(args) -> int:
                 break
             time.sleep(0.05)
     finally:
+        # nodes that had died before the end (killed, crashed): the supervisor only sees silence
+        died = {n.name: n.returncode for n in nodes if n.name != "supervisor" and n.returncode not in (None, 0)}
         stop_all(nodes, grace_s=0.0 if stop.signal is not None else 3.0)
         for s, h in old.items():
             signal.signal(s, h)
@@ -194,7 +196,7 @@ def run(args) -> int:
         print(f"mixed-coord launch: interrupted ({signal.Signals(stop.signal).name}); all nodes stopped",
               file=sys.stderr)
         return 130
-    return _finish(sc, args, out, bag, status_path, nodes, wall)
+    return _finish(sc, args, out, bag, status_path, nodes, wall, died)
 
 
 def _write_graph(out: Path, nodes, env: dict, mode: str, start_ns: int) -> None:
@@ -205,7 +207,16 @@ def _write_graph(out: Path, nodes, env: dict, mode: str, start_ns: int) -> None:
     atomic_write_text(out / "graph.json", json.dumps(doc, indent=2) + "\n")
 
 
-def _finish(sc, args, out: Path, bag: Path, status_path: Path, nodes, wall: float) -> int:
+def _exit_text(rc: int) -> str:
+    if rc < 0:
+        try:
+            return f"was killed by {signal.Signals(-rc).name}"
+        except ValueError:
+            return f"was killed by signal {-rc}"
+    return f"exited with status {rc}"
+
+
+def _finish(sc, args, out: Path, bag: Path, status_path: Path, nodes, wall: float, died: dict) -> int:
     from ..bag.convert import bag_to_result
 
     try:
@@ -215,6 +226,11 @@ def _finish(sc, args, out: Path, bag: Path, status_path: Path, nodes, wall: floa
         graph = {"status": "failed", "message": f"the supervisor exited ({sup.returncode}) without a verdict; "
                  f"see {sup.log_path}"}
     graph["launch_wall_s"] = wall
+    graph["died"] = died
+    if died:
+        graph["message"] = (graph.get("message") or "") + " [" + "; ".join(
+            f"{name} (pid {next(n.pid for n in nodes if n.name == name)}) {_exit_text(rc)} before the end"
+            for name, rc in died.items()) + "]"
     graph["nodes"] = {n.name: {"pid": n.pid, "returncode": n.returncode, "stats": n.stats()} for n in nodes}
     result = None
     try:

@@ -62,7 +62,7 @@ class WaitLoop:
         """Wait at most ``timeout_s`` for messages and handle all that are ready.
 
         ``wake_on``: only these subscriptions wake the wait (default: all); once
-        awake, every subscription is drained. A node that knows which message
+        awake, or when the wait times out, every subscription is drained. A node that knows which message
         comes last (the supervisor: the robots' StepDone) so handles a sample's
         messages in one go instead of waking for each.
 
@@ -95,7 +95,7 @@ class WaitLoop:
                 return False
             raise
         ready = ws.get_ready_entities("subscription")
-        if ready and wake_on is not None:
+        if wake_on is not None:  # woken or timed out: take everything that is there
             for handle, sub in self._handles:
                 self._drain(handle, sub)
         elif ready:

@@ -307,11 +307,11 @@ class Supervisor(GraphNode):
             return [RELAY_NODE], (f"all tracking errors of sample {k} are in but {RELAY_NODE} delivered nothing "
                                   f"to {', '.join(robot_node_name(i + 1) for i in undelivered)}")
         unrecorded = s.absent("neighbour_errors")
-        if unrecorded:  # the robots finished, so the relay did deliver: the supervisor lost the message
+        if unrecorded:  # the robot got its delivery, the supervisor's copy never came
             names = [robot_node_name(i + 1) for i in unrecorded]
-            return [SUPERVISOR_NODE], (f"{', '.join(names)} finished sample {k} but the supervisor never received "
-                                       f"its neighbour_errors of that sample (pushed out of its queue of "
-                                       f"{DATA_DEPTH} by other publishers on the topic?)")
+            return [RELAY_NODE], (f"{', '.join(names)} finished sample {k} but its neighbour_errors never reached "
+                                  f"the supervisor ({RELAY_NODE} stopped while publishing it, or other publishers "
+                                  f"on the topic pushed it out of the supervisor's queue of {DATA_DEPTH})")
         stuck = sorted(set(s.absent("step_done")) | set(s.absent("cmd_vel")) | set(s.absent("coupling")) |
                        set(s.absent("odom")))
         names = [robot_node_name(i + 1) for i in stuck]
@@ -364,6 +364,9 @@ class Supervisor(GraphNode):
                 continue
             left = self.step_timeout_s - (time.monotonic() - t_k)
             if left <= 0:
+                self.loop.spin_once(0.0)  # whatever is queued counts
+                if s.missing == 0:
+                    continue
                 names, what = self.blame(k)
                 self._fail(names, f"{what} within {self.step_timeout_s:g} s",
                            f"lock-step run stopped at sample {k} (t = {k * self.ts:g} s)")

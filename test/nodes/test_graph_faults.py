@@ -70,6 +70,7 @@ def _kill_during_lockstep(graph_env, tmp_path, victim):
     g = s["graph"]
     assert g["status"] == "failed" and g["missing_nodes"] == [victim], g
     assert f"{victim} stopped answering" in g["message"]
+    assert g["died"] == {victim: -signal.SIGKILL} and "was killed by SIGKILL" in g["message"]  # the launcher saw it
     assert s["status"] == "failed"
     assert_no_node_left(out)
     return out, g

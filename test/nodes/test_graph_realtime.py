@@ -56,6 +56,7 @@ def _kill_and_restart(graph_env, tmp_path, victim, *launch_args):
     assert_no_node_left(out)
     s = read_json(out / "summary.json")
     assert s["graph"]["status"] == "completed", s["graph"]
+    assert s["graph"]["died"] == {victim: -signal.SIGKILL}
     return out, s, stats
 
 
