@@ -125,8 +125,12 @@ def run_benchmarks(quick: bool = False, peers: bool = False, ros: bool = True, l
     for kernel in kernels:
         for B, m, topo in sizes:
             n = steps if B * m <= 4096 else max(50, steps // 10)
-            add(bench_batched(B, m, topo, n, reps, kernel))
+            # P_T^form over all m(m-1)/2 pairs is O(m^2) by definition; large fleets use the graph's edges.
+            if m < 1024:
+                add(bench_batched(B, m, topo, n, reps, kernel))
             if m >= 64 and topo == "ring":
+                add(bench_batched(B, m, topo, n, reps, kernel, pairs="edges"))
+            elif m >= 1024:
                 add(bench_batched(B, m, topo, n, reps, kernel, pairs="edges"))
         add(bench_paper_study(reps if not quick else 1, kernel))
     if peers:
