@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import warnings
 from dataclasses import dataclass
+from functools import cached_property
 from pathlib import Path as FsPath
 
 import numpy as np
@@ -112,12 +113,24 @@ class Topology:
     gains: tuple
     allow_asymmetric: bool = False
 
+    @cached_property
+    def _neighbour_lists(self) -> list[list[int]]:
+        out: list[list[int]] = [[] for _ in range(self.size)]
+        for r, s in self.links:  # links are sorted, so each list is ascending
+            out[r].append(s)
+        return out
+
+    @cached_property
+    def _link_indices(self) -> dict:
+        return {lk: n for n, lk in enumerate(self.links)}
+
     def neighbours(self, i: int) -> list[int]:
-        """Senders whose errors robot ``i`` (0-based) uses, ascending."""
-        return [s for r, s in self.links if r == i]
+        """Senders whose errors robot ``i`` (0-based) uses, ascending (O(degree))."""
+        return list(self._neighbour_lists[i])
 
     def link_index(self, receiver: int, sender: int) -> int:
-        return self.links.index((receiver, sender))
+        """Position of the link (receiver, sender) in ``links`` (O(1)); KeyError if absent."""
+        return self._link_indices[(receiver, sender)]
 
     def gain_matrices(self):
         """K_x, K_y as (m, m) arrays, entry [i, j] the gain robot i applies to j's error."""

@@ -72,7 +72,7 @@ def simulate(sc: Scenario) -> Result:
                     got = inboxes[i].latest(j)
                     if got is not None:
                         held[j] = got[1]
-                        received[k, links.index((i, j))] = got[1]
+                        received[k, sc.topology.link_index(i, j)] = got[1]
                 cmd = a.command(k, e[k, i], held)
                 cmds.append(cmd)
                 inputs[k, i, :cmd.inp.shape[0]] = cmd.inp
