@@ -408,12 +408,22 @@ def _run(plan: _Plan, histories: bool):
         else:
             live = alive[:, None]
             x, y, th = np.where(live, nx, x), np.where(live, ny, y), np.where(live, nth, th)
+    metrics = finish_metrics(plan, sum_d2, sum_pe2, max_pe, samples, last_out, status, message)
+    if not histories:
+        return metrics
+    return [_member_result(plan, H, b, samples[b], status[b], message[b]) for b in range(B)]
+
+
+def finish_metrics(plan, sum_d2, sum_pe2, max_pe, samples, last_out, status, message) -> BatchMetrics:
+    """BatchMetrics from the accumulated sums (shared by the numpy loop and the compiled kernel).
+
+    ``last_out[b, n, i]``: the last step offset within perturbation window n at
+    which robot i was outside the 5 cm band (-1: never).
+    """
     n = np.maximum(samples, 1)[:, None]
-    p_form = np.sum(np.sqrt(sum_d2 / n), -1)
-    rms = np.sqrt(sum_pe2 / n)
     rts = []
     for b, ws in enumerate(plan.windows):
-        out = np.full((len(ws), m), np.inf)
+        out = np.full((len(ws), plan.m), np.inf)
         for i_w, (k0, k1) in enumerate(ws):
             k1c = min(k1, samples[b] - 1)
             if k0 > k1c:
@@ -422,10 +432,7 @@ def _run(plan: _Plan, histories: bool):
             lo = last_out[b, i_w]
             out[i_w] = np.where(lo < 0, 0.0, np.where(lo == k1c - k0, np.inf, (lo + 1) * plan.scs[b].ts_s))
         rts.append(out)
-    metrics = BatchMetrics(p_form, rms, max_pe, rts, samples, status, message)
-    if not histories:
-        return metrics
-    return [_member_result(plan, H, b, samples[b], status[b], message[b]) for b in range(B)]
+    return BatchMetrics(np.sum(np.sqrt(sum_d2 / n), -1), np.sqrt(sum_pe2 / n), max_pe, rts, samples, status, message)
 
 
 def _member_result(plan, H, b, n_samples, status, message) -> Result:

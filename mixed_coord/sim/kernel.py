@@ -251,7 +251,7 @@ def get_kernel():
 
 def run_numba(plan):
     """Metrics-only run of a batched plan through the compiled kernel -> BatchMetrics."""
-    from .batched import BatchMetrics, _reference_chunk
+    from .batched import finish_metrics
 
     k = get_kernel()
     B, m, N = plan.B, plan.m, plan.N
@@ -263,7 +263,6 @@ def run_numba(plan):
         comps.append(np.stack([ref.q_ref[..., 0], ref.q_ref[..., 1], ref.q_ref[..., 2], ref.qdot_ref[..., 0],
                                ref.qdot_ref[..., 1], ref.qdot_ref[..., 2], ref.v_ref, ref.omega_ref]))
     REF = np.ascontiguousarray(np.stack(comps, 2))                                   # (8, T, R, m)
-    del _reference_chunk
     full = lambda a: np.ascontiguousarray(np.broadcast_to(a, (B, m)) if np.ndim(a) < 2 else a)  # noqa: E731
     ts = np.array([s.ts_s for s in plan.scs])
     ug = np.array([s.unicycle_gains for s in plan.scs])
@@ -290,7 +289,6 @@ def run_numba(plan):
       plan.p_start, plan.p_stop, plan.p_drive, plan.p_twist, plan.p_push, w_cnt, w_k0, w_k1,
       plan.max_err[:, 0].copy(), REF, plan.ref_id, pairs[:, 0].copy(), pairs[:, 1].copy(), N, *out.values())
     samples = out["samples"]
-    n = np.maximum(samples, 1)[:, None]
     status, message = [], []
     for b in range(B):
         st = int(out["status"][b])
@@ -304,16 +302,5 @@ def run_numba(plan):
                   f"{plan.max_err[b, 0]} m")
         status.append("diverged")
         message.append(f"robot {i + 1} diverged at t = {kk * plan.scs[b].ts_s:.4f} s (step {kk}): {reason}")
-    rts = []
-    for b, ws in enumerate(plan.windows):
-        r = np.full((len(ws), m), np.inf)
-        for i_w, (k0, k1) in enumerate(ws):
-            k1c = min(k1, samples[b] - 1)
-            if k0 > k1c:
-                r[i_w] = np.nan
-                continue
-            lo = out["last_out"][b, i_w]
-            r[i_w] = np.where(lo < 0, 0.0, np.where(lo == k1c - k0, np.inf, (lo + 1) * plan.scs[b].ts_s))
-        rts.append(r)
-    return BatchMetrics(np.sum(np.sqrt(out["sum_d2"] / n), -1), np.sqrt(out["sum_pe2"] / n), out["max_pe"], rts,
-                        samples, status, message)
+    return finish_metrics(plan, out["sum_d2"], out["sum_pe2"], out["max_pe"], samples, out["last_out"], status,
+                          message)
