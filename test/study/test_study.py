@@ -199,3 +199,16 @@ def test_plot_and_animate_commands(tmp_path, capsys):
     assert main(["animate", str(out / "result.npz"), "--out", str(tmp_path / "a.avi")]) == 2
     assert "must end in .gif or .mp4" in capsys.readouterr().err
     assert main(["plot", str(tmp_path / "missing.npz")]) == 2
+
+
+@pytest.mark.ros
+def test_study_ros_check_runs_grid_points_through_the_graph(tmp_path, capsys):
+    st = small_study(tmp_path, steps=200, taus=(0.0, 0.03))
+    out = tmp_path / "out"
+    assert main(["study", str(st), "--out", str(out), "--quiet", "--ros", "--ros-sample", "2"]) == 0
+    checks = json.loads((out / "ros_check.json").read_text())
+    assert [c["run"] for c in checks] == [0, 11]
+    for c in checks:
+        assert c["max_abs_diff"] <= 1e-12 and math.isclose(c["p_ros"], c["p_in_process"], rel_tol=1e-12)
+        assert (out / c["bag"] / "metadata.yaml").is_file()
+    assert "largest difference from in-process" in capsys.readouterr().out
