@@ -20,6 +20,7 @@ import sys
 from pathlib import Path
 
 from ..core.errors import ConfigError
+from .common import number_type
 
 
 def add_arguments(p) -> None:
@@ -50,28 +51,8 @@ def add_arguments(p) -> None:
     ex.add_argument("--out", required=True, type=Path, metavar="BAGDIR", help="the new bag folder")
 
 
-def _rate(text: str) -> float:
-    import argparse
-
-    try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"invalid value {text!r}: must be a speed factor > 0") from None
-    if not (math.isfinite(v) and v > 0):
-        raise argparse.ArgumentTypeError(f"invalid value {text!r}: must be a finite speed factor > 0")
-    return v
-
-
-def _seconds(text: str) -> float:
-    import argparse
-
-    try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"invalid value {text!r}: must be a time in s >= 0") from None
-    if not (math.isfinite(v) and v >= 0):
-        raise argparse.ArgumentTypeError(f"invalid value {text!r}: must be a finite time in s >= 0")
-    return v
+_rate = number_type("a finite speed factor > 0", strict=True)
+_seconds = number_type("a finite time in s >= 0")
 
 
 def run(args) -> int:

@@ -29,14 +29,22 @@ def add_scenario_arguments(p: argparse.ArgumentParser) -> None:
                    help="override any scenario field, e.g. --set time.steps=1000 (value parsed as YAML)")
 
 
-def _tau(text: str) -> float:
-    try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"invalid value {text!r}: must be a delay in s, a number >= 0") from None
-    if not math.isfinite(v) or v < 0:
-        raise argparse.ArgumentTypeError(f"invalid value {text!r}: must be a finite delay >= 0 s")
-    return v
+def number_type(what: str, minimum: float = 0.0, strict: bool = False, integer: bool = False):
+    """An argparse ``type=`` for a finite number >= minimum (> minimum if ``strict``), named ``what`` in errors."""
+
+    def parse(text: str):
+        try:
+            v = int(text) if integer else float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"invalid value {text!r}: must be {what}") from None
+        if not (math.isfinite(v) and (v > minimum if strict else v >= minimum)):
+            raise argparse.ArgumentTypeError(f"invalid value {text!r}: must be {what}")
+        return v
+
+    return parse
+
+
+_tau = number_type("a finite delay in s, >= 0")
 
 
 def overrides_from_args(args) -> tuple[dict, dict]:

@@ -30,7 +30,7 @@ from pathlib import Path
 
 from ..core.errors import ConfigError
 from ..core.io import atomic_write_text
-from .common import add_scenario_arguments, scenario_from_args
+from .common import add_scenario_arguments, number_type, scenario_from_args
 from .run import _jsonable, format_table, summary_for
 
 DISCOVERY_RANGES = ("LOCALHOST", "SUBNET", "OFF", "SYSTEM_DEFAULT")
@@ -61,28 +61,8 @@ def add_arguments(p) -> None:
     p.add_argument("--json", action="store_true", help="print the summary as JSON instead of a table")
 
 
-def _positive(text: str) -> float:
-    import argparse
-
-    try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"invalid value {text!r}: must be a number of seconds > 0") from None
-    if not v > 0 or v != v or v == float("inf"):
-        raise argparse.ArgumentTypeError(f"invalid value {text!r}: must be a finite number of seconds > 0")
-    return v
-
-
-def _nonneg(text: str) -> float:
-    import argparse
-
-    try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"invalid value {text!r}: must be a number of seconds >= 0") from None
-    if not v >= 0 or v == float("inf"):
-        raise argparse.ArgumentTypeError(f"invalid value {text!r}: must be a finite number of seconds >= 0")
-    return v
+_positive = number_type("a finite number of seconds > 0", strict=True)
+_nonneg = number_type("a finite number of seconds >= 0")
 
 
 def graph_env(args, base=None) -> dict:
