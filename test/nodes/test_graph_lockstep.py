@@ -147,3 +147,30 @@ def test_external_subscriber_receives_documented_types(graph_env, tmp_path):
     assert fm["pair_i"] == [1, 1, 1, 2, 2, 3] and fm["pair_j"] == [2, 3, 4, 3, 4, 4]
     assert_no_node_left(tmp_path / "run")
     assert os.path.isdir(tmp_path / "run" / "bag")
+
+
+@pytest.mark.parametrize("name", ["uoou-complete-tau0", "ouuo-ring-tau5ms-platoon"])
+def test_bag_analyse_equals_the_supervisor_and_the_in_process_run(lockstep_runs, name):
+    """`mixed-coord bag analyse` of a recorded graph bag: the supervisor's published numbers and simulate()'s."""
+    import math
+
+    from mixed_coord.bag.analyse import analyse_bag
+    from mixed_coord.bag.reader import open_bag
+    from mixed_coord.core.metrics import coupling_power, lyapunov, p_form
+    from mixed_coord.core.scenario import load_scenario
+    from mixed_coord.sim.engine import simulate
+
+    out = lockstep_runs[name]
+    rep = analyse_bag(out / "bag")
+    published = [m.message for m in open_bag(out / "bag", ["/formation/metrics"])]
+    assert len(published) == STEPS + 1
+    last = published[-1]
+    assert math.isclose(rep["p_form"], last.p_form, rel_tol=1e-12)
+    sc = load_scenario(str(out / "scenario.yaml"))
+    ref = simulate(sc)
+    assert math.isclose(rep["p_form"], p_form(ref.q, ref.q_ref, sc.metric_pairs), rel_tol=1e-12)
+    V = lyapunov(ref.e)
+    phi = coupling_power(ref.e[:-1], ref.coupling)
+    for k in (0, STEPS // 2, STEPS - 1):
+        assert math.isclose(published[k].lyapunov_v, V[k], rel_tol=1e-12, abs_tol=1e-15)
+        assert math.isclose(published[k].coupling_power, phi[k], rel_tol=1e-9, abs_tol=1e-15)
