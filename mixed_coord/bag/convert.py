@@ -32,6 +32,7 @@ import yaml
 
 from ..core import topics as tp
 from ..core.errors import ConfigError
+from ..core.laws import received_in_own_frame, shared_error
 from ..core.metrics import MetricsAccumulator, pair_indices, settle_windows
 from ..core.scenario import Scenario, scenario_from_dict
 from ..sim.result import Result
@@ -133,6 +134,8 @@ def _write_result(w: BagWriter, result: Result, sc: Scenario, T: int, m: int, li
     delays = [int(d) for d in sc.link_delay_steps]
     frames = [_error_frame(uni[i], i + 1) for i in range(m)]
     shared_frame = frames if sc.sharing == "as-measured" else [(FRAME_WORLD, tp.WORLD_FRAME)] * m
+    # /robot_<i>/tracking_error carries what robot i shares (RobotAgent.shared), as the robot nodes publish it.
+    sent = shared_error(result.e, result.q[..., 2], sc.body_frame[None, :], sc.sharing).tolist()
     by_receiver = [[(n, s) for n, (r, s) in enumerate(links) if r == i] for i in range(m)]
     pairs = pair_indices(m)
     pair_i = (pairs[:, 0] + 1).astype(np.uint32)
@@ -158,9 +161,10 @@ def _write_result(w: BagWriter, result: Result, sc: Scenario, T: int, m: int, li
             w.write_msg(topic[i, "reference"], PoseSt(header=header(k, tp.WORLD_FRAME), pose=Pose(
                 position=Point(x=xr, y=yr, z=0.0), orientation=_quat(Quat, thr))), t_ns)
             fr, fid = frames[i]
+            tfr, tfid = shared_frame[i]
             w.write_msg(topic[i, "tracking_error"], TE(
-                header=header(k, fid), robot_id=i + 1, sequence=k, sample_index=k,
-                e_x=e[k][i][0], e_y=e[k][i][1], e_theta=e[k][i][2], frame=fr), t_ns)
+                header=header(k, tfid), robot_id=i + 1, sequence=k, sample_index=k,
+                e_x=sent[k][i][0], e_y=sent[k][i][1], e_theta=e[k][i][2], frame=tfr), t_ns)
             if not has_cmd:
                 continue
             w.write_msg(topic[i, "cmd_vel"], twist, t_ns)
@@ -314,6 +318,8 @@ def bag_to_result(path, scenario: Scenario | None = None) -> Result:
     q, qr, e = q[:T], qr[:T], e[:T]
     twists, coupling = twists[:T - 1], coupling[:T - 1]
     _unwrap_headings(q, sc)
+    if sc.sharing != "as-measured":  # recorded: R(θ) e of unicycles; the Result holds the errors the laws used
+        e[..., :2] = received_in_own_frame(e[..., :2], q[..., 2], sc.body_frame[None, :], sc.sharing)
     try:
         inputs = _inputs(sc, twists)
     except ConfigError as exc:

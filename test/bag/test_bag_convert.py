@@ -258,3 +258,30 @@ def test_result_to_bag_refuses_another_scenario(short_run, tmp_path):
     fewer = load_scenario("paper", {"time.steps": 200, "perturbations": []})
     with pytest.raises(ConfigError, match="time grid"):
         result_to_bag(orig, fewer, tmp_path / "y")
+
+
+def test_world_frame_sharing_round_trip(tmp_path):
+    """Bags carry what robots share (R(θ) e for unicycles with world-frame sharing); the Result gets e back."""
+    import numpy as np
+
+    from mixed_coord.bag.convert import bag_to_result, result_to_bag
+    from mixed_coord.bag.reader import open_bag
+    from mixed_coord.core.laws import shared_error
+    from mixed_coord.core.scenario import load_scenario
+    from mixed_coord.sim.engine import simulate
+
+    sc = load_scenario("paper", {"time.steps": 120, "perturbations": [], "coupling.sharing": "world-frame",
+                                 "robots.types": "u-o-u-o", "communication.tau_s": 0.02})
+    r = simulate(sc)
+    result_to_bag(r, sc, tmp_path / "b")
+    sent = shared_error(r.e, r.q[..., 2], sc.body_frame[None, :], sc.sharing)
+    n = 0
+    for msg in open_bag(tmp_path / "b", ["/robot_1/tracking_error", "/robot_2/tracking_error"]):
+        te = msg.message
+        assert (te.e_x, te.e_y) == tuple(sent[te.sample_index, te.robot_id - 1])
+        n += 1
+    assert n == 2 * 121
+    assert not np.allclose(sent[..., 0, :], r.e[..., 0, :2])   # the rotation is not the identity here
+    back = bag_to_result(tmp_path / "b")
+    np.testing.assert_allclose(back.e, r.e, rtol=0, atol=1e-12)
+    np.testing.assert_array_equal(back.received, r.received)

@@ -133,8 +133,8 @@ def assert_equals_simulate(out: Path, compare_received: bool = True) -> None:
     coupling bit for bit, headings modulo 2π to 1e-12, p_form to 1e-12.
 
     The recorded tracking errors are what the robots share (``RobotAgent.shared``): with world-frame
-    sharing a unicycle's (e_x, e_y) is R(θ) e, so they are compared with that, computed from the
-    reference engine's own e and θ by the core function the robots call.
+    sharing a unicycle's (e_x, e_y) is R(θ) e, checked bit for bit in the bag; bag_to_result rotates
+    them back, so the Result's errors equal the reference engine's to rounding.
     """
     from mixed_coord.commands.run import summary_for
     from mixed_coord.core.scenario import load_scenario
@@ -150,12 +150,17 @@ def assert_equals_simulate(out: Path, compare_received: bool = True) -> None:
     dth = (got.q[..., 2] - ref.q[..., 2] + math.pi) % (2 * math.pi) - math.pi
     assert np.max(np.abs(dth)) <= 1e-12
     np.testing.assert_array_equal(got.q_ref[..., :2], ref.q_ref[..., :2])
-    want_e = ref.e.copy()
-    if sc.sharing != "as-measured":
+    if sc.sharing == "as-measured":
+        np.testing.assert_array_equal(got.e, ref.e)
+    else:  # recorded as shared, R(θ) e, and rotated back by bag_to_result
+        np.testing.assert_allclose(got.e, ref.e, rtol=0, atol=1e-12)
+        from mixed_coord.bag.reader import open_bag
         from mixed_coord.core.laws import shared_error
 
-        want_e[..., :2] = shared_error(ref.e, ref.q[..., 2], sc.body_frame[None, :], sc.sharing)
-    np.testing.assert_array_equal(got.e, want_e)
+        sent = shared_error(ref.e, ref.q[..., 2], sc.body_frame[None, :], sc.sharing)
+        for msg in open_bag(out / "bag", [f"/robot_{i + 1}/tracking_error" for i in range(sc.m)]):
+            te = msg.message
+            assert (te.e_x, te.e_y) == tuple(sent[te.sample_index, te.robot_id - 1])
     np.testing.assert_array_equal(got.twists, ref.twists)
     np.testing.assert_array_equal(got.coupling, ref.coupling)
     np.testing.assert_allclose(got.inputs, ref.inputs, rtol=0, atol=1e-12)
