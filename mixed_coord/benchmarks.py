@@ -104,7 +104,8 @@ def machine() -> dict:
             "numpy": np.__version__, "processor": platform.processor() or platform.machine()}
 
 
-def run_benchmarks(quick: bool = False, peers: bool = False, ros: bool = True, log=print) -> dict:
+def run_benchmarks(quick: bool = False, peers: bool = False, ros: bool = True, log=print,
+                   engines: bool = True) -> dict:
     """All measurements; ``quick`` shrinks sizes and repetitions (for a smoke run)."""
     from .sim.kernel import available as numba_available
 
@@ -116,8 +117,9 @@ def run_benchmarks(quick: bool = False, peers: bool = False, ros: bool = True, l
         out["results"].append(r)
         log(_line(r))
 
-    add(bench_reference(reps, steps))
-    kernels = ["numpy"] + (["numba"] if numba_available() else [])
+    kernels = (["numpy"] + (["numba"] if numba_available() else [])) if engines else []
+    if engines:
+        add(bench_reference(reps, steps))
     sizes = [(1, 4, "complete"), (196, 4, "complete"), (10000, 4, "complete"), (1, 64, "ring"),
              (196, 64, "ring"), (1, 64, "complete"), (1, 1024, "ring"), (1, 1024, "complete")]
     if quick:

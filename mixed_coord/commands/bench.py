@@ -12,13 +12,14 @@ def add_arguments(p) -> None:
     p.add_argument("--peers", action="store_true", help="also time IR-SIM on the same loop "
                    "(bench/peers/run_irsim.sh: its own venv, installed from PyPI on first use)")
     p.add_argument("--no-ros", action="store_true", help="skip the ROS 2 graph benchmarks")
+    p.add_argument("--no-engines", action="store_true", help="skip the in-process engine benchmarks")
 
 
 def run(args) -> int:
     from ..benchmarks import run_benchmarks
     from ..core.io import atomic_write_text
 
-    out = run_benchmarks(quick=args.quick, peers=args.peers, ros=not args.no_ros)
+    out = run_benchmarks(quick=args.quick, peers=args.peers, ros=not args.no_ros, engines=not args.no_engines)
     if args.json:
         atomic_write_text(args.json, json.dumps(out, indent=2) + "\n")
         print(f"wrote {args.json}")
