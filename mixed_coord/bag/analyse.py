@@ -16,7 +16,7 @@ import math
 import numpy as np
 
 from ..core import topics as tp
-from ..core.metrics import coupling_power, lyapunov, p_form, pair_distance_errors, summarize
+from ..core.metrics import coupling_power, lyapunov, p_form, pair_distance_errors, robot_table, summarize
 from ..core.scenario import Scenario, scenario_from_dict
 from .convert import bag_to_result
 from .reader import open_bag
@@ -163,17 +163,5 @@ def format_analysis(a: dict) -> str:
         if s:
             lines.append(f"{label:>7}: min {s['min']:.6g}, max {s['max']:.6g}, mean {s['mean']:.6g}, final "
                          f"{s['final']:.6g}, max |.| {s['max_abs']:.6g} at t = {s['t_max_abs_s']:.4g} s")
-    letters = a["types"].split("-")
-    pert = a.get("resettling_time_s", [])
-    hdr = f"{'robot':>5} {'type':>5} {'RMS err (m)':>12} {'max err (m)':>12}"
-    for p in pert:
-        hdr += f" {'settle r' + str(p['robot']) + '@' + str(p['stop_step']) + ' (s)':>18}"
-    lines.append(hdr)
-    per = a.get("resettling_time_per_robot_s", [])
-    for i, letter in enumerate(letters):
-        row = (f"{i + 1:>5} {letter:>5} {_fmt(a['rms_position_error_m'][i], '12.6f'):>12} "
-               f"{_fmt(a['max_position_error_m'][i], '12.6f'):>12}")
-        for n in range(len(pert)):
-            row += f" {_fmt(per[n][i], '.2f'):>18}"
-        lines.append(row)
+    lines += robot_table(a, a["types"].split("-"), label_width=5)
     return "\n".join(lines)

@@ -7,7 +7,7 @@ import math
 from pathlib import Path
 
 from ..core.io import atomic_write_text
-from ..core.metrics import summarize
+from ..core.metrics import robot_table, summarize
 from .common import add_scenario_arguments, scenario_from_args
 
 ENGINES = ("batched", "reference")
@@ -34,18 +34,7 @@ def format_table(sc, s: dict) -> str:
              f"P_T^form = {s['p_form']:.12g} m   ({s['status']})"]
     if s.get("message"):
         lines.append(f"  {s['message']}")
-    pert = s.get("resettling_time_s", [])
-    hdr = f"{'robot':>5} {'type':>8} {'RMS err (m)':>12} {'max err (m)':>12}"
-    for p in pert:
-        hdr += f" {'settle r' + str(p['robot']) + '@' + str(p['stop_step']) + ' (s)':>18}"
-    lines.append(hdr)
-    per = s.get("resettling_time_per_robot_s", [])
-    for i in range(sc.m):
-        row = f"{i + 1:>5} {sc.types[i]:>8} {s['rms_position_error_m'][i]:>12.6f} {s['max_position_error_m'][i]:>12.6f}"
-        for n in range(len(pert)):
-            v = per[n][i]
-            row += f" {('never' if v == 'inf' else '-' if v is None else f'{v:.2f}'):>18}"
-        lines.append(row)
+    lines += robot_table(s, sc.types)
     return "\n".join(lines)
 
 

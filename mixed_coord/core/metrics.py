@@ -243,6 +243,33 @@ def summarize(result, perturbations=None, ts_s: float | None = None, pairs=None)
     return out
 
 
+def robot_table(summary: dict, labels, label_width: int = 8) -> list[str]:
+    """Per-robot lines of a :func:`summarize` result: RMS and max error, re-settling after each perturbation.
+
+    ``labels`` names each robot's type (model names or letters); "never" marks a robot that did not re-settle.
+    """
+    def cell(v, spec):
+        if v is None:
+            return "-"
+        if v == "inf":
+            return "never"
+        return format(v, spec) if isinstance(v, (int, float)) else str(v)
+
+    pert = summary.get("resettling_time_s", [])
+    hdr = f"{'robot':>5} {'type':>{label_width}} {'RMS err (m)':>12} {'max err (m)':>12}"
+    for p in pert:
+        hdr += f" {'settle r' + str(p['robot']) + '@' + str(p['stop_step']) + ' (s)':>18}"
+    lines = [hdr]
+    per = summary.get("resettling_time_per_robot_s", [])
+    for i, label in enumerate(labels):
+        row = (f"{i + 1:>5} {label:>{label_width}} {cell(summary['rms_position_error_m'][i], '12.6f'):>12} "
+               f"{cell(summary['max_position_error_m'][i], '12.6f'):>12}")
+        for n in range(len(pert)):
+            row += f" {cell(per[n][i], '.2f'):>18}"
+        lines.append(row)
+    return lines
+
+
 def _num(x):
     x = float(x)
     if math.isnan(x):
