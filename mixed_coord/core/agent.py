@@ -5,8 +5,11 @@ inside each ROS 2 robot node, so both produce the same numbers. A sample k:
 
 1. :meth:`RobotAgent.measure` -> the tracking error e_k from the current pose;
 2. :meth:`RobotAgent.shared` -> the (e_x, e_y) it sends to its neighbours;
-3. :meth:`RobotAgent.command` -> input, body twist and coupling term from e_k and
-   the neighbour values held at k (newest sample that has arrived; none: no term);
+3. :meth:`RobotAgent.held_values` -> the neighbour values its law uses at k: the
+   newest sample that has arrived in its inbox, after the scenario's
+   stale-data policy (none: no term);
+   :meth:`RobotAgent.command` -> input, body twist and coupling term from e_k and
+   those values;
 4. :meth:`RobotAgent.advance` -> the pose at t_{k+1}.
 """
 
@@ -16,7 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .geometry import zoh_step
+from .geometry import rotate_inv, zoh_step
 from .laws import COUPLINGS, omni_law, received_in_own_frame, shared_error, tracking_error_body, \
     tracking_error_world, unicycle_law
 from .scenario import Scenario
@@ -69,6 +72,12 @@ class RobotAgent:
         topo = scenario.topology
         self.gains = {j: np.asarray(topo.gains[topo.link_index(index, j)], float) for j in self.neighbours}
         self.coupling_fn = COUPLINGS.get(scenario.coupling_law)
+        self.sat = scenario.coupling_saturation_m
+        self.stale_policy = scenario.channels.stale_policy
+        self.max_age = scenario.channels.max_age_samples
+        # Neighbours whose shared values are body-frame numbers (unicycles sharing as measured): `predict` turns them.
+        self.turns_with_ref = {j: scenario.types[j] == "unicycle" and scenario.sharing == "as-measured"
+                               for j in self.neighbours}
         self.perturbations = [p for p in scenario.perturbations if p.robot == index]
         self.q = np.array(scenario.initial_state()[index] if q0 is None else q0, dtype=float)
 
@@ -82,6 +91,35 @@ class RobotAgent:
         """The (e_x, e_y) sent to neighbours (2,), per the scenario's sharing mode."""
         return shared_error(e, self.q[2], self.unicycle, self.sc.sharing)
 
+    def held_values(self, k: int, inbox) -> dict:
+        """Neighbour values the law uses at sample k, from ``inbox`` (a core :class:`Inbox`) and the stale policy.
+
+        Returns a mapping neighbour (0-based) -> (ê_x, ê_y) as sent; a neighbour
+        missing from it contributes no term (nothing arrived yet, or its value
+        is older than ``max_age_s`` under ``drop-after-age``).
+        """
+        out = {}
+        for j in self.neighbours:
+            got = inbox.latest(j)
+            if got is None:
+                continue
+            ks, val = got
+            out[j] = self.stale_value(j, ks, k, val)
+            if out[j] is None:
+                del out[j]
+        return out
+
+    def stale_value(self, j: int, ks: int, k: int, val):
+        """Apply the stale-data policy to neighbour j's value sampled at ``ks`` and used at ``k`` (None: no term)."""
+        if self.stale_policy == "hold" or ks == k:
+            return val
+        if self.stale_policy == "drop-after-age":
+            return None if k - ks > self.max_age else val
+        if not self.turns_with_ref[j]:
+            return val
+        th = self.sc.reference.q_ref[:, j, 2]
+        return rotate_inv(th[k] - th[ks], np.asarray(val, float))
+
     def coupling(self, e: np.ndarray, received: dict) -> np.ndarray:
         """Coupling term (c_x, c_y) (2,) from the held neighbour values.
 
@@ -94,7 +132,7 @@ class RobotAgent:
             if val is None:
                 continue
             e_nb = received_in_own_frame(np.asarray(val, float), self.q[2], self.unicycle, self.sc.sharing)
-            c = c + self.coupling_fn(e[:2], e_nb, self.gains[j])
+            c = c + self.coupling_fn(e[:2], e_nb, self.gains[j], self.sat)
         return c
 
     def command(self, k: int, e: np.ndarray, received: dict) -> Command:

@@ -46,6 +46,10 @@ class DelayLine:
         Directed links, 0-based robot indices.
     delays : sequence of int
         Delay of each link in samples (>= 0).
+    arrivals : ndarray of int, shape (L, N), optional
+        Per-message arrival samples of a channel realisation
+        (:attr:`~mixed_coord.core.channels.Channels.realisation`; -1: lost);
+        when given, :meth:`send` follows it instead of the constant delays.
 
     Notes
     -----
@@ -56,6 +60,7 @@ class DelayLine:
 
     links: Sequence[tuple[int, int]]
     delays: Sequence[int]
+    arrivals: Any = None
     _pending: list = field(init=False, repr=False)
     _by_sender: dict = field(init=False, repr=False)
 
@@ -67,11 +72,19 @@ class DelayLine:
         for idx, (_, sender) in enumerate(self.links):
             self._by_sender.setdefault(sender, []).append(idx)
         self._counter = 0
+        self.lost = [0] * len(self.links)
 
     def send(self, sender: int, k: int, value: Any) -> None:
         """Send ``value`` sampled at sample ``k`` from ``sender`` on each of its links."""
         for idx in self._by_sender.get(sender, ()):
-            self.send_at(idx, k, k + int(self.delays[idx]), value)
+            if self.arrivals is None:
+                self.send_at(idx, k, k + int(self.delays[idx]), value)
+                continue
+            arrival = int(self.arrivals[idx, k]) if k < self.arrivals.shape[1] else k + int(self.delays[idx])
+            if arrival < 0:
+                self.lost[idx] += 1
+            else:
+                self.send_at(idx, k, arrival, value)
 
     def send_at(self, link: int, k: int, arrival: int, value: Any) -> None:
         """Put one message on ``link``, sampled at ``k``, usable from sample ``arrival``."""

@@ -134,11 +134,17 @@ def received_in_own_frame(e_nb, theta, body_frame, sharing: str):
 
 
 @COUPLINGS.register("paper")
-def paper_coupling(e_own, e_nb, k):
+def paper_coupling(e_own, e_nb, k, sat=None):
     """One link's contribution to the paper's coupling term (eq. 4/5, delayed: eq. 10/11).
 
     c_a = k_a · ê_a · (e_a − ê_a) / sqrt(1 + e_a² + ê_a²), per axis a ∈ {x, y}
     (as printed: per axis, not a 2-D norm).
+
+    Error dynamics: quadratic in the errors, so it vanishes to first order about
+    the reference (the linearised closed loop is the uncoupled one, whatever
+    the graph and the delay); without delay its contributions cancel in
+    Σ_i e_iᵀ c_i (Theorem 1), but it is not synchronising: an undisturbed robot
+    (e_i = 0) is pushed by −k ê_j² / sqrt(1 + ê_j²).
 
     Parameters
     ----------
@@ -148,12 +154,47 @@ def paper_coupling(e_own, e_nb, k):
         The neighbour's latest received (ê_x, ê_y).
     k : ndarray, shape (..., 2)
         Link gains (k_x, k_y).
+    sat : float, optional
+        Unused (the signature all coupling laws share).
 
     Returns
     -------
     ndarray, shape (..., 2)
     """
     return k * e_nb * (e_own - e_nb) / np.sqrt(1.0 + e_own * e_own + e_nb * e_nb)
+
+
+@COUPLINGS.register("consensus")
+def consensus_coupling(e_own, e_nb, k, sat=None):
+    """One link's contribution to the consensus (synchronisation) coupling: c_a = k_a (e_a − ê_a).
+
+    The mutual coupling on tracking errors of the cross-coupled and
+    virtual-structure literature (e.g. Sadowska et al., the paper's ref. [7]).
+    Omni robots (task-space injection, as-measured world-frame errors): with
+    ė_i = −K e_i − c_i the delay-free closed loop is, per axis a ∈ {x, y},
+    ė_a = −(k_a^o I_m + k_a^c L) e_a (L the graph Laplacian of the link
+    gains; stacked: ė = −(K ⊗ I + k·L) e), stable for every symmetric
+    non-negative gain graph because L ⪰ 0 and K ≻ 0. Unicycles: c_x adds to v
+    (ė_x ≈ −k_x^u e_x − c_x) and c_y to ω, which moves e_y through
+    ė_y ≈ v_r e_θ; the linearisation about the reference is time varying
+    (v_r, ω_r) and its stability is what ``mixed-coord analyze`` computes.
+
+    Parameters and return value as :func:`paper_coupling`.
+    """
+    return k * (e_own - e_nb)
+
+
+@COUPLINGS.register("consensus-saturated")
+def consensus_saturated_coupling(e_own, e_nb, k, sat=0.1):
+    """Consensus through a smooth saturation: c_a = k_a · s · tanh((e_a − ê_a) / s).
+
+    Equal to :func:`consensus_coupling` to first order (same linearisation, same
+    delay-free stability condition), but each link's term is bounded by
+    k_a · s however large a perturbation is (``coupling.saturation_m`` = s).
+
+    Parameters and return value as :func:`paper_coupling`; ``sat`` is s (> 0).
+    """
+    return k * (sat * np.tanh((e_own - e_nb) / sat))
 
 
 def unicycle_law(e, v_r, omega_r, gains, c):

@@ -18,6 +18,7 @@ from typing import Any
 
 import numpy as np
 
+from .channels import Channels, LinkChannel, parse_jitter, parse_loss, parse_stale
 from .delay import delay_samples
 from .errors import ConfigError
 from .fleet_reference import FleetReference, fleet_reference
@@ -51,8 +52,10 @@ DEFAULTS: dict[str, Any] = {
     "gains": {"unicycle": {"k_x": 0.4, "k_y": 100.0, "k_theta": 0.5},
               "omni": {"k_x": 2.0, "k_y": 1.0, "k_theta": 1.0}},
     "coupling": {"law": "paper", "sharing": "as-measured", "omni_injection": "task-space",
-                 "k_x": 0.06, "k_y": 10.0},
-    "communication": {"topology": "complete", "tau_s": 0.0, "link_tau_s": []},
+                 "k_x": 0.06, "k_y": 10.0, "saturation_m": 0.1},
+    "communication": {"topology": "complete", "tau_s": 0.0, "link_tau_s": [], "jitter": None, "loss": None,
+                      "reordering": True, "seed": 0, "stale": {"policy": "hold", "max_age_s": None},
+                      "link_channels": []},
     "perturbations": [
         {"kind": "drive-away", "robot": 2, "start_step": 1500, "stop_step": 1700, "twist": [0.5, 0.0, 0.0]},
         {"kind": "drive-away", "robot": 4, "start_step": 3500, "stop_step": 3700, "twist": [0.5, 0.0, 0.0]},
@@ -99,6 +102,11 @@ class Scenario:
         The reference.
     unicycle_gains, omni_gains : (k_x, k_y, k_θ)
     coupling_law, sharing, omni_injection : str
+    coupling_saturation_m : float
+        s of ``consensus-saturated`` (each link's term is bounded by k·s).
+    channels : Channels
+        Per-link jitter and loss, reordering, seed and stale-data policy
+        (``channels.realisation`` gives every message's arrival sample).
     topology : Topology
     link_delay_steps : tuple of int
         Delay d of each topology link in samples.
@@ -138,6 +146,8 @@ class Scenario:
     initial_heading: tuple | None
     max_error_m: float
     formation_pairs: str
+    coupling_saturation_m: float
+    channels: Channels
     data: dict = field(repr=False, compare=False)
     source: str | None = field(default=None, compare=False)
 
@@ -302,6 +312,53 @@ def _link_taus(cfg, topo: Topology, tau_s: float) -> tuple:
     return tuple(taus)
 
 
+def _link_keys(e, f: str, topo: Topology, extra: tuple) -> list:
+    """Directed links named by a per-link entry {between: [i, j]} or {to: i, from: j} (1-based) -> link indices."""
+    if not isinstance(e, dict):
+        raise ConfigError(f, e, "must be {between: [i, j], ...} or {to: i, from: j, ...}")
+    if "between" in e:
+        check_keys(e, ("between",) + extra, f, required=("between",))
+        pair = e["between"]
+        if not isinstance(pair, (list, tuple)) or len(pair) != 2:
+            raise ConfigError(join(f, "between"), pair, "must be two robot numbers [i, j]")
+        dirs = [(pair[0], pair[1]), (pair[1], pair[0])]
+    else:
+        check_keys(e, ("to", "from") + extra, f, required=("to", "from"))
+        dirs = [(e["to"], e["from"])]
+    out = []
+    for r, s in dirs:
+        for v in (r, s):
+            number(v, f, integer=True)
+        key = (int(r) - 1, int(s) - 1)
+        if key not in topo.links:
+            raise ConfigError(f, [int(r), int(s)], f"there is no link {s} -> {r} in topology {topo.name!r}")
+        out.append(topo.link_index(*key))
+    return out
+
+
+def _channels(com: dict, topo: Topology, link_tau: tuple, ts: float, steps: int, base_dir) -> Channels:
+    jit = parse_jitter(com.get("jitter"), "communication.jitter", base_dir)
+    loss = parse_loss(com.get("loss"), "communication.loss")
+    per = [LinkChannel(t, jit, loss) for t in link_tau]
+    entries = com.get("link_channels") or []
+    if not isinstance(entries, list):
+        raise ConfigError("communication.link_channels", entries, "must be a list of {between: [i, j] | to: i, "
+                          "from: j, jitter: ..., loss: ...}")
+    for n, e in enumerate(entries):
+        f = join("communication.link_channels", n)
+        for idx in _link_keys(e, f, topo, ("jitter", "loss")):
+            lc = per[idx]
+            per[idx] = LinkChannel(lc.tau_s, parse_jitter(e["jitter"], join(f, "jitter"), base_dir)
+                                   if "jitter" in e else lc.jitter,
+                                   parse_loss(e["loss"], join(f, "loss")) if "loss" in e else lc.loss)
+    reorder = com.get("reordering", True)
+    if not isinstance(reorder, bool):
+        raise ConfigError("communication.reordering", reorder, "must be true or false")
+    seed = number(com.get("seed", 0), "communication.seed", integer=True, nonneg=True)
+    policy, age = parse_stale(com.get("stale"), ts)
+    return Channels(tuple(per), reorder, int(seed), policy, age, ts, steps)
+
+
 def scenario_from_dict(raw: Any, source: str | None = None, base_dir: FsPath | None = None) -> Scenario:
     """Validate a scenario mapping (missing parts take the paper's defaults)."""
     try:
@@ -367,12 +424,14 @@ def _build(raw, base_dir) -> Scenario:
     sharing = choice(cp["sharing"], "coupling.sharing", SHARING_MODES)
     injection = choice(cp["omni_injection"], "coupling.omni_injection", OMNI_INJECTIONS)
     kxy = (number(cp["k_x"], "coupling.k_x", nonneg=True), number(cp["k_y"], "coupling.k_y", nonneg=True))
+    sat = number(cp["saturation_m"], "coupling.saturation_m", positive=True)
 
     com = d["communication"]
     topo = _resolve_topology(com["topology"], m, kxy, base_dir)
     tau = number(com["tau_s"], "communication.tau_s", nonneg=True)
     link_tau = _link_taus(com.get("link_tau_s"), topo, tau)
     delays = tuple(delay_samples(x, ts) for x in link_tau)
+    channels = _channels(com, topo, link_tau, ts, steps, base_dir)
 
     perts = d["perturbations"] or []
     if not isinstance(perts, list):
@@ -392,7 +451,8 @@ def _build(raw, base_dir) -> Scenario:
     d = to_plain(d)
 
     sc = Scenario(name, types, models, ts, steps, path, formation, omni_heading, ug, og, law, sharing, injection,
-                  kxy, topo, tau, link_tau, delays, perturbations, offsets, heading, max_err, formation_pairs, d)
+                  kxy, topo, tau, link_tau, delays, perturbations, offsets, heading, max_err, formation_pairs, sat,
+                  channels, d)
     _ = sc.reference  # validates the references (a unicycle's reference speed must stay > 0)
     return sc
 

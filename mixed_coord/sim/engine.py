@@ -41,7 +41,8 @@ def simulate(sc: Scenario) -> Result:
     m, N = sc.m, sc.steps
     agents = [RobotAgent(sc, i) for i in range(m)]
     links = sc.topology.links
-    line = DelayLine(links, sc.link_delay_steps)
+    line = DelayLine(links, sc.link_delay_steps,
+                     arrivals=sc.channels.realisation.arrival if sc.channels.random else None)
     inboxes = [Inbox(a.neighbours) for a in agents]
     T = N + 1
     q = np.full((T, m, 3), np.nan)
@@ -67,12 +68,9 @@ def simulate(sc: Scenario) -> Result:
                 inboxes[r].offer(s, ks, val)
             cmds = []
             for i, a in enumerate(agents):
-                held = {}
-                for j in a.neighbours:
-                    got = inboxes[i].latest(j)
-                    if got is not None:
-                        held[j] = got[1]
-                        received[k, sc.topology.link_index(i, j)] = got[1]
+                held = a.held_values(k, inboxes[i])
+                for j, val in held.items():
+                    received[k, sc.topology.link_index(i, j)] = val
                 cmd = a.command(k, e[k, i], held)
                 cmds.append(cmd)
                 inputs[k, i, :cmd.inp.shape[0]] = cmd.inp

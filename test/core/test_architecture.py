@@ -9,7 +9,7 @@ from mixed_coord.core.models import MODELS
 from mixed_coord.core.references import PATHS
 from mixed_coord.core.topology import TOPOLOGIES
 
-CORE = ["agent", "delay", "errors", "fleet_reference", "formations", "geometry", "io", "laws", "metrics", "models",
+CORE = ["agent", "channels", "delay", "errors", "fleet_reference", "formations", "geometry", "io", "laws", "metrics", "models",
         "references", "registry", "resources", "scenario", "schema", "topics", "topology"]
 
 
@@ -38,5 +38,5 @@ def test_every_registry_is_filled():
     assert MODELS.names() == ["omni3", "unicycle"]
     assert PATHS.names() == ["circle", "figure_eight", "line", "lissajous", "spline"]
     assert "platoon" in FORMATIONS and "triangle" in FORMATIONS
-    assert COUPLINGS.names() == ["paper"]
+    assert COUPLINGS.names() == ["consensus", "consensus-saturated", "paper"]
     assert TOPOLOGIES.names() == ["complete", "cross-pairs", "none", "pairs", "path", "ring", "star"]

@@ -96,3 +96,27 @@ def test_sharing_modes():
     assert np.allclose(received_in_own_frame(world, theta, True, "world-frame"), e[:2])
     assert np.array_equal(received_in_own_frame(world, theta, False, "world-frame"), world)
     assert np.array_equal(received_in_own_frame(world, theta, True, "as-measured"), world)
+
+
+def test_consensus_couplings_hand_values_bound_and_first_order():
+    from mixed_coord.core.laws import consensus_coupling, consensus_saturated_coupling
+
+    e, en, k = np.array([0.2, -0.1]), np.array([0.5, 0.3]), np.array([0.06, 10.0])
+    assert np.array_equal(consensus_coupling(e, en, k), [0.06 * -0.3, 10.0 * -0.4])
+    sat = consensus_saturated_coupling(e, en, k, 0.1)
+    assert np.allclose(sat, [0.06 * 0.1 * np.tanh(-3.0), 10.0 * 0.1 * np.tanh(-4.0)], rtol=1e-15)
+    big = consensus_saturated_coupling(np.array([100.0, -100.0]), np.zeros(2), k, 0.1)
+    assert np.all(np.abs(big) <= k * 0.1) and np.allclose(np.abs(big), k * 0.1)
+    small = np.array([1e-6, -2e-6])
+    assert np.allclose(consensus_saturated_coupling(small, np.zeros(2), k, 0.1), consensus_coupling(small, 0, k),
+                       rtol=1e-9)
+
+
+def test_consensus_is_zero_on_agreement_and_pulls_towards_the_neighbour():
+    from mixed_coord.core.laws import consensus_coupling
+
+    k = np.array([1.0, 1.0])
+    assert np.array_equal(consensus_coupling(np.array([0.3, 0.3]), np.array([0.3, 0.3]), k), [0.0, 0.0])
+    # omni: ė_i = −K e_i − c_i; with e_i = 0 and a displaced neighbour, c pushes e_i towards ê_j
+    c = consensus_coupling(np.zeros(2), np.array([0.2, -0.1]), k)
+    assert np.all(-c * np.array([0.2, -0.1]) > 0)
