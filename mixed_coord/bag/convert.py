@@ -132,6 +132,7 @@ def _write_result(w: BagWriter, result: Result, sc: Scenario, T: int, m: int, li
     q, qr, e = result.q.tolist(), result.q_ref.tolist(), result.e.tolist()
     tw, cp, rc = result.twists.tolist(), result.coupling.tolist(), result.received.tolist()
     delays = [int(d) for d in sc.link_delay_steps]
+    src = sc.channels.realisation.src if sc.channels.random else None
     frames = [_error_frame(uni[i], i + 1) for i in range(m)]
     shared_frame = frames if sc.sharing == "as-measured" else [(FRAME_WORLD, tp.WORLD_FRAME)] * m
     # /robot_<i>/tracking_error carries what robot i shares (RobotAgent.shared), as the robot nodes publish it.
@@ -175,7 +176,7 @@ def _write_result(w: BagWriter, result: Result, sc: Scenario, T: int, m: int, li
                 ex, ey = rc[k][n]
                 if not (math.isfinite(ex) and math.isfinite(ey)):
                     continue
-                ks = k - delays[n]
+                ks = k - delays[n] if src is None else int(src[n, k])
                 if ks < 0:
                     raise ConfigError("scenario", sc.name, f"robot {i + 1} holds robot {s + 1}'s error at sample "
                                       f"{k}, before anything can arrive with a delay of {delays[n]} samples")

@@ -7,7 +7,9 @@
 - ``replay BAG [--rate R] [--topics T ...]``: republish on the ROS 2 graph
   (imports rclpy; the others do not);
 - ``export RESULT.npz [--scenario S] --out BAGDIR``: an in-process Result as
-  the bag the ROS graph records (opens in Foxglove).
+  the bag the ROS graph records (opens in Foxglove);
+- ``trace BAG --out FILE``: the measured per-link delays of a recorded run, as a
+  trace file that ``communication.jitter: {kind: trace, file: FILE}`` replays.
 
 A missing or unreadable bag is a ConfigError: one line, exit status 2.
 """
@@ -50,6 +52,10 @@ def add_arguments(p) -> None:
     ex.add_argument("--scenario", help="scenario name or file of the run (default: the one stored in the Result)")
     ex.add_argument("--out", required=True, type=Path, metavar="BAGDIR", help="the new bag folder")
 
+    tr = sub.add_parser("trace", help="save a bag's measured per-link delays as a trace file a scenario can replay")
+    tr.add_argument("bag", metavar="BAG")
+    tr.add_argument("--out", required=True, type=Path, metavar="FILE", help="the trace file to write (YAML)")
+
 
 _rate = number_type("a finite speed factor > 0", strict=True)
 _seconds = number_type("a finite time in s >= 0")
@@ -57,7 +63,7 @@ _seconds = number_type("a finite time in s >= 0")
 
 def run(args) -> int:
     return {"info": _info, "analyse": _analyse, "analyze": _analyse, "replay": _replay,
-            "export": _export}[args.action](args)
+            "export": _export, "trace": _trace}[args.action](args)
 
 
 def _info(args) -> int:
@@ -112,6 +118,17 @@ def _export(args) -> int:
     info = bag_info(path)
     print(f"wrote {path}: {info['message_count']} messages on {len(info['topics'])} topics, "
           f"{info['duration_s']:.6g} s")
+    return 0
+
+
+def _trace(args) -> int:
+    from ..bag.trace import delay_trace, write_trace
+
+    trace = delay_trace(args.bag)
+    path = write_trace(trace, args.out)
+    print(f"wrote {path}: {trace['count']} delays on {len(trace['links'])} links; median "
+          f"{trace['median_s'] * 1e3:.3f} ms, 95th percentile {trace['p95_s'] * 1e3:.3f} ms, "
+          f"max {trace['max_s'] * 1e3:.3f} ms")
     return 0
 
 
