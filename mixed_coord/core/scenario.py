@@ -12,7 +12,7 @@ from __future__ import annotations
 import copy
 import math
 from dataclasses import dataclass, field
-from functools import cached_property
+from functools import cached_property, lru_cache
 from pathlib import Path as FsPath
 from typing import Any
 
@@ -172,7 +172,9 @@ class Scenario:
 
     @cached_property
     def reference(self) -> FleetReference:
-        return fleet_reference(self.path, self.formation, self.body_frame, self.times, self.omni_heading)
+        """The fleet's reference (read-only arrays, shared by scenarios that differ only elsewhere)."""
+        return _shared_reference(self.path, self.formation, tuple(bool(b) for b in self.body_frame), self.ts_s,
+                                 self.steps, self.omni_heading)
 
     @property
     def metric_pairs(self) -> np.ndarray:
@@ -196,6 +198,15 @@ class Scenario:
         import yaml
 
         return yaml.safe_dump(self.data, sort_keys=False, default_flow_style=None, width=100)
+
+
+@lru_cache(maxsize=32)
+def _shared_reference(path, formation, body_frame, ts_s, steps, omni_heading) -> FleetReference:
+    # A pure memo: studies build thousands of scenarios over a handful of distinct references.
+    ref = fleet_reference(path, formation, body_frame, np.arange(steps + 1) * ts_s, omni_heading)
+    for a in (ref.t, ref.q_ref, ref.qdot_ref, ref.v_ref, ref.omega_ref):
+        a.flags.writeable = False
+    return ref
 
 
 def _deep_merge(base: dict, over: dict) -> dict:

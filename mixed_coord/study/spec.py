@@ -116,7 +116,7 @@ def _build(raw, path: Path) -> Study:
     mode = choice(d.get("mode", "product"), "mode", ("product", "list"))
     report = d.get("report")
     if report is not None:
-        choice(report, "report", ("paper",))
+        choice(report, "report", ("paper", "beyond"))
     base = d["base"]
     if not isinstance(base, str):
         raise ConfigError("base", base, "must be a scenario name or file path")
