@@ -148,7 +148,7 @@ def heatmaps(tables, row_labels, col_labels, titles, out, suptitle=None, cmap="v
     return save(fig, out)
 
 
-def slices(series, col_labels, titles, out, suptitle=None):
+def slices(series, col_labels, titles, out, suptitle=None, ylabel="P_T^form (m)"):
     """Bar charts of P_T^form over topologies for a few robot-type groups (the paper's Fig. 5 and 6).
 
     ``series``: list (one per panel) of dicts label -> values over ``col_labels``.
@@ -163,7 +163,7 @@ def slices(series, col_labels, titles, out, suptitle=None):
         for j, (lab, vals) in enumerate(ser.items()):
             ax.bar(x + (j - (k - 1) / 2) * w, vals, w, label=lab)
         ax.set_xticks(x, col_labels, rotation=30, ha="right", fontsize=8)
-        ax.set_ylabel("P_T^form (m)")
+        ax.set_ylabel(ylabel)
         ax.set_title(title)
         ax.grid(True, axis="y", alpha=0.3)
         ax.legend(fontsize=8)
@@ -192,6 +192,34 @@ def time_series(result, out, title=None):
         ax.grid(True, alpha=0.3)
     if title:
         axs[0].set_title(title)
+    fig.tight_layout()
+    return save(fig, out)
+
+
+def line_panels(panels, x, titles, out, xlabel, ylabel="P_T^form (m)", suptitle=None, logx=False, logy=False,
+                xticks=None):
+    """One panel per entry of ``panels`` (dicts label -> y over ``x``), lines with markers; NaN/inf gaps."""
+    plt = _plt()
+    n = len(panels)
+    fig, axs = plt.subplots(1, n, figsize=(5.8 * n, 4.2), squeeze=False, sharey=True)
+    xs = np.asarray(x, float)
+    for ax, ser, title in zip(axs[0], panels, titles):
+        for lab, ys in ser.items():
+            ys = np.asarray(ys, float)
+            ax.plot(xs, np.where(np.isfinite(ys), ys, np.nan), marker="o", ms=4, lw=1.2, label=lab)
+        if logx:
+            ax.set_xscale("symlog", linthresh=float(min(v for v in xs if v > 0)) if (xs > 0).any() else 1.0)
+        if logy:
+            ax.set_yscale("log")
+        if xticks is not None:
+            ax.set_xticks(xs, xticks)
+        ax.set_xlabel(xlabel)
+        ax.set_title(title)
+        ax.grid(True, alpha=0.3)
+        ax.legend(fontsize=7)
+    axs[0][0].set_ylabel(ylabel)
+    if suptitle:
+        fig.suptitle(suptitle)
     fig.tight_layout()
     return save(fig, out)
 

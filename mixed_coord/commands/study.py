@@ -9,7 +9,7 @@ from .common import number_type
 
 
 def add_arguments(p) -> None:
-    p.add_argument("study", help="built-in study name (paper) or a study YAML file")
+    p.add_argument("study", help="built-in study name (paper, beyond) or a study YAML file")
     p.add_argument("--out", type=Path, help="output folder (default: study-<name>/); rerunning resumes it")
     p.add_argument("--jobs", type=_positive_int, default=1, help="local worker processes (default 1)")
     p.add_argument("--batch-size", type=_positive_int, default=None,
@@ -55,6 +55,12 @@ def run(args) -> int:
         rep = write_paper_report(study, out, rows, ros_checks)
         print(f"figures and REPORT.md in {out}/")
         print(claims_table(rep["claims"]))
+    if study.report == "beyond" and not args.no_report:
+        from ..study.beyond import claims_matrix, write_beyond_report
+
+        rep = write_beyond_report(study, out, rows)
+        print(f"figures, margins.json and REPORT.md in {out}/")
+        print(claims_matrix(rep["claims"]))
     if ros_checks:
         worst = max(c["max_abs_diff"] for c in ros_checks)
         print(f"ROS 2 graph, {len(ros_checks)} grid points: largest difference from in-process {worst:.3g} "
