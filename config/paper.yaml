@@ -35,15 +35,24 @@ gains:                              # section 4.1 (its second k_xui = 100 read a
   unicycle: {k_x: 0.4, k_y: 100.0, k_theta: 0.5}
   omni: {k_x: 2.0, k_y: 1.0, k_theta: 1.0}
 coupling:
-  law: paper                        # c_a,i = sum_j k_a e_aj (e_ai - e_aj) / sqrt(1 + e_ai^2 + e_aj^2)
+  law: paper                        # c_a,i = sum_j k_a e_aj (e_ai - e_aj) / sqrt(1 + e_ai^2 + e_aj^2);
+                                    # or consensus (k_a (e_ai - e_aj)), consensus-saturated (k_a s tanh(./s))
   sharing: as-measured              # or world-frame
   omni_injection: task-space        # or wheel (eq. 5 as printed)
   k_x: 0.06                         # gains of topology edges that give none
   k_y: 10.0
+  saturation_m: 0.1                 # s of consensus-saturated
 communication:
   topology: topologies/complete.yaml   # a file (relative to this one), a name (complete, ring, ...) or inline
   tau_s: 0.0                        # uniform delay; d = ceil(tau / Ts) samples
   link_tau_s: []                    # per-link overrides: {between: [i, j], tau_s: s} or {to: i, from: j, tau_s: s}
+  jitter: null                      # extra delay per message: uniform {max_s}, shifted-exponential {shift_s, mean_s},
+                                    # trace {delays_s: [...] | file: F, order: sample|replay}
+  loss: null                        # bernoulli {p} or gilbert-elliott {p_good_bad, p_bad_good, loss_good, loss_bad}
+  reordering: true                  # false: every link is FIFO
+  seed: 0                           # seeds every link's jitter and loss (SeedSequence(seed).spawn(links))
+  stale: {policy: hold, max_age_s: null}   # hold | drop-after-age (with max_age_s) | predict
+  link_channels: []                 # per-link jitter/loss: {between: [i, j], jitter: ..., loss: ...}
 perturbations:                      # drive-away: the robot applies a fixed body twist (u, s, r) instead of its law
   - {kind: drive-away, robot: 2, start_step: 1500, stop_step: 1700, twist: [0.5, 0.0, 0.0]}
   - {kind: drive-away, robot: 4, start_step: 3500, stop_step: 3700, twist: [0.5, 0.0, 0.0]}
