@@ -90,6 +90,62 @@ def graph_env(args, base=None) -> dict:
     return env
 
 
+#: RTPS well-known ports (RTPS 2.2, 9.6.1.1): PB + DG d + d1 + PG p is participant p's unicast discovery port
+_PB, _DG, _PG, _D1 = 7400, 250, 2, 10
+#: participant ids one domain's ports leave room for (PG p must stay below DG)
+MAX_PARTICIPANT_IDS = 120
+#: discovery ports beyond the graph's own participants, for outside tools (listeners, rviz, bag replay)
+EXTRA_PARTICIPANTS = 16
+
+
+def discovery_profile_xml(domain: int, participants: int) -> str:
+    """A Fast DDS profile whose initial peers are 127.0.0.1 at the discovery port of every participant id
+    0..participants-1 of ``domain``.
+
+    Why: with ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST, rmw_fastrtps turns multicast off and gives each
+    participant 127.0.0.1 as its only initial peer, without a port, on a UDP transport with
+    ``maxInitialPeersRange = 32``: a participant announces itself only to the discovery ports of
+    participant ids 0..31. Two participants whose ids are both 32 or more never announce to each
+    other (SPDP does not relay), so a graph of more than 32 processes does not connect (robots 33-64
+    and the relay of a 64-robot launch). Peers with explicit ports are not subject to that range and
+    rmw_fastrtps keeps them (it appends 127.0.0.1 to the profile's list), so discovery stays on this
+    host, unicast only, and reaches every participant id the launch can produce.
+    """
+    n = max(1, min(int(participants), MAX_PARTICIPANT_IDS))
+    peers = "\n".join(f"            <locator><udpv4><address>127.0.0.1</address><port>{_PB + _DG * domain + _D1 + _PG * p}"
+                      f"</port></udpv4></locator>" for p in range(n))
+    return f"""<?xml version="1.0" encoding="UTF-8" ?>
+<!-- written by mixed-coord launch: localhost-only discovery reaching participant ids 0..{n - 1} of domain {domain} -->
+<dds xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
+  <profiles>
+    <participant profile_name="mixed_coord_localhost_discovery" is_default_profile="true">
+      <rtps>
+        <builtin>
+          <initialPeersList>
+{peers}
+          </initialPeersList>
+        </builtin>
+      </rtps>
+    </participant>
+  </profiles>
+</dds>
+"""
+
+
+def add_discovery_profile(env: dict, out: Path, nodes: int) -> Path | None:
+    """Under localhost-only discovery (and unless the caller brought a Fast DDS profile of their own) write
+    ``out/fastdds_discovery.xml`` (:func:`discovery_profile_xml`, covering the graph's ``nodes`` participants
+    plus :data:`EXTRA_PARTICIPANTS`) and point FASTRTPS_DEFAULT_PROFILES_FILE at it (the name Fast DDS 2.x,
+    Jazzy's, reads); returns its path."""
+    if env.get("ROS_AUTOMATIC_DISCOVERY_RANGE") != "LOCALHOST" or env.get("FASTRTPS_DEFAULT_PROFILES_FILE") \
+            or env.get("RMW_IMPLEMENTATION") != "rmw_fastrtps_cpp":
+        return None
+    path = out / "fastdds_discovery.xml"
+    atomic_write_text(path, discovery_profile_xml(int(env["ROS_DOMAIN_ID"]), max(32, nodes + EXTRA_PARTICIPANTS)))
+    env["FASTRTPS_DEFAULT_PROFILES_FILE"] = str(path)
+    return path
+
+
 def node_commands(sc_path: Path, bag: Path, status: Path, m: int, mode: str, start_time_ns: int, args) -> dict:
     """Node name -> argv (``python -m mixed_coord.nodes.<module> --ros-args ...``)."""
     def ros(module, name, **params):
@@ -142,6 +198,7 @@ def run(args) -> int:
     sc_path = out / "scenario.yaml"
     atomic_write_text(sc_path, sc.to_yaml())
     env = graph_env(args)
+    add_discovery_profile(env, out, sc.m + 2)
     start_ns = time.monotonic_ns() + int(args.start_delay * 1e9) if args.mode == "realtime" else 0
     cmds = node_commands(sc_path, bag, status_path, sc.m, args.mode, start_ns, args)
     nodes = [NodeProcess(name, argv, out / "logs" / f"{name}.log") for name, argv in cmds.items()]
@@ -180,7 +237,8 @@ def run(args) -> int:
 
 
 def _write_graph(out: Path, nodes, env: dict, mode: str, start_ns: int) -> None:
-    keys = ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE", "RMW_IMPLEMENTATION", "AMENT_PREFIX_PATH")
+    keys = ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE", "RMW_IMPLEMENTATION", "AMENT_PREFIX_PATH",
+            "FASTRTPS_DEFAULT_PROFILES_FILE")
     doc = {"mode": mode, "start_time_ns": start_ns, "env": {k: env.get(k) for k in keys},
            "nodes": [{"name": n.name, "pid": n.pid, "returncode": n.returncode, "argv": n.argv,
                       "log": str(n.log_path), "signals": n.signals_sent} for n in nodes]}

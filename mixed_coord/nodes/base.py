@@ -8,8 +8,11 @@ SIGINT / SIGTERM before the end.
 from __future__ import annotations
 
 import json
+import os
+import resource
 import sys
 import time
+from pathlib import Path
 
 import rclpy
 from rcl_interfaces.msg import ParameterDescriptor
@@ -109,16 +112,41 @@ class GraphNode(Node):
 
     def print_stats(self, stats: dict) -> None:
         """The node's final counters, one JSON line on stdout (the orchestrator collects them)."""
-        print(STATS_PREFIX + json.dumps({"node": self.get_name(), **stats}, sort_keys=True), flush=True)
+        ru = resource.getrusage(resource.RUSAGE_SELF)  # every thread of the process, DDS's included
+        cpu = {"cpu_user_s": ru.ru_utime, "cpu_sys_s": ru.ru_stime}
+        print(STATS_PREFIX + json.dumps({"node": self.get_name(), **stats, **cpu}, sort_keys=True), flush=True)
 
 
 def run_node(factory, args=None) -> int:
-    """``main()`` of a node: init, build, run, shut down; returns the exit status."""
+    """``main()`` of a node: init, build, run, shut down; returns the exit status.
+
+    With ``MIXED_COORD_PROFILE_DIR`` set, the node runs under cProfile and writes
+    ``<dir>/<node name>.prof`` (pstats) when it ends: how the speed figures of the
+    README were traced to their causes.
+    """
+    prof_dir = os.environ.get("MIXED_COORD_PROFILE_DIR")
+    if not prof_dir:
+        return _run_node(factory, args)
+    import cProfile
+
+    prof = cProfile.Profile()
+    holder = []
+    try:
+        return prof.runcall(_run_node, factory, args, holder)
+    finally:
+        name = holder[0] if holder else f"node-{os.getpid()}"
+        Path(prof_dir).mkdir(parents=True, exist_ok=True)
+        prof.dump_stats(str(Path(prof_dir) / f"{name}.prof"))
+
+
+def _run_node(factory, args=None, holder=None) -> int:
     rclpy.init(args=args)
     node = None
     try:
         try:
             node = factory()
+            if holder is not None:
+                holder.append(node.get_name())
         except ConfigError as exc:
             print(f"error: {exc}", file=sys.stderr, flush=True)
             return EXIT_BAD_INPUT
