@@ -28,6 +28,8 @@ COMMANDS = {
     "plot": ("mixed_coord.commands.plot", "plot a run (result.npz or bag)"),
     "animate": ("mixed_coord.commands.animate", "animate a run into a GIF or MP4"),
     "bench": ("mixed_coord.commands.bench", "measure engine and ROS graph speed (medians, side by side)"),
+    "analyze": ("mixed_coord.commands.analyze", "analyse a scenario: V and φ, linearised loop, delay margins, sensitivity"),
+    "tune": ("mixed_coord.commands.tune", "choose coupling gains minimising mean P_T^form over perturbation cases"),
 }
 
 

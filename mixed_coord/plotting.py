@@ -315,3 +315,50 @@ def animate(result, out, fps: int = 25, speed: float = 4.0, progress=None, dpi: 
     anim.save(str(out), writer=writer, dpi=dpi)
     plt.close(fig)
     return out
+
+
+def analysis_figures(a: dict, out) -> list:
+    """Figures of a ``mixed-coord analyze`` mapping: V(t) and φ(t) of the theorem runs, frozen-time ρ(t).
+
+    Parameters
+    ----------
+    a : dict
+        :func:`mixed_coord.analysis.analyze.analyze`'s result (its ``_series`` holds the time series).
+    out : path
+        Folder; files ``analysis_energy`` and ``analysis_rho`` (PNG and SVG).
+
+    Returns
+    -------
+    list of Path
+    """
+    from pathlib import Path
+
+    plt = _plt()
+    out = Path(out)
+    files = []
+    series = a.get("_series")
+    if series:
+        fig, axes = plt.subplots(2, 1, figsize=(9, 6), sharex=True)
+        for key, label in (("theorem1", "no delay"), ("theorem2", "uniform delay")):
+            s = series[key]
+            axes[0].semilogy(s["t"], s["V"][:len(s["t"])], label=label)
+            axes[1].plot(s["t"], s["phi"], label=label)
+        axes[0].set_ylabel("V(t) = Σ eᵀe")
+        axes[1].set_ylabel("φ(t) = −Σ eᵀc")
+        axes[1].set_xlabel("t (s)")
+        for ax in axes:
+            ax.legend()
+            ax.grid(alpha=0.3)
+        files += save(fig, out / "analysis_energy")
+        plt.close(fig)
+    lin = a.get("linear")
+    if lin:
+        fig, ax = plt.subplots(figsize=(9, 3.5))
+        ax.plot(lin["t_s"], lin["rho"], ".-")
+        ax.axhline(1.0, color="k", lw=0.8)
+        ax.set_xlabel("t (s)")
+        ax.set_ylabel("frozen-time ρ")
+        ax.grid(alpha=0.3)
+        files += save(fig, out / "analysis_rho")
+        plt.close(fig)
+    return files
