@@ -23,14 +23,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..core.geometry import zoh_components
-from ..core.laws import (body_error, mat3_apply, omni_task_components, paper_coupling, unicycle_inputs,
-                         wheels_from_world, world_error)
+from ..core.geometry import wrap_angle
+from ..core.laws import mat3_apply, omni_task_components, paper_coupling
 from ..core.metrics import SETTLE_TOLERANCE_M, settle_windows
 from ..core.models import saturation_scale
 from .result import Result
 
 _CHUNK_BYTES = 3e7
+TWO_PI = 2.0 * np.pi
 
 
 @dataclass(frozen=True)
@@ -185,6 +185,22 @@ def _reference_chunk(plan: _Plan, k0: int, k1: int) -> np.ndarray:
     return np.ascontiguousarray(U[:, :, plan.ref_id])                              # (8, C, B, m)
 
 
+def _wrap(a):
+    """core.geometry.wrap_angle, exactly: for |π − a| < 2π numpy's float mod is t or t + 2π (fmod(t, 2π) = t)."""
+    t = np.pi - a
+    if np.abs(t).max(initial=0.0) < TWO_PI:
+        return np.pi - (t + (t < 0.0) * TWO_PI)
+    return wrap_angle(a)
+
+
+def _sinc(z):
+    """core.geometry.sinc for arrays: sin(z)/z, 1 where z = 0 (the fix-up only when some z is 0)."""
+    out = np.sin(z) / z
+    if not np.all(z):
+        out = np.where(z == 0.0, 1.0, out)
+    return out
+
+
 def simulate_batch(scenarios, histories: bool = False, kernel: str = "numpy"):
     """Run B scenarios together.
 
@@ -235,6 +251,10 @@ def _run(plan: _Plan, histories: bool):
         for n, (a, z) in enumerate(ws):
             w_k0[b, n], w_k1[b, n] = a, z
     last_out = np.full((B, max(nw, 1), m), -1, dtype=np.int64)
+    win_steps = np.zeros(T + 1, dtype=bool)          # steps inside some member's settling window
+    for ws in plan.windows:
+        for a, z in ws:
+            win_steps[max(a, 0):max(z + 1, 0)] = True
     BM = B * m
     ringx, ringy = np.zeros((D + 1, BM)), np.zeros((D + 1, BM))
     zeros = np.zeros((B, m))
@@ -250,20 +270,26 @@ def _run(plan: _Plan, histories: bool):
         if k >= ref_k1:
             ref_k0, ref_k1 = k, min(T, k + chunk)
             REF = _reference_chunk(plan, ref_k0, ref_k1)
+            drx, dry = REF[0][..., pa] - REF[0][..., pb], REF[1][..., pa] - REF[1][..., pb]
+            REFD = np.sqrt(drx * drx + dry * dry)          # reference pair distances, (C, B or 1, P)
         xr, yr, thr, xdr, ydr, thdr, vr, wr = REF[:, k - ref_k0]
-        # Errors (body frame for unicycles, world frame for omni robots).
-        ex_b, ey_b, eth = body_error(x, y, th, xr, yr, thr)
+        dref = REFD[k - ref_k0]
+        # Errors (body frame for unicycles, world frame for omni robots): core.laws.body_error and
+        # world_error transcribed, with cos θ and sin θ computed once per step for every use below.
+        cth, sth = np.cos(th), np.sin(th)
         dx, dy = xr - x, yr - y
-        ex = np.where(uni, ex_b, dx)
-        ey = np.where(uni, ey_b, dy)
-        # Divergence: the reference engine's check (first robot, non-finite first).
+        ex = np.where(uni, cth * dx + sth * dy, dx)
+        ey = np.where(uni, -sth * dx + cth * dy, dy)
+        eth = _wrap(thr - th)
+        # Divergence: the reference engine's check (first robot, non-finite first). A non-finite θ makes
+        # e_θ NaN, so one combined test suffices; the exact reasons are worked out only when it fails.
         dist = np.hypot(ex, ey)
-        bad = ~(dist <= plan.max_err) | np.isnan(eth) | ~np.isfinite(th)
+        chk = dist + 0.0 * eth
+        any_bad = not (chk <= plan.max_err).all()
         # Metrics of sample k.
         pe = np.sqrt(dx * dx + dy * dy)
-        drx, dry = xr[..., pa] - xr[..., pb], yr[..., pa] - yr[..., pb]
         dax, day = x[..., pa] - x[..., pb], y[..., pa] - y[..., pb]
-        delta = np.sqrt(drx * drx + dry * dry) - np.sqrt(dax * dax + day * day)
+        delta = dref - np.sqrt(dax * dax + day * day)
         if all_alive:
             sum_d2 += delta * delta
             sum_pe2 += pe * pe
@@ -275,7 +301,7 @@ def _run(plan: _Plan, histories: bool):
             sum_pe2 += np.where(live, pe * pe, 0.0)
             max_pe = np.where(live, np.maximum(max_pe, pe), max_pe)
             samples += alive
-        if nw:
+        if nw and win_steps[k]:
             inw = alive[:, None] & (w_k0 <= k) & (k <= w_k1)
             if inw.any():
                 upd = inw[..., None] & (pe[:, None, :] > SETTLE_TOLERANCE_M)
@@ -285,7 +311,8 @@ def _run(plan: _Plan, histories: bool):
             H["e"][k] = np.stack([ex, ey, eth], -1)
             H["q_ref"][k] = np.stack([np.broadcast_to(xr, (B, m)), np.broadcast_to(yr, (B, m)),
                                       np.broadcast_to(thr, (B, m))], -1)
-        if bad.any():
+        if any_bad:
+            bad = ~(dist <= plan.max_err) | np.isnan(eth) | ~np.isfinite(th)
             newly = alive & bad.any(-1)
             for b in np.nonzero(newly)[0]:
                 i = int(np.argmax(bad[b]))
@@ -301,7 +328,7 @@ def _run(plan: _Plan, histories: bool):
             break
         # Share (as measured, or world frame for unicycles), deliver through the ring buffer, couple.
         if plan.world_tx is not None:
-            c, s = np.cos(th), np.sin(th)
+            c, s = cth, sth
             shx = np.where(plan.world_tx, c * ex - s * ey, ex)
             shy = np.where(plan.world_tx, s * ex + c * ey, ey)
         else:
@@ -322,7 +349,7 @@ def _run(plan: _Plan, histories: bool):
             if histories:
                 H["received"][k] = np.where(present[..., None], np.stack([enbx, enby], -1), np.nan)
             if plan.world_tx is not None:  # a unicycle receiver rotates world errors into its body frame
-                c3, s3 = np.cos(th)[..., None], np.sin(th)[..., None]
+                c3, s3 = cth[..., None], sth[..., None]
                 rx = plan.world_tx[..., None]
                 enbx, enby = np.where(rx, c3 * enbx + s3 * enby, enbx), np.where(rx, -s3 * enbx + c3 * enby, enby)
             tx = paper_coupling(ex[..., None], enbx, plan.nb_kx)
@@ -359,7 +386,9 @@ def _run(plan: _Plan, histories: bool):
             cy = np.where(fixed, 0.0, cy)
         # Both laws; the type selects.
         if plan.any_uni:
-            v, w = unicycle_inputs(ex, ey, eth, vr, wr, plan.ug[0], plan.ug[1], plan.ug[2], cx, cy)
+            # core.laws.unicycle_inputs, transcribed (same order of operations).
+            v = vr * np.cos(eth) + plan.ug[0] * ex + cx
+            w = wr + plan.ug[1] * vr * ey * _sinc(eth) + plan.ug[2] * eth + cy
             if fixed is not None:
                 v, w = np.where(fixed, ftw[..., 0], v), np.where(fixed, ftw[..., 2], w)
         else:
@@ -371,7 +400,8 @@ def _run(plan: _Plan, histories: bool):
                 tcx, tcy = cx, cy
             vx, vy, vt = omni_task_components(ex, ey, eth, xdr, ydr, thdr, plan.og[0], plan.og[1], plan.og[2],
                                               tcx, tcy)
-            w1, w2, w3 = wheels_from_world(plan.Bi, th, vx, vy, vt)
+            # core.laws.wheels_from_world with the step's cos θ, sin θ.
+            w1, w2, w3 = mat3_apply(plan.Bi, cth * vx + sth * vy, -sth * vx + cth * vy, vt)
             if plan.wheel_inj is not None:
                 w1, w2 = np.where(plan.wheel_inj, w1 + cx, w1), np.where(plan.wheel_inj, w2 + cy, w2)
             if fixed is not None:
@@ -395,7 +425,12 @@ def _run(plan: _Plan, histories: bool):
             r = np.where(uni, w, ro)
         else:
             u, s_, r = v, zeros, w
-        nx, ny, nth = zoh_components(x, y, th, u, s_, r, plan.ts)
+        # core.geometry.zoh_components, transcribed (same order of operations).
+        half = 0.5 * r * plan.ts
+        scale = plan.ts * _sinc(half)
+        mid = th + half
+        cm, sm = np.cos(mid), np.sin(mid)
+        nx, ny, nth = x + scale * (cm * u - sm * s_), y + scale * (sm * u + cm * s_), th + r * plan.ts
         if push is not None:
             nx = nx + push[..., 0] * plan.ts
             ny = ny + push[..., 1] * plan.ts
