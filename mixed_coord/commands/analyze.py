@@ -32,9 +32,9 @@ def _int(text, field, minimum):
     try:
         v = int(str(text))
     except ValueError:
-        raise ConfigError(field, text, f"must be an integer >= {minimum}", field) from None
+        raise ConfigError(field, text, f"must be an integer >= {minimum}") from None
     if v < minimum:
-        raise ConfigError(field, v, f"must be an integer >= {minimum}", field)
+        raise ConfigError(field, v, f"must be an integer >= {minimum}")
     return v
 
 
@@ -44,8 +44,8 @@ def _names(text, field, allowed):
 
     for t in items:
         if t not in allowed:
-            raise ConfigError(field, t, f"allowed: {', '.join(allowed)} (comma-separated)", field,
-                              suggest(t, allowed))
+            raise ConfigError(field, t, f"allowed: {', '.join(allowed)} (comma-separated)",
+                              hint=suggest(t, allowed))
     return items
 
 
@@ -55,7 +55,7 @@ def options(args) -> dict:
 
     laws = _names(args.laws, "--laws", COUPLINGS.names())
     if not laws and "margin" not in _names(args.skip, "--skip", SECTIONS):
-        raise ConfigError("--laws", args.laws, f"name at least one law: {', '.join(COUPLINGS.names())}", "--laws")
+        raise ConfigError("--laws", args.laws, f"name at least one law: {', '.join(COUPLINGS.names())}")
     return {"max_delay": _int(args.max_delay, "--max-delay", 0), "grid": _int(args.grid, "--grid", 1),
             "laws": laws, "skip": tuple(_names(args.skip, "--skip", SECTIONS)),
             "check_steps": None if args.check_steps is None else _int(args.check_steps, "--check-steps", 8)}

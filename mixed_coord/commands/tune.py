@@ -31,9 +31,9 @@ def _range(text, field):
     try:
         lo, hi = (float(x) for x in parts)
     except ValueError:
-        raise ConfigError(field, text, "must be LO,HI with 0 < LO < HI, e.g. 1e-3,1e2", field) from None
+        raise ConfigError(field, text, "must be LO,HI with 0 < LO < HI, e.g. 1e-3,1e2") from None
     if not (math.isfinite(lo) and math.isfinite(hi) and 0 < lo < hi):
-        raise ConfigError(field, text, "must be LO,HI with 0 < LO < HI, e.g. 1e-3,1e2", field)
+        raise ConfigError(field, text, "must be LO,HI with 0 < LO < HI, e.g. 1e-3,1e2")
     return lo, hi
 
 
@@ -42,10 +42,10 @@ def run(args) -> int:
     from ..core.laws import COUPLINGS
 
     if args.law is not None:
-        COUPLINGS.get(args.law, "--law", "--law")
+        COUPLINGS.get(args.law, "--law")
     kinds = _names(args.cases, "--cases", CASE_KINDS)
     if not kinds:
-        raise ConfigError("--cases", args.cases, f"name at least one of: {', '.join(CASE_KINDS)}", "--cases")
+        raise ConfigError("--cases", args.cases, f"name at least one of: {', '.join(CASE_KINDS)}")
     points, rounds = _int(args.points, "--points", 2), _int(args.rounds, "--rounds", 0)
     kxr, kyr = _range(args.kx_range, "--kx-range"), _range(args.ky_range, "--ky-range")
     sc = scenario_from_args(args)
