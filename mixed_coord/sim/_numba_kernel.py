@@ -44,6 +44,24 @@ def sat_scale(val, lim):
     mag = abs(val)
     return lim / mag if mag > lim else 1.0
 
+@njit(parallel=True, cache=True, error_model="numpy")
+def ref_pair_distances(REF, pa, pb):
+    """(R, T, P) reference distances of the metric pairs, the kernel's own arithmetic, once per reference."""
+    R, T = REF.shape[0], REF.shape[1]
+    P = pa.shape[0]
+    out = np.empty((R, T, P))
+    for rk in prange(R * T):
+        r = rk // T
+        k = rk - r * T
+        for p in range(P):
+            i = pa[p]
+            j = pb[p]
+            drx = REF[r, k, i, 0] - REF[r, k, j, 0]
+            dry = REF[r, k, i, 1] - REF[r, k, j, 1]
+            out[r, k, p] = math.sqrt(drx * drx + dry * dry)
+    return out
+
+
 # error_model='numpy': no zero-divisor checks (every divisor here is nonzero or guarded), same results.
 @njit(parallel=True, cache=True, error_model="numpy")
 def kernel(x0, uni, ts, ug, og, world, wheelinj, Bm, Bi, limited, u_lim, u_wheel, u_r, u_b, o_lim,

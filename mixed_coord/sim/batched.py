@@ -12,6 +12,13 @@ largest degree, and delayed values come from a ring buffer of the last
 D + 1 shared errors, D the largest delay. With ``histories=False`` only the
 metrics are accumulated as the run goes (memory O(B m (G + D))).
 
+Where the hot loop gains from it (cos θ and sin θ once per step, an exact
+mod-free angle wrap, sinc without its zero fix-up unless needed), the core's
+error, law and step functions are transcribed in the same order of
+operations, as the compiled kernel is; the tests assert equality with the
+reference engine. The coupling law is called in one place (``paper_coupling``)
+and the ring buffer is read in one place (the ``# Deliver`` block).
+
 Members must share m and N; anything numeric may differ (gains, Ts, delays,
 model parameters, offsets, perturbations, references). References that
 members share are computed once, then laid out per member in time chunks.
@@ -266,14 +273,20 @@ def _run(plan: _Plan, histories: bool):
     per_step = 8 * 8 * m * (B if plan.R > 1 else 1)
     chunk = int(max(1, min(T, _CHUNK_BYTES // per_step)))
     ref_k1 = 0
+    refd_chunks = chunk * (B if plan.R > 1 else 1) * len(pairs) * 8 <= _CHUNK_BYTES / 4
     for k in range(T):
         if k >= ref_k1:
             ref_k0, ref_k1 = k, min(T, k + chunk)
             REF = _reference_chunk(plan, ref_k0, ref_k1)
-            drx, dry = REF[0][..., pa] - REF[0][..., pb], REF[1][..., pa] - REF[1][..., pb]
-            REFD = np.sqrt(drx * drx + dry * dry)          # reference pair distances, (C, B or 1, P)
+            if refd_chunks:                                # reference pair distances, (C, B or 1, P)
+                drx, dry = REF[0][..., pa] - REF[0][..., pb], REF[1][..., pa] - REF[1][..., pb]
+                REFD = np.sqrt(drx * drx + dry * dry)
         xr, yr, thr, xdr, ydr, thdr, vr, wr = REF[:, k - ref_k0]
-        dref = REFD[k - ref_k0]
+        if refd_chunks:
+            dref = REFD[k - ref_k0]
+        else:
+            drx, dry = xr[..., pa] - xr[..., pb], yr[..., pa] - yr[..., pb]
+            dref = np.sqrt(drx * drx + dry * dry)
         # Errors (body frame for unicycles, world frame for omni robots): core.laws.body_error and
         # world_error transcribed, with cos θ and sin θ computed once per step for every use below.
         cth, sth = np.cos(th), np.sin(th)
@@ -327,6 +340,7 @@ def _run(plan: _Plan, histories: bool):
         if k == N or not alive.any():
             break
         # Share (as measured, or world frame for unicycles), deliver through the ring buffer, couple.
+        # Deliver: the one read of the ring buffer (enbx, enby, present per padded link).
         if plan.world_tx is not None:
             c, s = cth, sth
             shx = np.where(plan.world_tx, c * ex - s * ey, ex)

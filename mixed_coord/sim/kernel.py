@@ -7,6 +7,11 @@ unicycle_inputs, omni_task_components, wheels_from_world, paper_coupling,
 zoh_components, saturation) in the same order of operations, so it agrees
 with the numpy engines to rounding (tests assert 1e-12). Members are
 independent, so the time loop runs inside a ``prange`` over members.
+
+The compiled code lives in :mod:`mixed_coord.sim._numba_kernel` (module-level
+functions, so numba's on-disk cache is found again by a new process); there
+the coupling law is evaluated in one function (``coupling``) and the delay is
+read in one place (``held_slot``). This module prepares the arrays.
 """
 
 from __future__ import annotations
@@ -46,12 +51,14 @@ def run_numba(plan):
                                ref.qdot_ref[..., 1], ref.qdot_ref[..., 2], ref.v_ref, ref.omega_ref], -1))
     REF = np.ascontiguousarray(np.stack(comps))                                      # (R, T, m, 8)
     pairs = plan.pairs
-    # Reference pair distances depend on the reference only: computed once (the kernel's arithmetic).
-    use_refd = REF.shape[0] * REF.shape[1] * len(pairs) * 8 <= _REFD_BYTES
+    # Reference pair distances depend on the reference only: computed once per reference where members
+    # share references (otherwise the kernel computes them in place, the same arithmetic).
+    pa, pb = pairs[:, 0].copy(), pairs[:, 1].copy()
+    use_refd = B >= 2 * REF.shape[0] and REF.shape[0] * REF.shape[1] * len(pairs) * 8 <= _REFD_BYTES
     if use_refd:
-        drx = REF[:, :, pairs[:, 0], 0] - REF[:, :, pairs[:, 1], 0]
-        dry = REF[:, :, pairs[:, 0], 1] - REF[:, :, pairs[:, 1], 1]
-        REFD = np.sqrt(drx * drx + dry * dry)                                          # (R, T, P)
+        from ._numba_kernel import ref_pair_distances
+
+        REFD = ref_pair_distances(REF, pa, pb)                                          # (R, T, P)
     else:
         REFD = np.zeros((1, 1, 1))
     full = lambda a: np.ascontiguousarray(np.broadcast_to(a, (B, m)) if np.ndim(a) < 2 else a)  # noqa: E731
@@ -75,10 +82,10 @@ def run_numba(plan):
                samples=np.zeros(B, np.int64), status=np.zeros(B, np.int64), bad_robot=np.zeros(B, np.int64),
                bad_step=np.zeros(B, np.int64), bad_dist=np.zeros(B), last_out=np.full((B, nw, m), -1, np.int64))
     k(x0, plan.uni, ts, ug, og, world, wheelinj, Bm, Bi, plan.limited, plan.u_lim, plan.u_wheel, plan.u_r,
-      plan.u_b, plan.o_lim, plan.nb, plan.nb_kx.reshape(B, -1), plan.nb_ky.reshape(B, -1), plan.nb_d, nb_cnt, plan.D, p_cnt, plan.p_robot,
-      plan.p_start, plan.p_stop, plan.p_drive, plan.p_twist, plan.p_push, w_cnt, w_k0, w_k1,
-      plan.max_err[:, 0].copy(), REF, REFD, use_refd, plan.ref_id, pairs[:, 0].copy(),
-      pairs[:, 1].copy(), N, *out.values())
+      plan.u_b, plan.o_lim, plan.nb, plan.nb_kx.reshape(B, -1), plan.nb_ky.reshape(B, -1), plan.nb_d, nb_cnt,
+      plan.D, p_cnt, plan.p_robot, plan.p_start, plan.p_stop, plan.p_drive, plan.p_twist, plan.p_push, w_cnt, w_k0, w_k1,
+      plan.max_err[:, 0].copy(), REF, REFD, use_refd, plan.ref_id, pa, pb, N,
+      *out.values())
     samples = out["samples"]
     status, message = [], []
     for b in range(B):
