@@ -54,11 +54,26 @@ def add_arguments(p) -> None:
     p.add_argument("--stale-after", type=_nonneg, default=0.0, metavar="S",
                    help="real-time: robots drop held neighbour values older than S seconds (default 0: keep the last "
                    "one, as lock-step always does)")
+    p.add_argument("--viz-every", type=_viz_every, default=1, metavar="N",
+                   help="robots publish odom, reference, cmd_vel and coupling at every N-th sample only (default 1: "
+                   "every sample; 0: never); the bag records every sample whatever N is")
     p.add_argument("--discovery-range", choices=DISCOVERY_RANGES, default=None,
                    help="ROS_AUTOMATIC_DISCOVERY_RANGE of the nodes (default LOCALHOST, or the environment's)")
     p.add_argument("--domain-id", type=int, default=None,
                    help="ROS_DOMAIN_ID of the graph (default: $ROS_DOMAIN_ID, else a free one from 10..99)")
     p.add_argument("--json", action="store_true", help="print the summary as JSON instead of a table")
+
+
+def _viz_every(text: str) -> int:
+    import argparse
+
+    try:
+        n = int(text)
+    except ValueError:
+        n = -1
+    if n < 0:
+        raise argparse.ArgumentTypeError(f"must be a whole number >= 0, got {text!r}")
+    return n
 
 
 _positive = number_type("a finite number of seconds > 0", strict=True)
@@ -112,8 +127,8 @@ def discovery_profile_xml(domain: int, participants: int) -> str:
     host, unicast only, and reaches every participant id the launch can produce.
     """
     n = max(1, min(int(participants), MAX_PARTICIPANT_IDS))
-    peers = "\n".join(f"            <locator><udpv4><address>127.0.0.1</address><port>{_PB + _DG * domain + _D1 + _PG * p}"
-                      f"</port></udpv4></locator>" for p in range(n))
+    peers = "\n".join(f"            <locator><udpv4><address>127.0.0.1</address>"
+                      f"<port>{_PB + _DG * domain + _D1 + _PG * p}</port></udpv4></locator>" for p in range(n))
     return f"""<?xml version="1.0" encoding="UTF-8" ?>
 <!-- written by mixed-coord launch: localhost-only discovery reaching participant ids 0..{n - 1} of domain {domain} -->
 <dds xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
@@ -158,7 +173,7 @@ def node_commands(sc_path: Path, bag: Path, status: Path, m: int, mode: str, sta
     common = {"scenario": str(sc_path), "mode": mode, "start_time_ns": int(start_time_ns),
               "timeout_s": float(node_timeout)}
     cmds = {f"robot_{i}": ros("robot_node", f"robot_{i}", robot_id=i, stale_after_s=float(args.stale_after),
-                              **common) for i in range(1, m + 1)}
+                              viz_every=int(getattr(args, "viz_every", 1)), **common) for i in range(1, m + 1)}
     cmds["delay_relay"] = ros("delay_relay", "delay_relay", **common)
     cmds["supervisor"] = ros("supervisor", "supervisor", **common, bag_path=str(bag), status_path=str(status),
                              step_timeout_s=float(args.timeout), startup_timeout_s=float(args.startup_timeout))

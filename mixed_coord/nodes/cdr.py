@@ -69,3 +69,245 @@ def vector3_stamped(raw) -> tuple[float, float, float]:
     e = _fmt(raw)
     off = _align(_after_header(raw, e), 8)
     return struct.unpack_from(e + "3d", raw, off)
+
+
+# --- writing -----------------------------------------------------------------
+#
+# The nodes publish pre-serialised CDR (rclpy's ``Publisher.publish`` takes bytes): filling a Python
+# message and letting rclpy convert and serialise it costs ~40 us a message, one ``struct.pack`` of a
+# layout fixed per node (its frame ids do not change) ~2 us. The bytes are those
+# ``serialize_message`` gives for the same values (the tests compare them).
+
+CDR_LE = b"\x00\x01\x00\x00"  # encapsulation: plain CDR, little endian, no options
+_SIZE = {"B": 1, "I": 4, "i": 4, "Q": 8, "d": 8}
+
+
+def _string_field(text: str) -> tuple[int, bytes]:
+    b = text.encode("utf-8") + b"\x00"
+    return len(b), b
+
+
+def cdr_struct(tokens) -> struct.Struct:
+    """A little-endian ``struct.Struct`` of a CDR body (after the encapsulation header).
+
+    ``tokens``: primitive codes ``B I i Q d`` (aligned to their size) or ``("str", n)`` for a string
+    of n bytes with its NUL (packed as a uint32 length and ``n`` bytes: pass both).
+    """
+    fmt, off = ["<"], 0
+    for t in tokens:
+        if isinstance(t, tuple):
+            size, code, n = 4, "I", t[1]
+        else:
+            size, code, n = _SIZE[t], t, 0
+        pad = -off % size
+        fmt.append("x" * pad + code)
+        off += pad + size
+        if n:
+            fmt.append(f"{n}s")
+            off += n
+    return struct.Struct("".join(fmt))
+
+
+def _sec_nsec(t_ns: int) -> tuple[int, int]:
+    return t_ns // 1_000_000_000, t_ns % 1_000_000_000
+
+
+_ZEROS36 = (0.0,) * 36
+
+
+class PoseEncoder:
+    """geometry_msgs/PoseStamped with a fixed frame id: ``encode(t_ns, x, y, qz, qw)`` -> CDR bytes."""
+
+    def __init__(self, frame_id: str):
+        self.frame = _string_field(frame_id)
+        self.s = cdr_struct(["i", "I", ("str", self.frame[0])] + ["d"] * 7)
+
+    def encode(self, t_ns: int, x: float, y: float, qz: float, qw: float) -> bytes:
+        return CDR_LE + self.s.pack(*_sec_nsec(t_ns), *self.frame, x, y, 0.0, 0.0, 0.0, qz, qw)
+
+
+class OdomEncoder:
+    """nav_msgs/Odometry (zero covariances): ``encode(t_ns, x, y, qz, qw, u, s, r)`` -> CDR bytes."""
+
+    def __init__(self, frame_id: str, child_frame_id: str):
+        self.frames = _string_field(frame_id) + _string_field(child_frame_id)
+        self.s = cdr_struct(["i", "I", ("str", self.frames[0]), ("str", self.frames[2])] + ["d"] * 85)
+
+    def encode(self, t_ns, x, y, qz, qw, u, s, r) -> bytes:
+        return CDR_LE + self.s.pack(*_sec_nsec(t_ns), *self.frames, x, y, 0.0, 0.0, 0.0, qz, qw, *_ZEROS36,
+                                    u, s, 0.0, 0.0, 0.0, r, *_ZEROS36)
+
+
+_TWIST = cdr_struct(["d"] * 6)
+
+
+def twist_cdr(u: float, s: float, r: float) -> bytes:
+    """geometry_msgs/Twist: linear (u, s, 0), angular (0, 0, r)."""
+    return CDR_LE + _TWIST.pack(u, s, 0.0, 0.0, 0.0, r)
+
+
+class Vector3StampedEncoder:
+    """geometry_msgs/Vector3Stamped with a fixed frame id: ``encode(t_ns, x, y, z)``."""
+
+    def __init__(self, frame_id: str):
+        self.frame = _string_field(frame_id)
+        self.s = cdr_struct(["i", "I", ("str", self.frame[0]), "d", "d", "d"])
+
+    def encode(self, t_ns: int, x: float, y: float, z: float) -> bytes:
+        return CDR_LE + self.s.pack(*_sec_nsec(t_ns), *self.frame, x, y, z)
+
+
+_TE_TAIL = ("I", "Q", "Q", "d", "d", "d", "B")  # robot_id, sequence, sample_index, e_x, e_y, e_theta, frame
+
+
+class TrackingErrorEncoder:
+    """mixed_coord_msgs/TrackingError with a fixed frame id: ``encode(t_ns, robot, seq, k, ex, ey, eth, frame)``."""
+
+    def __init__(self, frame_id: str):
+        self.frame_id = _string_field(frame_id)
+        self.s = cdr_struct(["i", "I", ("str", self.frame_id[0]), *_TE_TAIL])
+
+    def encode(self, t_ns, robot, seq, k, ex, ey, eth, frame) -> bytes:
+        return CDR_LE + self.s.pack(*_sec_nsec(t_ns), *self.frame_id, robot, seq, k, ex, ey, eth, frame)
+
+
+_CLOCK = struct.Struct("<iI")
+
+
+def clock_cdr(t_ns: int) -> bytes:
+    """rosgraph_msgs/Clock at t_ns."""
+    return CDR_LE + _CLOCK.pack(*_sec_nsec(t_ns))
+
+
+# A TrackingError as read back: the fields the relay forwards and the receivers check.
+#: (stamp_ns, frame_id, robot_id, sequence, sample_index, e_x, e_y, e_theta, frame)
+TE_FIELDS = ("stamp_ns", "frame_id", "robot_id", "sequence", "sample_index", "e_x", "e_y", "e_theta", "frame")
+
+
+def _read_string(raw, off: int, e: str) -> tuple[str, int]:
+    off = _align(off, 4)
+    (n,) = struct.unpack_from(e + "I", raw, off)
+    if n < 1 or off + 4 + n > len(raw):
+        raise ValueError("bad CDR string")
+    return bytes(raw[off + 4:off + 3 + n]).decode("utf-8"), off + 4 + n
+
+
+def _read_te(raw, off: int, e: str) -> tuple[tuple, int]:
+    off = _align(off, 4)
+    sec, nsec = struct.unpack_from(e + "iI", raw, off)
+    frame_id, off = _read_string(raw, off + 8, e)
+    off = _align(off, 4)
+    (robot,) = struct.unpack_from(e + "I", raw, off)
+    off = _align(off + 4, 8)
+    seq, k, ex, ey, eth = struct.unpack_from(e + "QQ3d", raw, off)
+    off += 40
+    (frame,) = struct.unpack_from(e + "B", raw, off)
+    return (sec * 1_000_000_000 + nsec, frame_id, robot, seq, k, ex, ey, eth, frame), off + 1
+
+
+def tracking_error(raw) -> tuple:
+    """Every field of a mixed_coord_msgs/TrackingError, in the order of :data:`TE_FIELDS`."""
+    return _read_te(raw, _HDR, _fmt(raw))[0]
+
+
+def neighbour_errors(raw) -> tuple[int, int, int, list]:
+    """(stamp_ns, receiver, sample_index, [TrackingError fields, ...]) of a mixed_coord_msgs/NeighbourErrors."""
+    e = _fmt(raw)
+    sec, nsec = struct.unpack_from(e + "iI", raw, _HDR)
+    off = _skip_string(raw, _HDR + 8, e)
+    off = _align(off, 4)
+    (receiver,) = struct.unpack_from(e + "I", raw, off)
+    off = _align(off + 4, 8)
+    (k,) = struct.unpack_from(e + "Q", raw, off)
+    (n,) = struct.unpack_from(e + "I", raw, off + 8)
+    off += 12
+    if n > (len(raw) - off) // 24:
+        raise ValueError("bad NeighbourErrors length")
+    entries = []
+    for _ in range(n):
+        te, off = _read_te(raw, off, e)
+        entries.append(te)
+    return sec * 1_000_000_000 + nsec, receiver, k, entries
+
+
+class _Buffer:
+    """Growing little-endian CDR body with alignment counted from the end of the encapsulation header."""
+
+    __slots__ = ("b",)
+
+    def __init__(self):
+        self.b = bytearray(CDR_LE)
+
+    def put(self, fmt: str, align: int, *values) -> None:
+        pad = -(len(self.b) - _HDR) % align
+        if pad:
+            self.b += bytes(pad)
+        self.b += struct.pack("<" + fmt, *values)
+
+    def string(self, text: str) -> None:
+        n, b = _string_field(text)
+        self.put("I", 4, n)
+        self.b += b
+
+
+def neighbour_errors_cdr(t_ns: int, receiver: int, k: int, entries) -> bytes:
+    """mixed_coord_msgs/NeighbourErrors (empty frame id) carrying ``entries`` (TrackingError field tuples,
+    :data:`TE_FIELDS` order) unchanged."""
+    w = _Buffer()
+    w.put("iI", 4, *_sec_nsec(t_ns))
+    w.string("")
+    w.put("I", 4, receiver)
+    w.put("QI", 8, k, len(entries))
+    for (stamp, frame_id, robot, seq, ks, ex, ey, eth, frame) in entries:
+        w.put("iI", 4, *_sec_nsec(stamp))
+        w.string(frame_id)
+        w.put("I", 4, robot)
+        w.put("QQdddB", 8, seq, ks, ex, ey, eth, frame)
+    return bytes(w.b)
+
+
+# --- the robots' sample records ------------------------------------------------
+#
+# One message per robot and sample carries to the supervisor what it records of that robot besides
+# the tracking error (which the supervisor takes from its topic, to tell a silent robot from a silent
+# relay): the CDR of reference, odom, cmd_vel and coupling, and every neighbour_errors message the
+# robot received since its previous record, unchanged, as a std_msgs/UInt8MultiArray (empty layout)
+# whose data is
+#   uint32 robot_id, uint64 sample_index, uint32 count, count x (uint8 part, uint32 length, bytes).
+
+RECORD_PARTS = ("reference", "odom", "cmd_vel", "coupling", "neighbour_errors")
+_REC_HEAD = struct.Struct("<IQI")
+_REC_PART = struct.Struct("<BI")
+_U8MA_HEAD = struct.Struct("<III")  # layout.dim length (0), layout.data_offset (0), data length
+
+
+def record_cdr(robot: int, k: int, parts) -> bytes:
+    """A sample record: ``parts`` is a sequence of (part index into :data:`RECORD_PARTS`, CDR bytes)."""
+    body = [_REC_HEAD.pack(robot, k, len(parts))]
+    for idx, data in parts:
+        body.append(_REC_PART.pack(idx, len(data)))
+        body.append(data)
+    data = b"".join(body)
+    return CDR_LE + _U8MA_HEAD.pack(0, 0, len(data)) + data
+
+
+def read_record(raw) -> tuple[int, int, list]:
+    """(robot_id, sample_index, [(part index, memoryview of its CDR), ...]) of a sample record."""
+    if bytes(raw[:4]) != CDR_LE:
+        raise ValueError("a sample record is little-endian plain CDR")
+    dims, _offset, n = _U8MA_HEAD.unpack_from(raw, _HDR)
+    if dims != 0 or _HDR + 12 + n > len(raw):
+        raise ValueError("not a sample record")
+    view = memoryview(raw)
+    off = _HDR + 12
+    robot, k, count = _REC_HEAD.unpack_from(raw, off)
+    off += _REC_HEAD.size
+    parts = []
+    for _ in range(count):
+        idx, length = _REC_PART.unpack_from(raw, off)
+        off += _REC_PART.size
+        if idx >= len(RECORD_PARTS) or off + length > len(raw):
+            raise ValueError("bad sample record part")
+        parts.append((idx, view[off:off + length]))
+        off += length
+    return robot, k, parts

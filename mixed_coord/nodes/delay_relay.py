@@ -33,14 +33,16 @@ restarted mid-run starts with an empty line at the current sample.
 
 from __future__ import annotations
 
+import struct
 import sys
 import time
 
 from ..core.delay import DelayLine
 from ..core.topics import robot_topic, sample_time_ns
 from .base import EXIT_FAILED, EXIT_INTERRUPTED, EXIT_OK, GraphNode, run_node
-from .messages import LinkStats, NeighbourErrors, TrackingError, link_stats_msg, stamp
-from .names import RELAY_ID, RELAY_LINK_STATS_TOPIC, RELAY_NODE
+from . import cdr
+from .messages import LinkStats, NeighbourErrors, TrackingError, link_stats_msg
+from .names import LOCKSTEP_WINDOW, RELAY_ID, RELAY_LINK_STATS_TOPIC, RELAY_NODE
 from .qos import DATA, STATS
 from .validation import EntryChecker
 
@@ -52,9 +54,13 @@ class DelayRelay(GraphNode):
         self.links = list(sc.topology.links)
         self.link_delay = list(sc.link_delay_steps)
         self.line = DelayLine(self.links, self.link_delay)
-        self.checker = EntryChecker(sc, {j: 0 for j in range(m)})
+        # Lock-step: a robot may measure up to LOCKSTEP_WINDOW samples ahead of the one assembled here (it
+        # cannot in a regular run, but a stray "deliveries complete" marker can release it early); those
+        # samples wait in the buffer. Anything later is from the future.
+        ahead = 0 if self.realtime else LOCKSTEP_WINDOW
+        self.checker = EntryChecker(sc, {j: -ahead for j in range(m)})
         self.subs = [self.loop.subscribe(TrackingError, robot_topic(j + 1, "tracking_error"),
-                                         self._receiver_for(j + 1), DATA) for j in range(m)]
+                                         self._receiver_for(j + 1), DATA, raw=True) for j in range(m)]
         self.pubs = [self.create_publisher(NeighbourErrors, robot_topic(i + 1, "neighbour_errors"), DATA)
                      for i in range(m)]
         self.pub_stats = self.create_publisher(LinkStats, RELAY_LINK_STATS_TOPIC, STATS)
@@ -75,18 +81,25 @@ class DelayRelay(GraphNode):
     def now_k(self) -> int:
         return self.ticker.k_now() if self.realtime else self.k
 
-    def on_error(self, topic_robot: int, msg) -> None:
+    def on_error(self, topic_robot: int, raw) -> None:
+        """A TrackingError (raw CDR) on robot ``topic_robot``'s topic; kept as its field tuple
+        (:data:`cdr.TE_FIELDS`), which is forwarded unchanged."""
         j = topic_robot - 1
-        if msg.robot_id != topic_robot:
+        try:
+            msg = cdr.tracking_error(raw)
+        except (ValueError, struct.error, UnicodeDecodeError):
+            self.checker.count("malformed")
+            self.rejected[j] += 1
+            return
+        _t, frame_id, robot_id, _seq, ks, ex, ey, eth, frame = msg
+        if robot_id != topic_robot:
             self.checker.count("foreign")
             self.rejected[j] += 1
             return
         now_k = self.now_k()
-        if self.checker.check(msg.robot_id, msg.sample_index, msg.e_x, msg.e_y, msg.e_theta, msg.frame,
-                              msg.header.frame_id, now_k) is not None:
+        if self.checker.check(robot_id, ks, ex, ey, eth, frame, frame_id, now_k) is not None:
             self.rejected[j] += 1
             return
-        ks = msg.sample_index
         if ks <= self.newest[j]:
             self.stale[j] += 1
             return
@@ -126,14 +139,10 @@ class DelayRelay(GraphNode):
                 self.last_delay[link] = (wall_ns - self.ticker.deadline_ns(ks)) / 1e9
             else:
                 self.last_delay[link] = (k - ks) * self.ts
+        t_ns = sample_time_ns(k, self.ts)
         for i, entries in enumerate(per):
             if entries or every_receiver:
-                out = NeighbourErrors()
-                out.header.stamp = stamp(sample_time_ns(k, self.ts))
-                out.receiver = i + 1
-                out.sample_index = k
-                out.errors = entries
-                self.pubs[i].publish(out)
+                self.pubs[i].publish(cdr.neighbour_errors_cdr(t_ns, i + 1, k, entries))
                 self.published += 1
 
     def publish_stats(self) -> None:
@@ -162,8 +171,8 @@ class DelayRelay(GraphNode):
         log = self.get_logger()
         checks = [(f"robot_{j + 1}'s tracking_error", (lambda s: lambda: s.get_publisher_count() >= 1)(s))
                   for j, s in enumerate(self.subs)]
-        checks += [(f"robot_{i + 1} and the supervisor on neighbour_errors",
-                    (lambda p: lambda: p.get_subscription_count() >= 2)(p)) for i, p in enumerate(self.pubs)]
+        checks += [(f"robot_{i + 1} on neighbour_errors",
+                    (lambda p: lambda: p.get_subscription_count() >= 1)(p)) for i, p in enumerate(self.pubs)]
         missing = self.wait_matched(checks, self.timeout_s)
         if missing:
             log.error(f"gave up after {self.timeout_s:g} s waiting for: {'; '.join(missing)}")

@@ -14,10 +14,12 @@ from geometry_msgs.msg import PoseStamped, Twist, Vector3Stamped
 from mixed_coord_msgs.msg import FormationMetrics, LinkStats, NeighbourErrors, StepDone, TrackingError
 from nav_msgs.msg import Odometry
 from rosgraph_msgs.msg import Clock
+from std_msgs.msg import UInt8MultiArray as SampleRecord  # the robots' sample records (see nodes.cdr)
 
 from ..core.topics import WORLD_FRAME, body_frame, sample_time_ns
 
-__all__ = ["Clock", "FormationMetrics", "LinkStats", "NeighbourErrors", "Odometry", "PoseStamped", "StepDone",
+__all__ = ["Clock", "FormationMetrics", "LinkStats", "NeighbourErrors", "Odometry", "PoseStamped", "SampleRecord",
+           "StepDone",
            "TrackingError", "Twist", "Vector3Stamped", "clock_msg", "coupling_msg", "cmd_vel_msg", "link_stats_msg",
            "odom_msg", "pose_msg", "stamp", "stamp_ns", "step_done_msg", "tracking_error_msg", "yaw_of"]
 

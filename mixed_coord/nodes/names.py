@@ -20,8 +20,16 @@ SUPERVISOR_ID = 0xFFFFFFFF
 #: each node announces, once all its endpoints are matched, that it is ready
 #: for sample 0 (StepDone, transient local, one per node)
 READY_TOPIC = "/lockstep/ready"
-#: robots acknowledge each finished lock-step sample (StepDone)
-STEP_DONE_TOPIC = "/lockstep/step_done"
+#: every robot's sample records for the supervisor (std_msgs/UInt8MultiArray carrying the CDR of the
+#: robot's reference, odom, cmd_vel and coupling of one sample; see :mod:`mixed_coord.nodes.cdr`); in
+#: lock-step a robot's record of sample k is also its acknowledgement that it has finished k
+SAMPLE_RECORD_TOPIC = "/mixed_coord/sample_records"
+#: lock-step window: once /clock carries t_c (the supervisor has every robot's record of sample c - 1)
+#: a robot may measure samples up to c + LOCKSTEP_WINDOW. The robots keep in step with each other
+#: through the relay (no robot commands sample k before every error of k is in), so the window
+#: changes no number; it takes the supervisor (recording, metrics) off the robots' critical path
+#: while bounding how far it trails them. 0 is a strict barrier per sample.
+LOCKSTEP_WINDOW = 4
 #: the supervisor announces the end of the run (StepDone, transient local);
 #: robots and relay exit cleanly when they see it
 FINISHED_TOPIC = "/lockstep/finished"

@@ -1,7 +1,7 @@
 """QoS profiles of the graph's topics, one per kind of traffic.
 
 - ``DATA``: every per-sample topic (odom, cmd_vel, reference, tracking_error,
-  coupling, neighbour_errors, step_done, /clock, /formation/metrics):
+  coupling, neighbour_errors, the sample records, /clock, /formation/metrics):
   reliable, volatile, keep-last with a deep history (1000). In lock-step at
   most a sample or two is ever in flight, so nothing is dropped between graph
   nodes; a bounded depth instead of KEEP_ALL keeps a slow external reliable

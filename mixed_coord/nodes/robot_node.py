@@ -17,7 +17,11 @@ arithmetic. Robot i (1-based, parameter ``robot_id``) publishes
   at t_k, twist = the body twist (u, s, r) held from t_k (zero at k = N);
 - ``/robot_<i>/cmd_vel`` (geometry_msgs/Twist): that body twist;
 - ``/robot_<i>/coupling`` (geometry_msgs/Vector3Stamped): (c_x, c_y) in the frame of its own law;
-- ``/lockstep/step_done`` (StepDone, lock-step only) once sample k is finished;
+- ``/mixed_coord/sample_records`` (std_msgs/UInt8MultiArray, see :mod:`mixed_coord.nodes.cdr`): sample
+  k's reference, odom, cmd_vel and coupling and the deliveries received since the last record, for the
+  supervisor's bag; in lock-step also the acknowledgement that sample k is finished. The four
+  visualisation topics above are published at every ``viz_every``-th sample (default every sample);
+  the record always carries every sample;
 - ``/robot_<i>/link_stats`` (LinkStats, one per neighbour, plus ``sender = 0`` for
   everything from non-neighbours): its receive counters.
 
@@ -27,12 +31,13 @@ relay) and, in lock-step mode, ``/clock``. Every entry is validated
 :class:`~mixed_coord.core.delay.Inbox`, which keeps the newest sample per
 neighbour and drops duplicates and stale samples.
 
-Lock-step sample k: on /clock = t_k measure e_k, publish tracking_error and
-reference; wait for the relay's NeighbourErrors for sample k (the
-"deliveries complete" marker) *and* for every entry that is due at k
-(neighbour j's sample k - d_ij, so a stray marker cannot make it compute
-early); then command, publish cmd_vel, coupling and odom, advance, and
-acknowledge with StepDone. At k = N it only measures and publishes.
+Lock-step sample k: measure e_k (once /clock = t_c with k <= c + LOCKSTEP_WINDOW: the supervisor
+trails the robots by a bounded number of samples), publish tracking_error; wait for the relay's
+NeighbourErrors for sample k (the "deliveries complete" marker) *and* for every entry that is due at k
+(neighbour j's sample k - d_ij, so a stray marker cannot make it compute early); then command, publish
+cmd_vel, coupling and odom, advance, publish the sample record, and go on with k + 1. At k = N it only
+measures and publishes. Messages are written as CDR bytes (:mod:`mixed_coord.nodes.cdr`), and
+deliveries read from them, without building rclpy message objects.
 
 Real-time sample k (every Ts on CLOCK_MONOTONIC from ``start_time_ns``):
 measure, publish, command with whatever neighbour values are held (none: no
@@ -47,6 +52,8 @@ says; lock-step always keeps it).
 
 from __future__ import annotations
 
+import math
+import struct
 import sys
 import time
 
@@ -54,16 +61,17 @@ import numpy as np
 
 from ..core.agent import RobotAgent
 from ..core.delay import Inbox
-from ..core.topics import CLOCK_TOPIC, robot_topic
+from ..core.topics import CLOCK_TOPIC, WORLD_FRAME, body_frame, robot_topic, sample_time_ns
+from . import cdr
 from .base import EXIT_FAILED, EXIT_INTERRUPTED, EXIT_OK, BadParameter, GraphNode, run_node
-from .messages import (Clock, LinkStats, NeighbourErrors, Odometry, PoseStamped, StepDone, TrackingError, Twist,
-                       Vector3Stamped, cmd_vel_msg, coupling_msg, link_stats_msg, odom_msg, pose_msg, stamp_ns,
-                       step_done_msg, tracking_error_msg)
-from .names import STEP_DONE_TOPIC, robot_link_stats_topic, sample_of_ns
+from .messages import (Clock, LinkStats, NeighbourErrors, Odometry, PoseStamped, SampleRecord, TrackingError, Twist,
+                       Vector3Stamped, link_stats_msg)
+from .names import LOCKSTEP_WINDOW, SAMPLE_RECORD_TOPIC, robot_link_stats_topic, sample_of_ns
 from .qos import DATA, STATS
 from .validation import EntryChecker, own_frame, sent_frame
 
-ZERO_TWIST = np.zeros(3)
+ZERO_TWIST = (0.0, 0.0, 0.0)
+_REF, _ODOM, _CMD, _COUPLING, _NE = range(5)  # cdr.RECORD_PARTS
 
 
 class RobotNode(GraphNode):
@@ -76,6 +84,11 @@ class RobotNode(GraphNode):
         if not 1 <= self.robot_id <= self.m:
             raise BadParameter("robot_id", self.robot_id, f"must be a robot of the scenario, 1..{self.m}",
                                f"node {self.get_name()}")
+        self.viz_every = self.param("viz_every", 1, "publish odom, reference, cmd_vel and coupling at every n-th "
+                                    "sample only (1: every sample, the default; 0: never); the supervisor records "
+                                    "every sample whatever n is, and tracking_error is always published")
+        if not self.viz_every >= 0:
+            raise BadParameter("viz_every", self.viz_every, "must be >= 0", f"node {self.get_name()}")
         if not self.stale_after_s >= 0:
             raise BadParameter("stale_after_s", self.stale_after_s, "must be >= 0 s", f"node {self.get_name()}")
         i = self.index = self.robot_id - 1
@@ -87,6 +100,12 @@ class RobotNode(GraphNode):
         self.inbox = Inbox(self.neighbours)
         self.frame, self.frame_id = sent_frame(sc, i)
         self.law_frame_id = own_frame(sc, i)[1]
+        self.enc_te = cdr.TrackingErrorEncoder(self.frame_id)
+        self.enc_pose = cdr.PoseEncoder(WORLD_FRAME)
+        self.enc_odom = cdr.OdomEncoder(WORLD_FRAME, body_frame(self.robot_id))
+        self.enc_coupling = cdr.Vector3StampedEncoder(self.law_frame_id)
+        self.ref_cdr = None      # reference of the sample being worked on (it goes into the record)
+        self.received = []       # neighbour_errors messages (raw) not yet forwarded in a record
 
         r = self.robot_id
         self.pub_te = self.create_publisher(TrackingError, robot_topic(r, "tracking_error"), DATA)
@@ -95,15 +114,16 @@ class RobotNode(GraphNode):
         self.pub_cmd = self.create_publisher(Twist, robot_topic(r, "cmd_vel"), DATA)
         self.pub_coupling = self.create_publisher(Vector3Stamped, robot_topic(r, "coupling"), DATA)
         self.pub_stats = self.create_publisher(LinkStats, robot_link_stats_topic(r), STATS)
+        self.pub_record = self.create_publisher(SampleRecord, SAMPLE_RECORD_TOPIC, DATA)
         self.sub_ne = self.loop.subscribe(NeighbourErrors, robot_topic(r, "neighbour_errors"), self.on_neighbours,
-                                          DATA)
+                                          DATA, raw=True)
         if not self.realtime:
-            self.pub_done = self.create_publisher(StepDone, STEP_DONE_TOPIC, DATA)
-            self.sub_clock = self.loop.subscribe(Clock, CLOCK_TOPIC, self.on_clock, DATA)
+            self.sub_clock = self.loop.subscribe(Clock, CLOCK_TOPIC, self.on_clock, DATA, raw=True)
 
         self.seq = 0
         self.k_next = 0          # next sample to measure
         self.pending = None      # (k, e_k) measured, waiting for its deliveries (lock-step)
+        self.clock_k = -1        # lock-step: the newest sample on /clock
         self.markers = set()     # lock-step: samples whose NeighbourErrors marker arrived
         self.done = False
         self.error = None
@@ -114,6 +134,7 @@ class RobotNode(GraphNode):
         self.last_delay = {j: 0.0 for j in self.neighbours}
         self.rejected_by = {}    # claimed sender id (1-based) -> count
         self.messages = 0
+        self.viz_samples = 0     # samples published on the visualisation topics
         self.stray_markers = 0
         self.late = self.skipped = 0
 
@@ -124,66 +145,103 @@ class RobotNode(GraphNode):
             return self.ticker.k_now()
         return self.pending[0] if self.pending is not None else self.k_next - 1
 
-    def on_neighbours(self, msg) -> None:
+    def on_neighbours(self, raw) -> None:
         self.messages += 1
+        self.received.append((_NE, raw))  # forwarded to the supervisor's bag as received, whatever it holds
         now_k = self.current_k()
-        mine = msg.receiver == self.robot_id
-        for te in msg.errors:
+        try:
+            _stamp, receiver, k_msg, entries = cdr.neighbour_errors(raw)
+        except (ValueError, struct.error, UnicodeDecodeError):
+            self.checker.count("malformed")
+            self.inbox.reject()
+            return
+        mine = receiver == self.robot_id
+        for (_t, frame_id, sender, _seq, ks, ex, ey, eth, frame) in entries:
             if not mine:
                 self.checker.count("foreign")
                 reason = "foreign"
             else:
-                reason = self.checker.check(te.robot_id, te.sample_index, te.e_x, te.e_y, te.e_theta, te.frame,
-                                            te.header.frame_id, now_k)
+                reason = self.checker.check(sender, ks, ex, ey, eth, frame, frame_id, now_k)
             if reason is not None:
                 self.inbox.reject()
-                self.rejected_by[te.robot_id] = self.rejected_by.get(te.robot_id, 0) + 1
+                self.rejected_by[sender] = self.rejected_by.get(sender, 0) + 1
                 continue
-            j = te.robot_id - 1
-            if self.inbox.offer(j, te.sample_index, np.array([te.e_x, te.e_y])):
+            j = sender - 1
+            if self.inbox.offer(j, ks, np.array([ex, ey])):
                 self.delivered[j] += 1
-                self.last_delay[j] = (msg.sample_index - te.sample_index) * self.ts
+                self.last_delay[j] = (k_msg - ks) * self.ts
             else:
                 self.dropped[j] += 1
         if not mine or self.realtime:
             return
-        if self.pending is not None and msg.sample_index == self.pending[0]:
-            self.markers.add(msg.sample_index)
-            self._try_command()
-        elif msg.sample_index > now_k:
-            self.markers.add(msg.sample_index)  # early; only counts together with the due entries
+        if self.pending is not None and k_msg == self.pending[0]:
+            self.markers.add(k_msg)
+            self._step()
+        elif k_msg > now_k:
+            self.markers.add(k_msg)  # early; only counts together with the due entries
         else:
             self.stray_markers += 1
 
-    def on_clock(self, msg) -> None:
-        k = sample_of_ns(stamp_ns(msg.clock), self.ts)
-        if self.pending is not None or k < self.k_next or self.done:
-            return  # a repeated tick of a sample already under way or finished
-        if k > self.k_next:
-            self.error = f"/clock jumped to sample {k} while sample {self.k_next} was expected"
+    def on_clock(self, raw) -> None:
+        k = sample_of_ns(cdr.stamp_ns(raw), self.ts)
+        if k <= self.clock_k:
+            return  # a repeated tick
+        if k > self.k_next:  # the supervisor has every robot's record of k - 1: not this robot's
+            self.error = f"/clock jumped to sample {k} while sample {self.k_next} was the next to measure"
             return
-        self._measure(k)
+        self.clock_k = k
+        self._step()
+
+    def _step(self) -> None:
+        """Lock-step: measure the next sample while the window allows it (/clock = t_c lets a robot
+        measure up to sample c + LOCKSTEP_WINDOW) and command it once its deliveries are complete."""
+        while not self.done and self.error is None:
+            if self.pending is not None:
+                k = self.pending[0]
+                if not (k in self.markers and self._due_complete(k)):
+                    return
+                self._command()
+            elif self.k_next <= self.clock_k + LOCKSTEP_WINDOW:
+                self._measure(self.k_next)
+            else:
+                return
 
     # --- one sample --------------------------------------------------------
+
+    def _viz(self, k: int) -> bool:
+        """Whether the visualisation topics (odom, reference, cmd_vel, coupling) get sample k."""
+        n = self.viz_every
+        return n == 1 or (n > 1 and k % n == 0)
+
+    @staticmethod
+    def _pose(q) -> tuple[float, float, float, float]:
+        """(x, y, q_z, q_w) of a planar pose (3,): the quaternion of a rotation by θ about z."""
+        half = 0.5 * float(q[2])
+        return float(q[0]), float(q[1]), math.sin(half), math.cos(half)
 
     def _measure(self, k: int):
         a = self.agent
         e = a.measure(k)
         r = self.robot_id
-        self.pub_ref.publish(pose_msg(k, self.ts, a.q_ref[k]))
-        self.pub_te.publish(tracking_error_msg(r, self.seq, k, self.ts, self.frame, self.frame_id, a.shared(e), e[2]))
+        t_ns = sample_time_ns(k, self.ts)
+        shared = a.shared(e)
+        self.pub_te.publish(self.enc_te.encode(t_ns, r, self.seq, k, float(shared[0]), float(shared[1]), float(e[2]),
+                                               self.frame))
         self.seq += 1
+        self.ref_cdr = ref = self.enc_pose.encode(t_ns, *self._pose(a.q_ref[k]))
+        if self._viz(k):
+            self.viz_samples += 1
+            self.pub_ref.publish(ref)
         if k == self.N:
-            self.pub_odom.publish(odom_msg(r, k, self.ts, a.q, ZERO_TWIST))
+            odom = self.enc_odom.encode(t_ns, *self._pose(a.q), *ZERO_TWIST)
+            if self._viz(k):
+                self.pub_odom.publish(odom)
+            self._publish_record(k, [(_REF, ref), (_ODOM, odom)])
             self.publish_stats(k)
-            if not self.realtime:
-                self.pub_done.publish(step_done_msg(r, self.get_name(), k, self.ts))
             self.k_next = k + 1
             self.done = True
             return None
         self.pending = (k, e)
-        if not self.realtime:
-            self._try_command()
         return e
 
     def _due_complete(self, k: int) -> bool:
@@ -206,25 +264,34 @@ class RobotNode(GraphNode):
             held[j] = got[1]
         return held
 
-    def _try_command(self) -> None:
-        k, _ = self.pending
-        if k in self.markers and self._due_complete(k):
-            self._command()
-
     def _command(self) -> None:
         k, e = self.pending
-        a, r = self.agent, self.robot_id
+        a = self.agent
         cmd = a.command(k, e, self._held(k))
-        self.pub_cmd.publish(cmd_vel_msg(cmd.twist))
-        self.pub_coupling.publish(coupling_msg(k, self.ts, self.law_frame_id, cmd.coupling))
-        self.pub_odom.publish(odom_msg(r, k, self.ts, a.q, cmd.twist))
+        t_ns = sample_time_ns(k, self.ts)
+        u, sv, w = (float(x) for x in cmd.twist)
+        twist = cdr.twist_cdr(u, sv, w)
+        coupling = self.enc_coupling.encode(t_ns, float(cmd.coupling[0]), float(cmd.coupling[1]), 0.0)
+        odom = self.enc_odom.encode(t_ns, *self._pose(a.q), u, sv, w)
+        if self._viz(k):
+            self.pub_cmd.publish(twist)
+            self.pub_coupling.publish(coupling)
+            self.pub_odom.publish(odom)
         a.advance(cmd)
         self.last_cmd = cmd
         self.pending = None
         self.k_next = k + 1
         if not self.realtime:
             self.markers = {n for n in self.markers if n > k}
-            self.pub_done.publish(step_done_msg(r, self.get_name(), k, self.ts))
+        # the record is the lock-step acknowledgement of sample k: it comes after everything else of it
+        self._publish_record(k, [(_REF, self.ref_cdr), (_ODOM, odom), (_CMD, twist), (_COUPLING, coupling)])
+
+    def _publish_record(self, k: int, parts: list) -> None:
+        """Sample k's record for the supervisor, with the deliveries received since the previous one."""
+        if self.received:
+            parts += self.received
+            self.received = []
+        self.pub_record.publish(cdr.record_cdr(self.robot_id, k, parts))
 
     # --- statistics --------------------------------------------------------
 
@@ -240,7 +307,8 @@ class RobotNode(GraphNode):
         return {"robot_id": self.robot_id, "mode": self.mode, "samples": self.k_next,
                 "accepted": self.inbox.accepted, "dropped": self.inbox.dropped, "rejected": self.inbox.rejected,
                 "rejected_reasons": dict(self.checker.counts), "messages": self.messages,
-                "stray_markers": self.stray_markers, "overruns": self.late + self.skipped, "late_ticks": self.late,
+                "stray_markers": self.stray_markers, "viz_samples": self.viz_samples,
+                "overruns": self.late + self.skipped, "late_ticks": self.late,
                 "skipped_ticks": self.skipped, "joined_at": self.joined_at,
                 "delivered_by_sender": {str(j + 1): n for j, n in self.delivered.items()},
                 "rejected_by_sender": {str(s): n for s, n in sorted(self.rejected_by.items())}}
@@ -258,11 +326,7 @@ class RobotNode(GraphNode):
         return [
             ("the relay and the supervisor on tracking_error",
              lambda: self.pub_te.get_subscription_count() >= 2),
-            ("the supervisor on odom", lambda: self.pub_odom.get_subscription_count() >= 1),
-            ("the supervisor on reference", lambda: self.pub_ref.get_subscription_count() >= 1),
-            ("the supervisor on cmd_vel", lambda: self.pub_cmd.get_subscription_count() >= 1),
-            ("the supervisor on coupling", lambda: self.pub_coupling.get_subscription_count() >= 1),
-            ("the supervisor on step_done", lambda: self.pub_done.get_subscription_count() >= 1),
+            ("the supervisor on the sample records", lambda: self.pub_record.get_subscription_count() >= 1),
             ("the relay's neighbour_errors", lambda: self.sub_ne.get_publisher_count() >= 1),
             ("the supervisor's /clock", lambda: self.sub_clock.get_publisher_count() >= 1),
         ]

@@ -1,31 +1,29 @@
 """supervisor: records the run into a bag, computes the formation metrics, and (lock-step) keeps time.
 
-It subscribes, as raw CDR (``raw=True``, written into the bag unchanged),
-every robot's odom, reference, tracking_error, cmd_vel, coupling,
-neighbour_errors and link_stats, and the relay's link_stats; it publishes and
-records ``/clock`` (rosgraph_msgs/Clock) and ``/formation/metrics``
-(FormationMetrics, from the core :class:`~mixed_coord.core.metrics.MetricsAccumulator`
-once a sample is complete), and records the scenario YAML on
-``/mixed_coord/scenario``. The bag's custom data name the engine, the final
-status and its message; ``status_path`` gets the same as JSON plus timing,
-gaps and the names of nodes that stopped answering.
+It subscribes, as raw CDR (``raw=True``, written into the bag unchanged), every robot's
+tracking_error and link_stats, the relay's link_stats and the robots' sample records
+(``/mixed_coord/sample_records``: each robot's reference, odom, cmd_vel and coupling of one sample and
+the neighbour_errors it received, as published, bytes unchanged); it publishes and records ``/clock``
+(rosgraph_msgs/Clock) and ``/formation/metrics`` (FormationMetrics, from the core
+:class:`~mixed_coord.core.metrics.MetricsAccumulator` once a sample is complete), and records the
+scenario YAML on ``/mixed_coord/scenario``. The bag's custom data name the engine, the final status and
+its message; ``status_path`` gets the same as JSON plus timing, gaps and the names of nodes that
+stopped answering. Taking one record per robot and sample instead of six messages is what keeps the
+supervisor off the graph's critical path.
 
-Lock-step (the clock master): after every node has announced on
-``/lockstep/ready`` that its endpoints are matched, it publishes t_k on
-/clock and waits until it has, for every robot, tracking_error, reference
-and odom of sample k and, for k < N, cmd_vel, coupling, the relay's
-neighbour_errors and the robot's StepDone; then metrics, divergence check
-(the reference engine's rule), and t_{k+1}. Log times are t_k (cmd_vel,
-which has no header: its n-th message is sample n - 1). If sample k is not
-complete within ``step_timeout_s`` the run ends as failed, naming what is
-missing: a robot without its tracking error stopped answering; all errors
-in but deliveries missing: the relay; deliveries in but no StepDone: that
-robot. At the end (any status) it publishes ``/lockstep/finished``.
+Lock-step (the clock master): after every node has announced on ``/lockstep/ready`` that its
+endpoints are matched, it publishes t_0 on /clock; once it has every robot's tracking error and record
+of sample k it publishes t_{k+1} (the robots may then measure up to k + 1 + LOCKSTEP_WINDOW), computes
+the metrics of k and runs the divergence check (the reference engine's rule; after a divergence at k
+nothing later is recorded). Log times are t_k. If sample k is not complete within ``step_timeout_s``
+the run ends as failed, naming what is missing: a robot without its tracking error stopped answering;
+all errors in but no robot's record: the relay; otherwise the robots without a record. At the end (any
+status) it publishes ``/lockstep/finished``.
 
 Real-time: it ticks at Ts like every node, publishes /clock, records with
 wall-clock log times (receive time; the MCAP publish time is the nominal wall
-time of the message's sample, start + k Ts, cmd_vel taking the sample its
-robot reported last), finalises sample k ``collect_lag_s`` after its tick
+time of the message's sample, start + k Ts, the sample a record names for
+its parts), finalises sample k ``collect_lag_s`` after its tick
 (metrics only over samples where every robot reported) and notes gaps (per
 robot, the sample ranges whose odom or tracking error never came). The run
 completes after sample N whatever is missing.
@@ -36,6 +34,7 @@ Exit status: 0 completed, 1 failed or diverged, 130 interrupted.
 from __future__ import annotations
 
 import json
+import struct
 import sys
 import time
 from pathlib import Path
@@ -51,20 +50,23 @@ from ..core.metrics import MetricsAccumulator, settle_windows
 from ..sim.engine import check_error
 from . import cdr
 from .base import EXIT_FAILED, EXIT_INTERRUPTED, EXIT_OK, BadParameter, GraphNode, run_node
-from .messages import (Clock, FormationMetrics, LinkStats, NeighbourErrors, Odometry, PoseStamped, StepDone,
-                       TrackingError, Twist, Vector3Stamped, clock_msg, stamp, step_done_msg)
-from .names import (FINISHED_TOPIC, READY_TOPIC, RELAY_ID, RELAY_LINK_STATS_TOPIC, RELAY_NODE, STEP_DONE_TOPIC,
+from .messages import Clock, FormationMetrics, LinkStats, SampleRecord, StepDone, TrackingError, stamp, step_done_msg
+from .names import (FINISHED_TOPIC, LOCKSTEP_WINDOW, READY_TOPIC, RELAY_ID, RELAY_LINK_STATS_TOPIC, RELAY_NODE,
+                    SAMPLE_RECORD_TOPIC,
                     SUPERVISOR_ID, SUPERVISOR_NODE, robot_link_stats_topic, robot_node_name, sample_of_ns)
 from .qos import DATA, DATA_DEPTH, LATCHED, LATCHED_READER, STATS
 from .recorder import open_recorder, qos_yaml
 
 SCENARIO_TYPE = "std_msgs/msg/String"
 
-_MSG = {"odom": Odometry, "reference": PoseStamped, "tracking_error": TrackingError, "cmd_vel": Twist,
-        "coupling": Vector3Stamped, "neighbour_errors": NeighbourErrors}
-#: what the barrier needs of every robot at a sample k < N (at k = N only the first three)
-PER_SAMPLE = ("tracking_error", "reference", "odom", "cmd_vel", "coupling", "neighbour_errors", "step_done")
-LAST_SAMPLE = ("tracking_error", "reference", "odom")
+#: topics the supervisor subscribes per robot (raw CDR, recorded unchanged)
+_MSG = {"tracking_error": TrackingError}
+#: what the barrier needs of every robot at every sample: its tracking error and its sample record
+#: (reference, odom, cmd_vel, coupling and the relay's deliveries to it; at k = N reference and odom)
+PER_SAMPLE = ("tracking_error", "record")
+LAST_SAMPLE = PER_SAMPLE
+#: what is noted of every sample: the barrier's needs and the record's parts
+NOTED = PER_SAMPLE + cdr.RECORD_PARTS
 
 
 class Sample:
@@ -72,7 +74,7 @@ class Sample:
 
     def __init__(self, m: int, last: bool):
         self.need = LAST_SAMPLE if last else PER_SAMPLE
-        self.have = {name: np.zeros(m, bool) for name in PER_SAMPLE}
+        self.have = {name: np.zeros(m, bool) for name in NOTED}
         self.missing = m * len(self.need)
         self.q = np.full((m, 3), np.nan)
         self.e = np.full((m, 3), np.nan)
@@ -125,30 +127,34 @@ class Supervisor(GraphNode):
         self.h_clock = self.bag.add_topic(tp.CLOCK_TOPIC, tp.CLOCK_TYPE, data_qos)
         self.h_metrics = self.bag.add_topic(tp.METRICS_TOPIC, tp.METRICS_TYPE, data_qos)
         self.subs = {}
+        self.handles = {}          # (robot index, topic name) -> bag topic handle
         for i in range(m):
             r = i + 1
+            for name in tp.ROBOT_TOPICS:
+                self.handles[(i, name)] = self.bag.add_topic(tp.robot_topic(r, name), tp.ROBOT_TOPICS[name], data_qos)
             for name, cls in _MSG.items():
-                topic = tp.robot_topic(r, name)
-                h = self.bag.add_topic(topic, tp.ROBOT_TOPICS[name], data_qos)
-                self.subs[(i, name)] = self.loop.subscribe(cls, topic, self._raw_cb(i, name, h), DATA, raw=True)
+                self.subs[(i, name)] = self.loop.subscribe(cls, tp.robot_topic(r, name),
+                                                           self._raw_cb(i, name, self.handles[(i, name)]), DATA,
+                                                           raw=True)
             topic = robot_link_stats_topic(r)
             h = self.bag.add_topic(topic, tp.LINK_STATS_TYPE, qos_yaml("transient_local", 100))
             self.loop.subscribe(LinkStats, topic, self._stats_cb(h), STATS, raw=True)
+        self.part_handles = [[self.handles[(i, name)] for name in cdr.RECORD_PARTS] for i in range(m)]
         h = self.bag.add_topic(RELAY_LINK_STATS_TOPIC, tp.LINK_STATS_TYPE, qos_yaml("transient_local", 100))
         self.loop.subscribe(LinkStats, RELAY_LINK_STATS_TOPIC, self._stats_cb(h), STATS, raw=True)
+        self.sub_record = self.loop.subscribe(SampleRecord, SAMPLE_RECORD_TOPIC, self.on_record, DATA, raw=True)
+        self.wake_on = [self.sub_record]
         self.pub_clock = self.create_publisher(Clock, tp.CLOCK_TOPIC, DATA)
         self.pub_metrics = self.create_publisher(FormationMetrics, tp.METRICS_TOPIC, DATA)
         self.pub_finished = self.create_publisher(StepDone, FINISHED_TOPIC, LATCHED)
         if not self.realtime:
-            self.sub_done = self.loop.subscribe(StepDone, STEP_DONE_TOPIC, self.on_step_done, DATA)
-            self.wake_on = [self.sub_done]
             self.ready = set()
             self.loop.subscribe(StepDone, READY_TOPIC, self.on_ready, LATCHED_READER)
 
         self.k = 0
         self.to_write = []         # recorded messages not yet in the bag (written off the barrier's path)
-        self.cmd_count = [0] * m
-        self.last_k = [0] * m      # real time: the newest sample each robot reported
+        self.bad_records = 0
+        self.record_limit = None   # after a divergence at k: nothing later is recorded
         # real time: wall-clock (time.time_ns) instant of sample 0, the bag's publish times are k Ts after it
         self.wall_start_ns = time.time_ns() - (time.monotonic_ns() - self.start_time_ns)
         self.samples = {}          # k -> Sample (lock-step: the current one; real-time: not yet finalised)
@@ -165,11 +171,13 @@ class Supervisor(GraphNode):
     def record(self, handle, raw, k: int) -> None:
         """Queue one message for the bag: log time t_k (lock-step) or the wall-clock receive time (real time)."""
         k = max(k, 0)
+        if self.record_limit is not None and k > self.record_limit:
+            return
         if self.realtime:
-            self.to_write.append((handle, raw, time.time_ns(), self.wall_start_ns + k * self.ticker.ts_ns))
+            self.to_write.append((handle, raw, time.time_ns(), self.wall_start_ns + k * self.ticker.ts_ns, k))
         else:
             t_k = tp.sample_time_ns(k, self.ts)
-            self.to_write.append((handle, raw, t_k, t_k))
+            self.to_write.append((handle, raw, t_k, t_k, k))
 
     def _raw_cb(self, i: int, name: str, handle):
         def cb(raw):
@@ -183,50 +191,79 @@ class Supervisor(GraphNode):
         return cb
 
     def write_pending(self) -> None:
-        """Put the messages received so far into the bag (lock-step: while the robots work on the next sample)."""
+        """Put the messages received so far into the bag (lock-step: while the robots work on the next sample).
+
+        Lock-step: messages of samples after the one being collected (robots run up to LOCKSTEP_WINDOW
+        ahead) wait until it is theirs, so a bag cut short by a failure ends with one partial sample,
+        the one that failed; they are dropped if the run ends first.
+        """
         todo, self.to_write = self.to_write, []
         write = self.bag.write
-        for handle, raw, log_ns, pub_ns in todo:
-            write(handle, raw, log_ns, pub_ns)
+        limit = None if self.realtime else self.k
+        for item in todo:
+            if limit is not None and item[4] > limit:
+                self.to_write.append(item)
+                continue
+            write(*item[:4])
 
     def sample(self, k: int):
         """The Sample record of k if k is still being collected, else None."""
         s = self.samples.get(k)
-        if s is None and self.finalised < k <= self.N and (self.realtime or k == self.k):
+        if s is None and self.finalised < k <= self.N and (self.realtime or k <= self.k + LOCKSTEP_WINDOW):
             s = self.samples[k] = Sample(self.m, k == self.N)
         return s
 
     def on_data(self, i: int, name: str, handle, raw) -> None:
-        if name == "cmd_vel":
-            # No header: in lock-step its n-th message is sample n - 1; in real time it belongs to
-            # the sample its robot reported last (the robot publishes it right after that sample's error).
-            k = self.cmd_count[i] if not self.realtime else self.last_k[i]
-            self.cmd_count[i] += 1
-        else:
-            k = sample_of_ns(cdr.stamp_ns(raw), self.ts)
-            if self.realtime and name in ("tracking_error", "reference"):
-                self.last_k[i] = max(self.last_k[i], k)
+        """A robot's tracking_error or the relay's neighbour_errors for it."""
+        k = sample_of_ns(cdr.stamp_ns(raw), self.ts)
         self.record(handle, raw, k)
-        if name == "cmd_vel" and self.realtime:
-            return
         s = self.sample(k)
         if s is None:
             self.off_sample += 1
             return
-        if name == "odom":
-            s.q[i] = cdr.odom_pose(raw)
-        elif name == "tracking_error":
+        if name == "tracking_error":
             s.e[i] = cdr.tracking_error_values(raw)[1:]
-        elif name == "coupling":
-            s.c[i] = cdr.vector3_stamped(raw)[:2]
         s.mark(name, i)
 
-    def on_step_done(self, msg) -> None:
-        i = msg.node_id - 1
-        if 0 <= i < self.m:
-            s = self.sample(int(msg.sample_index))
-            if s is not None:
-                s.mark("step_done", i)
+    def on_record(self, raw) -> None:
+        """A robot's sample record: its reference, odom, cmd_vel and coupling of one sample, into the bag."""
+        try:
+            robot, k, parts = cdr.read_record(raw)
+        except (ValueError, struct.error):
+            self.bad_records += 1
+            return
+        i = robot - 1
+        if not 0 <= i < self.m:
+            self.bad_records += 1
+            return
+        handles = self.part_handles[i]
+        ne = []
+        for idx, data in parts:
+            if idx == 4:  # a delivery: recorded at its own sample, as if taken from its topic
+                try:
+                    kn = sample_of_ns(cdr.stamp_ns(data), self.ts)
+                except struct.error:
+                    continue
+                self.record(handles[idx], data, kn)
+                ne.append(kn)
+            else:
+                self.record(handles[idx], data, k)
+        for kn in ne:
+            sn = self.sample(kn)
+            if sn is not None:
+                sn.mark("neighbour_errors", i)
+        s = self.sample(k)
+        if s is None:
+            self.off_sample += 1
+            return
+        for idx, data in parts:
+            if idx == 1:
+                s.q[i] = cdr.odom_pose(data)
+            elif idx == 3:
+                s.c[i] = cdr.vector3_stamped(data)[:2]
+            if idx != 4:
+                s.mark(cdr.RECORD_PARTS[idx], i)
+        s.mark("record", i)
 
     def on_ready(self, msg) -> None:
         self.ready.add(int(msg.node_id))
@@ -234,9 +271,9 @@ class Supervisor(GraphNode):
     # --- one sample --------------------------------------------------------
 
     def publish_clock(self, k: int) -> None:
-        msg = clock_msg(k, self.ts)
-        self.pub_clock.publish(msg)
-        self.record(self.h_clock, serialize_message(msg), k)
+        raw = cdr.clock_cdr(tp.sample_time_ns(k, self.ts))
+        self.pub_clock.publish(raw)
+        self.record(self.h_clock, raw, k)
 
     def finalise(self, k: int) -> bool:
         """Metrics of sample k (if complete) and the divergence check; False if the run diverged."""
@@ -275,8 +312,9 @@ class Supervisor(GraphNode):
         msg.lyapunov_v = a.last_v
         msg.coupling_power = a.last_phi
         msg.samples = a.samples
-        self.pub_metrics.publish(msg)
-        self.record(self.h_metrics, serialize_message(msg), k)
+        raw = serialize_message(msg)  # once, for the graph and the bag
+        self.pub_metrics.publish(raw)
+        self.record(self.h_metrics, raw, k)
 
     # --- lock-step ---------------------------------------------------------
 
@@ -287,8 +325,8 @@ class Supervisor(GraphNode):
             checks.append((f"{who} on {tp.robot_topic(i + 1, name)}",
                            (lambda s: lambda: s.get_publisher_count() >= 1)(sub)))
         checks.append((f"{self.m} robots on /clock", lambda: self.pub_clock.get_subscription_count() >= self.m))
-        checks.append((f"{self.m} robots on {STEP_DONE_TOPIC}",
-                       lambda: self.sub_done.get_publisher_count() >= self.m))
+        checks.append((f"{self.m} robots on {SAMPLE_RECORD_TOPIC}",
+                       lambda: self.sub_record.get_publisher_count() >= self.m))
         for r in range(1, self.m + 1):
             checks.append((f"{robot_node_name(r)} ready", (lambda r: lambda: r in self.ready)(r)))
         checks.append((f"{RELAY_NODE} ready", lambda: RELAY_ID in self.ready))
@@ -297,25 +335,16 @@ class Supervisor(GraphNode):
     def blame(self, k: int) -> tuple[list, str]:
         """(names of the nodes that stopped answering, what is missing) at an incomplete sample k."""
         s = self.samples.get(k) or Sample(self.m, k == self.N)
-        silent = sorted(set(s.absent("tracking_error")) | set(s.absent("reference")) |
-                        (set(s.absent("odom")) if k == self.N else set()))
+        silent = sorted(set(s.absent("tracking_error")) | (set(s.absent("record")) if k == self.N else set()))
         if silent:
             names = [robot_node_name(i + 1) for i in silent]
-            return names, f"no tracking error / reference of sample {k} from {', '.join(names)}"
-        undelivered = [i for i in s.absent("neighbour_errors") if not s.have["step_done"][i]]
-        if undelivered:
+            return names, f"no tracking error of sample {k} from {', '.join(names)}"
+        stuck = s.absent("record")
+        if len(stuck) == self.m and k < self.N:  # every robot measured, none got its deliveries
             return [RELAY_NODE], (f"all tracking errors of sample {k} are in but {RELAY_NODE} delivered nothing "
-                                  f"to {', '.join(robot_node_name(i + 1) for i in undelivered)}")
-        unrecorded = s.absent("neighbour_errors")
-        if unrecorded:  # the robot got its delivery, the supervisor's copy never came
-            names = [robot_node_name(i + 1) for i in unrecorded]
-            return [RELAY_NODE], (f"{', '.join(names)} finished sample {k} but its neighbour_errors never reached "
-                                  f"the supervisor ({RELAY_NODE} stopped while publishing it, or other publishers "
-                                  f"on the topic pushed it out of the supervisor's queue of {DATA_DEPTH})")
-        stuck = sorted(set(s.absent("step_done")) | set(s.absent("cmd_vel")) | set(s.absent("coupling")) |
-                       set(s.absent("odom")))
+                                  f"to {', '.join(robot_node_name(i + 1) for i in stuck)}")
         names = [robot_node_name(i + 1) for i in stuck]
-        return names, f"{', '.join(names)} did not finish sample {k} (deliveries were published)"
+        return names, f"{', '.join(names)} did not finish sample {k}"
 
     def _absent_from_graph(self, names) -> list:
         try:
@@ -351,15 +380,21 @@ class Supervisor(GraphNode):
         while True:
             s = self.samples[k]
             if s.missing == 0:
+                # t_{k+1} goes out first: the robots measure sample k+1 while sample k's metrics and
+                # divergence check run here (if k diverged, nothing of k+1 is recorded)
+                if k < self.N:
+                    self.k = k + 1
+                    self.sample(k + 1)
+                    self.publish_clock(k + 1)
+                    t_k = time.monotonic()
                 if not self.finalise(k):
+                    self.record_limit = k
+                    self.to_write = [w for w in self.to_write if w[4] <= k]
                     return self._end()
                 if k == self.N:
                     self.status = "completed"
                     return self._end()
-                k = self.k = k + 1
-                self.sample(k)
-                self.publish_clock(k)
-                t_k = time.monotonic()
+                k += 1
                 self.write_pending()
                 continue
             left = self.step_timeout_s - (time.monotonic() - t_k)
@@ -371,9 +406,10 @@ class Supervisor(GraphNode):
                 self._fail(names, f"{what} within {self.step_timeout_s:g} s",
                            f"lock-step run stopped at sample {k} (t = {k * self.ts:g} s)")
                 return self._end()
-            # The robots' StepDone comes after everything else of theirs: wake on it alone, then take
-            # all that has arrived at once; only if something is still missing wait on every topic.
-            acked = s.have["step_done"].all() or k == self.N
+            # A robot's sample record comes after everything else of its sample: wake on the records
+            # alone, then take all that has arrived at once; only if something is still missing wait on
+            # every topic.
+            acked = s.have["record"].all()
             wake = None if acked else self.wake_on
             if not self.loop.spin_once(min(left, 0.5 if wake is not None else 0.002), wake_on=wake):
                 return self._end("interrupted", f"interrupted at sample {k}")

@@ -36,7 +36,7 @@ from ..core.topics import WORLD_FRAME, body_frame
 FRAME_BODY = 0
 FRAME_WORLD = 1
 
-REASONS = ("non-finite", "foreign", "frame", "future")
+REASONS = ("non-finite", "foreign", "frame", "future", "malformed")
 
 
 def sent_frame(sc, sender: int) -> tuple[int, str]:

@@ -22,8 +22,11 @@ STEP_TIMEOUT_S = 3
 
 def test_malformed_and_foreign_deliveries_are_counted_and_change_nothing(graph_env, tmp_path):
     # robot 1's only neighbour is robot 2, a unicycle (what injector.py assumes)
+    # ~3000 samples (several seconds at the graph's speed): the injector's writer must be matched with
+    # robot 1's reader for a good part of the run, and the graph waits for its own nodes only
+    steps = 3000
     scenario = write_scenario(tmp_path / "input.yaml", {
-        "time.steps": 600, "robots.types": "o-u-u-o", "communication.topology": "path",
+        "time.steps": steps, "robots.types": "o-u-u-o", "communication.topology": "path",
         "communication.tau_s": 0.01,
         "perturbations": [{"kind": "drive-away", "robot": 2, "start_step": 200, "stop_step": 260,
                            "twist": [0.5, 0.0, 0.0]}]})
@@ -42,7 +45,7 @@ def test_malformed_and_foreign_deliveries_are_counted_and_change_nothing(graph_e
     assert st["rejected"] == sum(reasons.values())
     assert st["dropped"] > 0, st  # the duplicates
     # robot 1 still accepted exactly one delivery per sample from robot 2 (d = 1: samples 0..N-2)
-    assert st["delivered_by_sender"] == {"2": 599}, st
+    assert st["delivered_by_sender"] == {"2": steps - 1}, st
     for i in (2, 3, 4):
         other = summary["graph"]["nodes"][f"robot_{i}"]["stats"]
         assert other["rejected"] == 0 and other["dropped"] == 0, other

@@ -117,7 +117,9 @@ def test_external_subscriber_receives_documented_types(graph_env, tmp_path):
         "/robot_2/neighbour_errors": "mixed_coord_msgs/msg/NeighbourErrors",
         "/formation/metrics": "mixed_coord_msgs/msg/FormationMetrics", "/clock": "rosgraph_msgs/msg/Clock",
     }
-    scenario = write_scenario(tmp_path / "input.yaml", {"time.steps": 600, "robots.types": "u-u-o-o",
+    # long enough (~10 s at the graph's speed) for the listener's discovery to match every writer: the
+    # graph waits for its own nodes only
+    scenario = write_scenario(tmp_path / "input.yaml", {"time.steps": 4000, "robots.types": "u-u-o-o",
                                                         "perturbations": []})
     spec = [f"{t}={ty}" for t, ty in topics.items()]
     with start_python("nodes/topic_listener.py", 90, *spec, env=graph_env, name="listener") as listener:
@@ -174,3 +176,15 @@ def test_bag_analyse_equals_the_supervisor_and_the_in_process_run(lockstep_runs,
     for k in (0, STEPS // 2, STEPS - 1):
         assert math.isclose(published[k].lyapunov_v, V[k], rel_tol=1e-12, abs_tol=1e-15)
         assert math.isclose(published[k].coupling_power, phi[k], rel_tol=1e-9, abs_tol=1e-15)
+
+
+def test_decimated_visualisation_topics_leave_the_bag_complete(graph_env, tmp_path):
+    """--viz-every 7: robots publish odom, reference, cmd_vel and coupling at samples 0, 7, 14 ... only;
+    the bag, fed by the robots' sample records, still holds every sample and equals simulate()."""
+    scenario = write_scenario(tmp_path / "input.yaml", {"time.steps": STEPS, "perturbations": []})
+    rc, summary, child = run_launch(tmp_path / "run", graph_env, scenario, "--viz-every", 7, timeout_s=150)
+    assert rc == 0, child.describe()
+    assert_equals_simulate(tmp_path / "run")
+    for i in range(1, 5):
+        assert summary["graph"]["nodes"][f"robot_{i}"]["stats"]["viz_samples"] == STEPS // 7 + 1
+    assert_no_node_left(tmp_path / "run")

@@ -48,7 +48,7 @@ def test_entry_checker_names_one_reason_per_fault():
     assert chk.check(0, 5, 0.0, 0.0, 0.0, FRAME_WORLD, "map", now_k=7) == "foreign"
     assert chk.check(2, 5, 0.0, 0.0, 0.0, FRAME_WORLD, "map", now_k=7) == "frame"
     assert chk.check(2, 5, 0.0, 0.0, 0.0, FRAME_BODY, "robot_3/base_link", now_k=7) == "frame"
-    assert chk.counts == {"non-finite": 2, "foreign": 2, "frame": 2, "future": 1}
+    assert chk.counts == {"non-finite": 2, "foreign": 2, "frame": 2, "future": 1, "malformed": 0}
     assert chk.rejected == 7
 
 
@@ -137,3 +137,82 @@ def test_node_process_stop_escalates(tmp_path):
     rc = n.stop(sequence=((signal.SIGINT, 0.3), (signal.SIGTERM, 0.3), (signal.SIGKILL, 5.0)))
     assert rc == -signal.SIGKILL and n.signals_sent == ["SIGINT", "SIGTERM", "SIGKILL"]
     assert not n.running()
+
+
+def test_cdr_writers_give_the_messages_rclpy_reads():
+    """Every pre-serialised message the nodes publish deserialises to the message the rclpy objects hold
+    (the bytes differ only in padding, which rclpy leaves uninitialised and these writers zero)."""
+    from rclpy.serialization import deserialize_message, serialize_message
+    from std_msgs.msg import UInt8MultiArray
+
+    from mixed_coord.nodes import cdr
+    from mixed_coord.nodes.messages import (Clock, NeighbourErrors, Odometry, PoseStamped, TrackingError, Twist,
+                                            Vector3Stamped, clock_msg, cmd_vel_msg, coupling_msg, odom_msg, pose_msg,
+                                            stamp, tracking_error_msg)
+
+    k, ts = 12345, 0.01
+    t_ns = round(k * ts * 1e9)
+    q = [1.25, -3.5, 2.9]
+    half = 0.5 * q[2]
+    pose = (q[0], q[1], math.sin(half), math.cos(half))
+    got = deserialize_message(cdr.OdomEncoder("map", "robot_3/base_link").encode(t_ns, *pose, 0.1, 0.0, -0.4),
+                              Odometry)
+    assert got == odom_msg(3, k, ts, q, [0.1, 0.0, -0.4])
+    assert deserialize_message(cdr.PoseEncoder("map").encode(t_ns, *pose), PoseStamped) == pose_msg(k, ts, q)
+    assert deserialize_message(cdr.twist_cdr(0.1, 0.2, -0.3), Twist) == cmd_vel_msg([0.1, 0.2, -0.3])
+    assert deserialize_message(cdr.Vector3StampedEncoder("robot_1/base_link").encode(t_ns, 0.5, -0.25, 0.0),
+                               Vector3Stamped) == coupling_msg(k, ts, "robot_1/base_link", [0.5, -0.25])
+    te = cdr.TrackingErrorEncoder("map").encode(t_ns, 2, 2**40 + 3, k, 0.125, -7e-3, -2.5, FRAME_WORLD)
+    want = tracking_error_msg(2, 2**40 + 3, k, ts, FRAME_WORLD, "map", [0.125, -7e-3], -2.5)
+    assert deserialize_message(te, TrackingError) == want
+    assert cdr.tracking_error(serialize_message(want)) == (t_ns, "map", 2, 2**40 + 3, k, 0.125, -7e-3, -2.5,
+                                                           FRAME_WORLD)
+    assert deserialize_message(cdr.clock_cdr(t_ns), Clock) == clock_msg(k, ts)
+    # neighbour_errors: entries with frame ids of different lengths (alignment), and none
+    for errors in ([tracking_error_msg(1, 4, 3, ts, FRAME_BODY, "robot_1/base_link", [0.1, 0.2], 0.3),
+                    tracking_error_msg(2, 5, 4, ts, FRAME_WORLD, "map", [0.4, 0.5], 0.6),
+                    tracking_error_msg(4, 6, 2, ts, FRAME_WORLD, "x", [-0.4, 1e300], -0.0)], []):
+        ne = NeighbourErrors(receiver=3, sample_index=5, errors=errors)
+        ne.header.stamp = stamp(5 * 10**7)
+        fields = cdr.neighbour_errors(serialize_message(ne))
+        assert fields[:3] == (5 * 10**7, 3, 5) and len(fields[3]) == len(errors)
+        assert deserialize_message(cdr.neighbour_errors_cdr(*fields), NeighbourErrors) == ne
+    # a sample record is a std_msgs/UInt8MultiArray whose parts come back byte for byte
+    parts = [(0, cdr.PoseEncoder("map").encode(t_ns, *pose)), (2, cdr.twist_cdr(1.0, 2.0, 3.0)), (4, b"\x00\x01\x00\x00")]
+    rec = cdr.record_cdr(7, k, parts)
+    assert len(deserialize_message(rec, UInt8MultiArray).data) == len(rec) - 16
+    robot, kk, back = cdr.read_record(rec)
+    assert (robot, kk) == (7, k) and [(i, bytes(b)) for i, b in back] == parts
+    with pytest.raises(ValueError):
+        cdr.read_record(rec[:-1])
+
+
+def test_discovery_profile_reaches_every_participant_port():
+    """The generated Fast DDS profile lists 127.0.0.1 at the RTPS discovery port 7410 + 250 d + 2 p of every
+    participant id p the launch can produce, and nothing else."""
+    import xml.etree.ElementTree as ET
+
+    from mixed_coord.commands.launch import discovery_profile_xml
+
+    root = ET.fromstring(discovery_profile_xml(17, 70))
+    ns = {"d": "http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles"}
+    part = root.find("d:profiles/d:participant", ns)
+    assert part.get("is_default_profile") == "true"
+    locs = part.findall("d:rtps/d:builtin/d:initialPeersList/d:locator/d:udpv4", ns)
+    assert [loc.find("d:address", ns).text for loc in locs] == ["127.0.0.1"] * 70
+    assert [int(loc.find("d:port", ns).text) for loc in locs] == [7410 + 250 * 17 + 2 * p for p in range(70)]
+
+
+def test_discovery_profile_only_under_localhost_fastdds(tmp_path):
+    from mixed_coord.commands.launch import EXTRA_PARTICIPANTS, add_discovery_profile
+
+    env = {"ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST", "ROS_DOMAIN_ID": "42", "RMW_IMPLEMENTATION": "rmw_fastrtps_cpp"}
+    path = add_discovery_profile(env, tmp_path, 66)
+    assert env["FASTRTPS_DEFAULT_PROFILES_FILE"] == str(path)
+    assert path.read_text().count("<locator>") == 66 + EXTRA_PARTICIPANTS
+    for other in ({"ROS_AUTOMATIC_DISCOVERY_RANGE": "SUBNET"}, {"FASTRTPS_DEFAULT_PROFILES_FILE": "mine.xml"},
+                  {"RMW_IMPLEMENTATION": "rmw_cyclonedds_cpp"}):
+        e = {**env, **other}
+        e.pop("FASTRTPS_DEFAULT_PROFILES_FILE", None) if "FASTRTPS_DEFAULT_PROFILES_FILE" not in other else None
+        before = dict(e)
+        assert add_discovery_profile(e, tmp_path / "x", 66) is None and e == before
