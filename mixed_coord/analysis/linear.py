@@ -97,8 +97,9 @@ class StepMap:
 
         Parameters
         ----------
-        k : int
-            Sample, 0 <= k < N.
+        k : int or ndarray of int, shape (K,)
+            Sample, 0 <= k < N; with K samples every array below has a leading K axis
+            (``dq`` of shape (K, P, m, 3), ...), one loop step per sample at once.
         dq : ndarray, shape (P, m, 3)
             Pose deviations from q_r(t_k) (world frame).
         e_nb : ndarray, shape (P, L, 2)
@@ -111,10 +112,14 @@ class StepMap:
         shared : ndarray, shape (P, m, 2)
         """
         sc, m = self.sc, self.m
-        qr = self.q_ref[k]
-        x, y, th = qr[:, 0] + dq[..., 0], qr[:, 1] + dq[..., 1], qr[:, 2] + dq[..., 2]
-        exb, eyb, eth = body_error(x, y, th, qr[:, 0], qr[:, 1], qr[:, 2])
-        exw, eyw, _ = world_error(x, y, th, qr[:, 0], qr[:, 1], qr[:, 2])
+        k = np.asarray(k)
+        # per-sample reference values, with a column axis after the sample axis when k is an array
+        at = (lambda a: a[k][:, None]) if k.ndim else (lambda a: a[k])
+        qr = at(self.q_ref)
+        xr, yr, thr = qr[..., 0], qr[..., 1], qr[..., 2]
+        x, y, th = xr + dq[..., 0], yr + dq[..., 1], thr + dq[..., 2]
+        exb, eyb, eth = body_error(x, y, th, xr, yr, thr)
+        exw, eyw, _ = world_error(x, y, th, xr, yr, thr)
         ex, ey = np.where(self.uni, exb, exw), np.where(self.uni, eyb, eyw)
         e = np.stack([ex, ey, eth], -1)
         shared = shared_error(e, th, self.uni, sc.sharing)
@@ -127,18 +132,19 @@ class StepMap:
             for l in range(self.L):
                 c[..., r[l], :] += terms[..., l, :]
         out = np.empty_like(np.asarray(dq, float))
-        qn = self.q_ref[k + 1]
+        qn = at(self.q_ref[1:])
+        v_ref, w_ref, qdot_ref = at(self.v_ref), at(self.w_ref), at(self.qdot_ref)
         for i, model in enumerate(sc.models):
             cx, cy = c[..., i, 0], c[..., i, 1]
             if self.uni[i]:
                 kx, ky, kt = sc.unicycle_gains
-                v, w = unicycle_inputs(ex[..., i], ey[..., i], eth[..., i], self.v_ref[k, i], self.w_ref[k, i],
+                v, w = unicycle_inputs(ex[..., i], ey[..., i], eth[..., i], v_ref[..., i], w_ref[..., i],
                                        kx, ky, kt, cx, cy)
                 inp = model.saturate(np.stack([v, w], -1))
                 u, s, rr = inp[..., 0], np.zeros_like(inp[..., 0]), inp[..., 1]
             else:
                 kx, ky, kt = sc.omni_gains
-                qd = self.qdot_ref[k, i]
+                qd = np.moveaxis(qdot_ref[..., i, :], -1, 0)
                 wheel = sc.omni_injection == "wheel"
                 vx, vy, vt = omni_task_components(ex[..., i], ey[..., i], eth[..., i], qd[0], qd[1], qd[2],
                                                   kx, ky, kt, 0.0 * cx if wheel else cx, 0.0 * cy if wheel else cy)
@@ -148,9 +154,9 @@ class StepMap:
                 inp = model.saturate(np.stack([w1, w2, w3], -1))
                 u, s, rr = mat3_apply(model.B, inp[..., 0], inp[..., 1], inp[..., 2])
             nx, ny, nth = zoh_components(x[..., i], y[..., i], th[..., i], u, s, rr, sc.ts_s)
-            out[..., i, 0] = nx - qn[i, 0]
-            out[..., i, 1] = ny - qn[i, 1]
-            out[..., i, 2] = wrap_angle(nth - qn[i, 2])
+            out[..., i, 0] = nx - qn[..., i, 0]
+            out[..., i, 1] = ny - qn[..., i, 1]
+            out[..., i, 2] = wrap_angle(nth - qn[..., i, 2])
         return out, shared
 
 
