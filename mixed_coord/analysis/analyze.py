@@ -10,7 +10,8 @@ import numpy as np
 from ..core.laws import COUPLINGS
 from ..core.scenario import Scenario
 from .energy import theorem_runs, theorem_statement
-from .margin import FrozenLoop, check_margin, delay_margin
+from .floquet import PeriodicLoop, single_thread_blas
+from .margin import FrozenLoop, delay_margin
 from .sensitivity import sensitivity
 
 SECTIONS = ("theorems", "linear", "margin", "check", "sensitivity")
@@ -36,12 +37,20 @@ def analyze(sc: Scenario, max_delay: int = 200, grid: int = 60, laws=LAWS, skip=
         out["timings_s"]["theorems"] = time.perf_counter() - t0
     if "linear" not in skip:
         t0 = time.perf_counter()
-        say(f"linearisation at {grid} sample times, the scenario's own delays")
-        loop = FrozenLoop(sc, None, grid=grid)
+        say(f"linearisation at every sample of the horizon (monodromy) and at {grid} sample times (frozen), "
+            "the scenario's own delays")
         delays = list(sc.link_delay_steps)
-        rho = loop.radii(delays)
+        with single_thread_blas():
+            pl = PeriodicLoop(sc)
+            fl = pl.rate(delays)
+            loop = FrozenLoop(sc, None, grid=grid)
+            rho = loop.radii(delays)
         out["linear"] = {"law": sc.coupling_law, "delays_samples": delays,
                          "states": 3 * sc.m + 2 * sc.m * max(delays + [0]),
+                         "horizon_samples": pl.H, "periodic": pl.periodic, "period_s": pl.period_s,
+                         "horizon_note": pl.note, "lambda_max": fl["lambda_max"], "rho_bar": fl["rho_bar"],
+                         "log_rho_monodromy": fl["log_rho"], "log_multipliers": fl["log_multipliers"],
+                         "stable": bool(fl["lambda_max"] < 0.0),
                          "t_s": (loop.times * sc.ts_s).tolist(), "rho": rho.tolist(),
                          "rho_max": float(rho.max()), "rho_min": float(rho.min()),
                          "t_of_max_s": float(loop.times[int(np.argmax(rho))] * sc.ts_s),
@@ -53,7 +62,8 @@ def analyze(sc: Scenario, max_delay: int = 200, grid: int = 60, laws=LAWS, skip=
         J = augmented(b0, delays, predict_rotations(sc, b0.k, delays)
                       if sc.channels.stale_policy == "predict" else None)
         if J.shape[0] <= 300:
-            mu = np.linalg.eigvals(J)
+            with single_thread_blas():
+                mu = np.linalg.eigvals(J)
             mu = mu[np.argsort(-np.abs(mu))]
             out["linear"]["eigenvalues_at_max"] = [[float(z.real), float(z.imag)] for z in mu[:12]]
         out["timings_s"]["linear"] = time.perf_counter() - t0
@@ -62,13 +72,11 @@ def analyze(sc: Scenario, max_delay: int = 200, grid: int = 60, laws=LAWS, skip=
         for law in laws:
             COUPLINGS.get(law, "--laws")
             t0 = time.perf_counter()
-            say(f"delay margin, law {law}: d = 0..{max_delay}")
-            loop = FrozenLoop(sc, law, grid=grid)
-            mg = delay_margin(loop, max_delay)
-            mg["rho_by_delay"] = {str(k): v for k, v in mg["rho_by_delay"].items()}
-            if "check" not in skip:
-                say(f"nonlinear check of the margin, law {law}")
-                mg["check"] = check_margin(sc, mg, check_steps)
+            say(f"delay margin, law {law}: d = 0..{max_delay} (monodromy; frozen time as extra information)"
+                + ("" if "check" in skip else ", then the nonlinear check"))
+            mg = delay_margin(sc, law, max_delay=max_delay, grid=grid, check="check" not in skip,
+                              check_steps=check_steps)
+            mg["lambda_by_delay"] = {str(k): v for k, v in sorted(mg["lambda_by_delay"].items())}
             mg["seconds"] = time.perf_counter() - t0
             out["margins"].append(mg)
     if "sensitivity" not in skip:
@@ -98,48 +106,60 @@ def report(a: dict) -> str:
         L += [f"- {s}" for s in a["theorems"]["statements"]]
     if "linear" in a:
         lin = a["linear"]
-        L += ["", "== Linearised sampled loop (frozen time) ==",
+        hz = (f"one reference period, {lin['horizon_samples']} samples" if lin["periodic"]
+              else f"the run, {lin['horizon_samples']} samples: {lin['horizon_note']}")
+        L += ["", "== Linearised sampled loop ==",
               f"states: 3m pose deviations + 2m·D buffered shared errors = {lin['states']} "
-              f"(D = {max(lin['delays_samples'] + [0])}); law {lin['law']}; {len(lin['rho'])} sample times",
-              f"frozen-time spectral radius: max {lin['rho_max']:.9f} (t = {lin['t_of_max_s']:g} s), "
-              f"min {lin['rho_min']:.9f}; {'below 1 at every sample' if lin['stable_frozen'] else 'NOT below 1 everywhere'}",
-              "  frozen time: each one-step Jacobian taken as if the loop stopped varying; radii below 1 do not",
-              "  prove the time-varying loop stable (nor does one above 1 prove it unstable) — the nonlinear",
-              "  checks below are the evidence."]
+              f"(D = {max(lin['delays_samples'] + [0])}); law {lin['law']}",
+              f"monodromy Φ = J_(H−1)···J_0 over {hz}: λ_max = log ρ(Φ)/H = {lin['lambda_max']:.6g} per sample "
+              f"(ρ̄ = {lin['rho_bar']:.9f}, log ρ(Φ) = {lin['log_rho_monodromy']:.6g}): "
+              f"{'STABLE' if lin['stable'] else 'NOT stable'} (λ_max {'<' if lin['stable'] else '>='} 0)",
+              f"frozen time (extra information, {len(lin['rho'])} sample times): spectral radius max "
+              f"{lin['rho_max']:.9f} (t = {lin['t_of_max_s']:g} s), min {lin['rho_min']:.9f}; "
+              f"{'below 1 at every sample' if lin['stable_frozen'] else 'NOT below 1 everywhere'}",
+              "  frozen time: each one-step Jacobian held as if the loop stopped varying; it neither proves nor",
+              "  disproves stability of the time-varying loop, which λ_max decides (to first order)."]
         if lin.get("channels_random"):
             L.append("  the scenario's jitter/loss is not in the linearisation (constant link delays only)")
         if "eigenvalues_at_max" in lin:
             ev = ", ".join(f"{complex(r, i):.6g}" for r, i in lin["eigenvalues_at_max"][:6])
-            L.append(f"  largest eigenvalues there: {ev}")
+            L.append(f"  largest frozen-time eigenvalues there: {ev}")
         step = max(1, len(lin["rho"]) // 12)
         L.append("  t (s) : ρ   " + "  ".join(f"{t:g}:{r:.6f}" for t, r in list(zip(lin["t_s"], lin["rho"]))[::step]))
     if "margins" in a:
-        L += ["", "== Delay margin (uniform delay d, linearisation stable for 0..d) and nonlinear check =="]
-        L.append(f"{'law':<20} {'margin (samples)':>16} {'margin (s)':>10} {'ρ at margin':>12} {'ρ at +1':>10}  "
-                 "nonlinear check (growth/sample vs log ρ)")
+        L += ["", "== Delay margin (uniform delay d, λ_max < 0 for 0..d) and nonlinear check =="]
+        L.append(f"{'law':<20} {'margin (samples)':>16} {'margin (s)':>10} {'λ_max at margin':>16} "
+                 f"{'λ_max at +1':>12}  nonlinear check (measured growth/sample vs λ_max)")
         for mg in a["margins"]:
             if mg["margin_samples"] is not None:
                 ms, mt = str(mg["margin_samples"]), _f(mg["margin_s"], "g")
             elif mg["found"]:
                 ms, mt = "unstable at 0", "-"
             else:
-                ms, mt = f"none <= {mg['max_delay']}", "-"
+                ms, mt = f"none <= {mg['searched_up_to']}", "-"
             chk = mg.get("check")
             if chk:
                 c0, c1 = chk["at_margin"], chk["beyond"]
                 cs = (f"d={c0['delay_samples']}: {c0['verdict']} ({_f(c0['growth_per_sample'], '.4g')} vs "
-                      f"{_f(c0['log_rho'], '.4g')}); d={c1['delay_samples']}: {c1['verdict']} "
-                      f"({_f(c1['growth_per_sample'], '.4g')} vs {_f(c1['log_rho'], '.4g')}); "
+                      f"{_f(c0['lambda'], '.4g')}); d={c1['delay_samples']}: {c1['verdict']} "
+                      f"({_f(c1['growth_per_sample'], '.4g')} vs {_f(c1['lambda'], '.4g')}); "
                       f"{'the margin separates them' if chk['separates'] else 'the margin does NOT separate them'}"
-                      f" ({c0['steps']} samples per run")
+                      f" ({c0['steps']} samples per run, {c0['method']}")
                 if not (c0["resolvable"] and c1["resolvable"]):
-                    cs += "; the frozen-time rates predict less than e^2 growth or decay over the run"
+                    cs += "; λ_max predicts less than e^0.5 growth or decay over the fit"
                 cs += ")"
             else:
                 cs = "no margin to check" if "check" in mg else "-"
-            L.append(f"{mg['law']:<20} {ms:>16} {mt:>10} {_f(mg['rho_at_margin'], '.6f'):>12} "
-                     f"{_f(mg['rho_at_next'], '.6f'):>10}  {cs}")
+            L.append(f"{mg['law']:<20} {ms:>16} {mt:>10} {_f(mg['lambda_at_margin'], '.6g'):>16} "
+                     f"{_f(mg['lambda_beyond'], '.6g'):>12}  {cs}")
             L.append(f"{'':<20} {mg['reason']}")
+            fr = mg.get("frozen")
+            if fr:
+                fm = (f"{fr['margin_samples']} samples" if fr["margin_samples"] is not None else
+                      ("unstable at 0" if fr["first_unstable"] == 0 else "none found"))
+                L.append(f"{'':<20} frozen time (extra information): margin {fm}; largest frozen-time ρ "
+                         f"{_f(fr['rho_at_margin'], '.6f')} at it, {_f(fr['rho_at_next'], '.6f')} beyond"
+                         + (f"; small-gain bound {fr['small_gain_bound']:.4g}" if fr.get("small_gain_bound") else ""))
     if "sensitivity" in a:
         s = a["sensitivity"]
         L += ["", f"== Perturbation-direction sensitivity: P_T^form, push of {_f(s['speed_mps'], 'g')} m/s over steps "

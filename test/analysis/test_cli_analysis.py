@@ -17,7 +17,7 @@ def test_analyze_prints_report_and_writes_json(tmp_path, capsys):
     assert rc == 0
     text = capsys.readouterr().out
     assert "Theorem 1's identity" in text and "HOLDS" in text and "Theorem 2's identity" in text and "FAILS" in text
-    assert "frozen-time spectral radius" in text and "Delay margin" in text and "push of 0.5 m/s" in text
+    assert "monodromy" in text and "frozen time (extra information" in text and "Delay margin" in text and "push of 0.5 m/s" in text
     data = json.loads(out.read_text())
     assert data["theorems"]["theorem1"]["holds"] is True
     assert [m["law"] for m in data["margins"]] == ["paper", "consensus"]

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from mixed_coord.analysis.energy import energy_of, theorem_runs
-from mixed_coord.analysis.margin import FrozenLoop, check_margin, delay_margin
+from mixed_coord.analysis.margin import FrozenLoop, delay_margin
 from mixed_coord.analysis.sensitivity import tune
 from mixed_coord.core.metrics import coupling_power
 from mixed_coord.core.scenario import load_scenario
@@ -17,20 +17,25 @@ SHORT = {"time.steps": 300, "perturbations": [{"kind": "drive-away", "robot": 2,
 def test_strong_consensus_margin_separates_converging_from_diverging_nonlinear_runs():
     sc = load_scenario("paper", {"robots.types": "o-o-o-o", "coupling.law": "consensus", "coupling.k_x": 40.0,
                                  "coupling.k_y": 40.0, "time.steps": 200, "perturbations": []})
-    mg = delay_margin(FrozenLoop(sc, grid=4), max_delay=20)
+    mg = delay_margin(FrozenLoop(sc, grid=4), max_delay=20, check=True, check_steps=800)
     assert mg["found"] and mg["margin_samples"] is not None and mg["margin_samples"] <= 5
-    assert mg["rho_at_margin"] < 1.0 <= mg["rho_at_next"]
-    chk = check_margin(sc, mg, steps=800)
+    assert mg["lambda_at_margin"] < 0.0 <= mg["lambda_beyond"]
+    assert mg["rho_at_margin"] < 1.0 <= mg["rho_beyond"]
+    # an all-omni loop is time invariant to first order: the frozen-time margin is the same
+    assert mg["frozen"]["margin_samples"] == mg["margin_samples"]
+    chk = mg["check"]
     assert chk["at_margin"]["verdict"] == "converging" and chk["beyond"]["verdict"] == "diverging"
-    assert chk["separates"]
-    # the measured growth beyond the margin is the frozen-time rate (a time-invariant loop for omni robots)
-    assert chk["beyond"]["growth_per_sample"] == pytest.approx(np.log(mg["rho_at_next"]), rel=0.05)
+    assert chk["separates"] and mg["separates"] is True
+    # the measured growth beyond the margin is λ_max (= log of the frozen-time ρ here)
+    assert chk["beyond"]["growth_per_sample"] == pytest.approx(mg["lambda_beyond"], rel=0.05)
+    assert mg["lambda_beyond"] == pytest.approx(np.log(mg["frozen"]["rho_at_next"]), rel=1e-6)
 
 
 def test_paper_law_has_no_delay_margin_because_it_vanishes_to_first_order():
     sc = load_scenario("paper", {"time.steps": 200, "perturbations": []})
     mg = delay_margin(FrozenLoop(sc, grid=3), max_delay=200)
     assert not mg["found"] and mg["margin_samples"] is None and "first order" in mg["reason"]
+    assert mg["check"] is None and mg["separates"] is None and mg["searched_up_to"] == 200
 
 
 def test_theorem1_identity_holds_without_delay_and_fails_with_delay():
