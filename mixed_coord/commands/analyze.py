@@ -1,5 +1,6 @@
-"""``mixed-coord analyze``: V and φ along a run, the linearised sampled loop, delay margins with their
-nonlinear check, and perturbation-direction sensitivity (:mod:`mixed_coord.analysis`)."""
+"""``mixed-coord analyze``: V and φ along a run, the linearised sampled loop (monodromy over the reference
+period, frozen time as extra information), delay margins with their nonlinear check, and
+perturbation-direction sensitivity (:mod:`mixed_coord.analysis`)."""
 
 from __future__ import annotations
 
@@ -17,13 +18,15 @@ def add_arguments(p) -> None:
     p.add_argument("--max-delay", default="200", metavar="N",
                    help="largest uniform delay (samples) the margin search scans (default 200)")
     p.add_argument("--grid", default="60", metavar="N",
-                   help="sample times at which the frozen-time Jacobians are evaluated (default 60)")
+                   help="sample times of the frozen-time numbers and the small-gain bound (default 60); the margin "
+                        "itself uses the Jacobians at every sample of the reference period")
     p.add_argument("--laws", default="paper,consensus,consensus-saturated", metavar="LAW,...",
                    help="coupling laws whose delay margin is computed (default: all three)")
     p.add_argument("--skip", default="", metavar="PART,...",
                    help="parts to leave out: theorems, linear, margin, check, sensitivity")
     p.add_argument("--check-steps", default=None, metavar="N",
-                   help="samples of each nonlinear margin-check run (default: enough for e^8 growth or decay)")
+                   help="samples of each nonlinear margin-check run (default: enough for e^8 growth or decay at "
+                        "lambda_max, in whole reference periods, at least 3, at most 36000 samples)")
     p.add_argument("--json", type=Path, metavar="FILE", help="also write the analysis as JSON (atomically)")
     p.add_argument("--out", type=Path, metavar="DIR", help="folder for report.txt, analysis.json and figures")
 
