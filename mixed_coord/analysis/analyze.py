@@ -11,7 +11,7 @@ from ..core.laws import COUPLINGS
 from ..core.scenario import Scenario
 from .energy import theorem_runs, theorem_statement
 from .floquet import PeriodicLoop, single_thread_blas
-from .margin import FrozenLoop, delay_margin
+from .margin import CHECK_MAX_STEPS, FrozenLoop, delay_margin
 from .sensitivity import sensitivity
 
 SECTIONS = ("theorems", "linear", "margin", "check", "sensitivity")
@@ -75,7 +75,7 @@ def analyze(sc: Scenario, max_delay: int = 200, grid: int = 60, laws=LAWS, skip=
             say(f"delay margin, law {law}: d = 0..{max_delay} (monodromy; frozen time as extra information)"
                 + ("" if "check" in skip else ", then the nonlinear check"))
             mg = delay_margin(sc, law, max_delay=max_delay, grid=grid, check="check" not in skip,
-                              check_steps=check_steps)
+                              check_steps=check_steps, check_max_steps=CHECK_MAX_STEPS)
             mg["lambda_by_delay"] = {str(k): v for k, v in sorted(mg["lambda_by_delay"].items())}
             mg["seconds"] = time.perf_counter() - t0
             out["margins"].append(mg)

@@ -265,7 +265,8 @@ def check_steps_for(lambdas, period: int | None = None, minimum: int = 1000, max
     return int(min(maximum, max(minimum, want)))
 
 
-def check_margin(sc: Scenario, margin: dict, steps: int | None = None, offset_m: float = CHECK_OFFSET) -> dict | None:
+def check_margin(sc: Scenario, margin: dict, steps: int | None = None, offset_m: float = CHECK_OFFSET,
+                 max_steps: int = CHECK_MAX_STEPS) -> dict | None:
     """Nonlinear runs at the margin and one sample beyond it; None where there is no margin to check.
 
     Each run's measured growth per sample is set beside λ_max of the linearised loop at its delay
@@ -277,7 +278,7 @@ def check_margin(sc: Scenario, margin: dict, steps: int | None = None, offset_m:
         return None
     H = margin.get("horizon_samples") if margin.get("periodic") else None
     lam = (margin.get("lambda_at_margin"), margin.get("lambda_beyond"))
-    n = int(steps) if steps else check_steps_for(lam, H)
+    n = int(steps) if steps else check_steps_for(lam, H, maximum=max_steps)
     at = nonlinear_check(sc, margin["law"], d, n, offset_m, H)
     nxt = nonlinear_check(sc, margin["law"], d + 1, n, offset_m, H)
     for run, x in ((at, lam[0]), (nxt, lam[1])):
@@ -309,7 +310,8 @@ def _time_invariant(blocks) -> bool:
 
 
 def delay_margin(target, law: str | None = None, max_delay: int = 200, grid: int = 60, check: bool = True,
-                 check_steps: int | None = None, frozen: bool = True, max_states: int = MAX_STATES) -> dict:
+                 check_steps: int | None = None, frozen: bool = True, max_states: int = MAX_STATES,
+                 check_max_steps: int | None = None) -> dict:
     """The largest uniform delay for which the time-varying linearisation has λ_max < 0 for every 0..d.
 
     Parameters
@@ -325,7 +327,10 @@ def delay_margin(target, law: str | None = None, max_delay: int = 200, grid: int
     check : bool
         Also run :func:`check_margin` (nonlinear runs at the margin and one beyond).
     check_steps : int, optional
-        Samples per check run (default :func:`check_steps_for`).
+        Samples per check run (default :func:`check_steps_for`, at most ``check_max_steps``).
+    check_max_steps : int, optional
+        Default :data:`CHECK_PERIODS` periods of a periodic reference (else 6000 samples), which keeps a
+        call of the paper scenario near 30 s; ``mixed-coord analyze`` passes :data:`CHECK_MAX_STEPS`.
     frozen : bool
         Also compute the frozen-time margin (:func:`frozen_delay_margin`, extra information).
     max_states : int
@@ -378,20 +383,20 @@ def delay_margin(target, law: str | None = None, max_delay: int = 200, grid: int
             r = pl.rate([])
             out.update(lambda_at_margin=r["lambda_max"], searched_up_to=None,
                        reason="the graph has no links: there is no delay to destabilise")
-            return _finish(out, sc, check, check_steps, t0)
+            return _finish(out, sc, check, check_steps, t0, check_max_steps)
         l0 = lam([0])[0]
         if l0 >= 0.0:
             out.update(found=True, first_unstable=0, lambda_beyond=l0, searched_up_to=0,
                        reason=f"the linearisation is unstable already without delay (λ_max = {l0:.4g} per sample, "
                               f"{horizon_txt})")
-            return _finish(out, sc, check, check_steps, t0)
+            return _finish(out, sc, check, check_steps, t0, check_max_steps)
         A, E, S = pl.blocks([0] * L)
         if not np.any(E) and sc.channels.stale_policy != "drop-after-age":
             out.update(lambda_at_margin=l0, searched_up_to=int(max_delay),
                        reason=f"none found up to {max_delay} samples: the coupling law vanishes to first order "
                               "(∂c/∂e = 0 at zero error at every sample), so the linearisation is the uncoupled "
                               f"loop whatever the delay (λ_max = {l0:.4g} per sample for every d)")
-            return _finish(out, sc, check, check_steps, t0)
+            return _finish(out, sc, check, check_steps, t0, check_max_steps)
         if sc.channels.stale_policy != "drop-after-age":
             bound = (out["frozen"].get("small_gain_bound") if frozen else None)
             if bound is None:
@@ -403,7 +408,7 @@ def delay_margin(target, law: str | None = None, max_delay: int = 200, grid: int
                                reason=f"none found up to {max_delay} samples, and none exists: a time-invariant loop, "
                                       f"stable for every uniform delay (ρ(A) < 1 and max over |z| = 1 of "
                                       f"ρ((zI − A)⁻¹M) = {bound:.4f} < 1)")
-                    return _finish(out, sc, check, check_steps, t0)
+                    return _finish(out, sc, check, check_steps, t0, check_max_steps)
                 spots = [d for d in (1, 2, 4, 8, 16, 32, 64, 128) if d <= max_delay and _states(sc, d) <= max_states]
                 sl = lam(spots)
                 if all(v < 0 for v in sl.values()):
@@ -411,7 +416,7 @@ def delay_margin(target, law: str | None = None, max_delay: int = 200, grid: int
                                reason=f"none found: the frozen-time small-gain bound is {bound:.4f} < 1 at every grid "
                                       "sample (stable for every uniform delay if the loop were time invariant; it is "
                                       f"not) and λ_max < 0 at the spot-checked delays {spots}")
-                    return _finish(out, sc, check, check_steps, t0)
+                    return _finish(out, sc, check, check_steps, t0, check_max_steps)
         d = 1
         last = 0
         while d <= max_delay and _states(sc, d) <= max_states:
@@ -424,7 +429,7 @@ def delay_margin(target, law: str | None = None, max_delay: int = 200, grid: int
                            lambda_at_margin=lam_by[f - 1], lambda_beyond=lb[f], searched_up_to=f,
                            reason=f"λ_max < 0 for d = 0..{f - 1}, λ_max = {lb[f]:.3g} >= 0 at d = {f} samples "
                                   f"({horizon_txt})")
-                return _finish(out, sc, check, check_steps, t0)
+                return _finish(out, sc, check, check_steps, t0, check_max_steps)
             last = batch[-1]
             d = last + 1
         capped = d <= max_delay
@@ -432,11 +437,14 @@ def delay_margin(target, law: str | None = None, max_delay: int = 200, grid: int
                    reason=(f"none found up to {last} samples ({last * sc.ts_s:g} s): λ_max < 0 for every scanned delay"
                            + (f"; the scan stops there (a longer buffer would exceed {max_states} states)" if capped
                               else "") + f" ({horizon_txt})"))
-        return _finish(out, sc, check, check_steps, t0)
+        return _finish(out, sc, check, check_steps, t0, check_max_steps)
 
 
-def _finish(out: dict, sc: Scenario, check: bool, check_steps, t0) -> dict:
+def _finish(out: dict, sc: Scenario, check: bool, check_steps, t0, check_max_steps=None) -> dict:
     import time
+
+    if check_max_steps is None:
+        check_max_steps = CHECK_PERIODS * out["horizon_samples"] if out.get("periodic") else 6000
 
     lam_m, lam_b = out.get("lambda_at_margin"), out.get("lambda_beyond")
     out["rho_at_margin"] = math.exp(lam_m) if lam_m is not None else None
@@ -445,7 +453,7 @@ def _finish(out: dict, sc: Scenario, check: bool, check_steps, t0) -> dict:
     out["scanned_to"] = out.get("searched_up_to")
     out["linear_seconds"] = time.perf_counter() - t0
     if check:
-        chk = check_margin(sc, out, check_steps)
+        chk = check_margin(sc, out, check_steps, max_steps=check_max_steps)
         out["check"] = chk
         if chk is None:
             out.update(nonlinear_at_margin="-", nonlinear_beyond="-", separates=None)
