@@ -26,9 +26,16 @@ def wrap(a):
     return PI - (t % TWO_PI)
 
 @njit(inline="always")
-def coupling(e, enb, k):
-    """One link's term on one axis (core.laws.paper_coupling): the one place the coupling law is computed."""
-    return k * enb * (e - enb) / math.sqrt(1.0 + e * e + enb * enb)
+def coupling(e, enb, k, law, sat):
+    """One link's term on one axis, the one place the coupling law is computed (core.laws transcribed).
+
+    law: 0 paper (paper_coupling), 1 consensus (consensus_coupling), 2 consensus-saturated.
+    """
+    if law == 0:
+        return k * enb * (e - enb) / math.sqrt(1.0 + e * e + enb * enb)
+    if law == 1:
+        return k * (e - enb)
+    return k * (sat * math.tanh((e - enb) / sat))
 
 @njit(inline="always")
 def held_slot(slot, d, D):
@@ -67,6 +74,7 @@ def ref_pair_distances(REF, pa, pb):
 def kernel(x0, uni, ts, ug, og, world, wheelinj, Bm, Bi, limited, u_lim, u_wheel, u_r, u_b, o_lim,
            nb, kxf, kyf, nb_d, nb_cnt, D, p_cnt, p_robot, p_start, p_stop, p_drive, p_twist, p_push,
            w_cnt, w_k0, w_k1, max_err, REF, REFD, use_refd, ref_id, pa, pb, N,
+           law, satv, chan, src, max_age, predict,
            sum_d2, sum_pe2, max_pe, samples, status, bad_robot, bad_step, bad_dist, last_out):
     B, m = uni.shape
     for b in prange(B):
@@ -77,6 +85,13 @@ def kernel(x0, uni, ts, ug, og, world, wheelinj, Bm, Bi, limited, u_lim, u_wheel
         ey = np.zeros(m)
         eth = np.zeros(m)
         ring = np.zeros((D + 1, m, 2))
+        heldx = np.zeros((m, nb.shape[2]))
+        heldy = np.zeros((m, nb.shape[2]))
+        held_src = np.full((m, nb.shape[2]), -1, np.int64)
+        lw = law[b]
+        sat = satv[b]
+        age_max = max_age[b]
+        pred = predict[b] and not world[b]
         nx = np.zeros(m)
         ny = np.zeros(m)
         nth = np.zeros(m)
@@ -169,19 +184,39 @@ def kernel(x0, uni, ts, ug, og, world, wheelinj, Bm, Bi, limited, u_lim, u_wheel
                 cx = 0.0
                 cy = 0.0
                 for g in range(nb_cnt[b, i]):
-                    d = nb_d[b, i, g]
-                    if k < d:                         # nothing arrived yet over this link: no term
-                        continue
-                    sl = held_slot(slot, d, D)
                     j = nb[b, i, g]
-                    ax = ring[sl, j, 0]
-                    ay = ring[sl, j, 1]
+                    if chan:                          # held sample from the channel realisation
+                        ks = np.int64(src[b, i, g, k])
+                        if ks < 0:
+                            continue
+                        if ks != held_src[i, g]:
+                            sl = ks % (D + 1)
+                            heldx[i, g] = ring[sl, j, 0]
+                            heldy[i, g] = ring[sl, j, 1]
+                            held_src[i, g] = ks
+                        ax = heldx[i, g]
+                        ay = heldy[i, g]
+                    else:
+                        d = nb_d[b, i, g]
+                        if k < d:                     # nothing arrived yet over this link: no term
+                            continue
+                        sl = held_slot(slot, d, D)
+                        ks = k - d
+                        ax = ring[sl, j, 0]
+                        ay = ring[sl, j, 1]
+                    if age_max >= 0 and k - ks > age_max:   # stale policy drop-after-age
+                        continue
+                    if pred and uni[b, j] and ks != k:      # stale policy predict: turn with θ_r,j
+                        dth = REF[rid, k, j, 2] - REF[rid, ks, j, 2]
+                        c = math.cos(dth)
+                        s = math.sin(dth)
+                        ax, ay = c * ax + s * ay, -s * ax + c * ay
                     if rot:                           # world-frame values into a unicycle's body frame
                         c = math.cos(th[i])
                         s = math.sin(th[i])
                         ax, ay = c * ax + s * ay, -s * ax + c * ay
-                    cx += coupling(ex[i], ax, kxf[b, i * Gp + g])
-                    cy += coupling(ey[i], ay, kyf[b, i * Gp + g])
+                    cx += coupling(ex[i], ax, kxf[b, i * Gp + g], lw, sat)
+                    cy += coupling(ey[i], ay, kyf[b, i * Gp + g], lw, sat)
                 # perturbations
                 fixed = False
                 fu = 0.0

@@ -16,8 +16,13 @@ Where the hot loop gains from it (cos θ and sin θ once per step, an exact
 mod-free angle wrap, sinc without its zero fix-up unless needed), the core's
 error, law and step functions are transcribed in the same order of
 operations, as the compiled kernel is; the tests assert equality with the
-reference engine. The coupling law is called in one place (``paper_coupling``)
-and the ring buffer is read in one place (the ``# Deliver`` block).
+reference engine. The coupling law is called in one place (``_couple``: the
+registry's function of each member's law) and delayed values are read in one
+place (the ``# Deliver`` block): from the ring buffer at k − d for constant
+delays, or, with jitter or loss, as the held sample ``src[link, k]`` of the
+scenario's channel realisation (a value is copied from the ring when a newer
+sample arrives, so the ring only spans the largest delay); the stale-data
+policies (drop-after-age, predict) apply there too.
 
 Members must share m and N; anything numeric may differ (gains, Ts, delays,
 model parameters, offsets, perturbations, references). References that
@@ -31,7 +36,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..core.geometry import wrap_angle
-from ..core.laws import mat3_apply, omni_task_components, paper_coupling
+from ..core.laws import COUPLINGS, mat3_apply, omni_task_components
 from ..core.metrics import SETTLE_TOLERANCE_M, settle_windows
 from ..core.models import saturation_scale
 from .result import Result
@@ -78,8 +83,13 @@ class _Plan:
         B, m, N = len(scs), scs[0].m, scs[0].steps
         if any(s.m != m or s.steps != N for s in scs):
             raise ValueError("every member of a batch must have the same number of robots and steps")
-        if any(s.coupling_law != "paper" for s in scs):
-            raise ValueError("the batched engine implements the 'paper' coupling law")
+        # Coupling laws: the registry's functions, one per law present; members select by mask.
+        laws = [s.coupling_law for s in scs]
+        self.laws = sorted(set(laws))
+        self.law_fns = [COUPLINGS.get(law) for law in self.laws]
+        self.law_masks = [np.array([x == law for x in laws])[:, None, None] for law in self.laws]
+        self.law_id = np.array([self.laws.index(x) for x in laws], dtype=np.int64)
+        self.sat = _same(np.array([s.coupling_saturation_m for s in scs], float)[:, None, None])
         self.B, self.m, self.N = B, m, N
         self.pairs = scs[0].metric_pairs
         if any(not np.array_equal(s.metric_pairs, self.pairs) for s in scs):
@@ -144,6 +154,39 @@ class _Plan:
         self.nb = nb
         self.flat_nb = (np.arange(B)[:, None, None] * m + nb)
         self.D = int(self.nb_d.max()) if G else 0
+        # Channels: with jitter or loss in any member, the held sample of each padded link at every step
+        # (the core realisation's src table; constant-delay members get k - d), read in the Deliver block.
+        self.chan = bool(G) and any(s.channels.random for s in scs)
+        self.src = None
+        if self.chan:
+            self.src = np.full((B, m, Gp, N), -1, dtype=np.int32)
+            kk = np.arange(N)
+            for b, s in enumerate(scs):
+                real = s.channels.realisation if s.channels.random else None
+                if real is not None:
+                    self.D = max(self.D, real.max_delay)
+                for i in range(m):
+                    for g in range(G):
+                        li = self.nb_link[b, i, g]
+                        if li < 0:
+                            continue
+                        self.src[b, i, g] = real.src[li] if real is not None else np.where(
+                            kk >= self.nb_d[b, i, g], kk - self.nb_d[b, i, g], -1)
+        # Stale-data policies: drop-after-age (max age in samples per member) and predict.
+        ages = np.array([s.channels.max_age_samples if s.channels.stale_policy == "drop-after-age" else -1
+                         for s in scs], dtype=np.int64)
+        self.max_age_arr = ages
+        self.max_age = np.where(ages < 0, np.iinfo(np.int64).max, ages)[:, None, None] if (ages >= 0).any() \
+            else None
+        pred = np.array([s.channels.stale_policy == "predict" for s in scs])
+        self.predict_arr = pred
+        self.pred_turn = None
+        if bool(G) and pred.any():
+            as_meas = np.array([s.sharing == "as-measured" for s in scs])
+            sender_uni = np.take_along_axis(self.uni, nb.reshape(B, -1), 1).reshape(nb.shape)
+            self.pred_turn = (pred & as_meas)[:, None, None] & sender_uni & self.nb_valid
+            if not self.pred_turn.any():
+                self.pred_turn = None
         self.uniform_d = bool(G) and bool(np.all(self.nb_d[self.nb_valid] == self.nb_d[self.nb_valid][0]))
         self.all_valid = bool(self.nb_valid.all())
         # Perturbations, padded to the largest count P.
@@ -171,6 +214,8 @@ class _Plan:
                 self.ref_owner.append(b)
             self.ref_id[b] = keys[key]
         self.R = len(keys)
+        if self.pred_turn is not None:                    # reference headings θ_r(k) of every robot, (R, T, m)
+            self.thr_full = np.stack([scs[b].reference.q_ref[:, :, 2] for b in self.ref_owner])
 
 
 def _reference_chunk(plan: _Plan, k0: int, k1: int) -> np.ndarray:
@@ -205,6 +250,17 @@ def _sinc(z):
     out = np.sin(z) / z
     if not np.all(z):
         out = np.where(z == 0.0, 1.0, out)
+    return out
+
+
+def _couple(plan: _Plan, e, enb, k):
+    """One axis of every link's coupling term: the registry's law of each member (the one call of the law)."""
+    if len(plan.law_fns) == 1:
+        return plan.law_fns[0](e, enb, k, plan.sat)
+    out = None
+    for fn, mask in zip(plan.law_fns, plan.law_masks):
+        t = fn(e, enb, k, plan.sat)
+        out = t if out is None else np.where(mask, t, out)
     return out
 
 
@@ -264,6 +320,9 @@ def _run(plan: _Plan, histories: bool):
             win_steps[max(a, 0):max(z + 1, 0)] = True
     BM = B * m
     ringx, ringy = np.zeros((D + 1, BM)), np.zeros((D + 1, BM))
+    if plan.chan:
+        held_src = np.full(plan.nb.shape, -1, dtype=np.int32)
+        heldx, heldy = np.zeros(plan.nb.shape), np.zeros(plan.nb.shape)
     zeros = np.zeros((B, m))
     if histories:
         H = {"q": np.full((T, B, m, 3), np.nan), "e": np.full((T, B, m, 3), np.nan),
@@ -351,24 +410,48 @@ def _run(plan: _Plan, histories: bool):
         ringx[slot_now] = shx.ravel()
         ringy[slot_now] = shy.ravel()
         if G:
-            if plan.uniform_d:
+            if plan.chan:                 # held sample per link from the channel realisation
+                s_now = plan.src[..., k]
+                new = s_now != held_src
+                if new.any():
+                    flat = (s_now % (D + 1)) * BM + plan.flat_nb
+                    heldx = np.where(new, ringx.ravel()[flat], heldx)
+                    heldy = np.where(new, ringy.ravel()[flat], heldy)
+                    held_src = s_now
+                enbx, enby = heldx, heldy
+                present = plan.nb_valid & (s_now >= 0)
+                src_k = s_now
+            elif plan.uniform_d:
                 d0 = int(plan.nb_d[plan.nb_valid][0])
                 present = plan.nb_valid if k >= d0 else np.zeros_like(plan.nb_valid)
                 srcx, srcy = ringx[(k - d0) % (D + 1)], ringy[(k - d0) % (D + 1)]
                 enbx, enby = srcx[plan.flat_nb], srcy[plan.flat_nb]
+                src_k = k - d0
             else:
                 flat = ((k - plan.nb_d) % (D + 1)) * BM + plan.flat_nb
                 enbx, enby = ringx.ravel()[flat], ringy.ravel()[flat]
                 present = plan.nb_valid & (k >= plan.nb_d)
+                src_k = k - plan.nb_d
+            if plan.max_age is not None:  # stale policy drop-after-age
+                present = present & ((k - src_k) <= plan.max_age)
+            if plan.pred_turn is not None:  # stale policy predict: turn body-frame values with θ_r,j
+                turn = plan.pred_turn & present & (src_k != k)
+                if turn.any():
+                    sk = np.broadcast_to(np.maximum(src_k, 0), plan.nb.shape)
+                    rid = plan.ref_id[:, None, None]
+                    dth = plan.thr_full[rid, k, plan.nb] - plan.thr_full[rid, sk, plan.nb]
+                    c_, s_ = np.cos(dth), np.sin(dth)
+                    enbx, enby = (np.where(turn, c_ * enbx + s_ * enby, enbx),
+                                  np.where(turn, -s_ * enbx + c_ * enby, enby))
             if histories:
                 H["received"][k] = np.where(present[..., None], np.stack([enbx, enby], -1), np.nan)
             if plan.world_tx is not None:  # a unicycle receiver rotates world errors into its body frame
                 c3, s3 = cth[..., None], sth[..., None]
                 rx = plan.world_tx[..., None]
                 enbx, enby = np.where(rx, c3 * enbx + s3 * enby, enbx), np.where(rx, -s3 * enbx + c3 * enby, enby)
-            tx = paper_coupling(ex[..., None], enbx, plan.nb_kx)
-            ty = paper_coupling(ey[..., None], enby, plan.nb_ky)
-            if not (plan.all_valid and k >= D):
+            tx = _couple(plan, ex[..., None], enbx, plan.nb_kx)
+            ty = _couple(plan, ey[..., None], enby, plan.nb_ky)
+            if not (plan.all_valid and k >= D and not plan.chan and plan.max_age is None):
                 tx = np.where(present, tx, 0.0)
                 ty = np.where(present, ty, 0.0)
             if G <= 16:

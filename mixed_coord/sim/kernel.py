@@ -3,8 +3,8 @@
 ``pip install 'mixed_coord[fast]'`` installs numba; ``simulate_batch(...,
 engine='numba')`` (and ``--engine numba``) then runs this kernel. It is a
 scalar transcription of the core's component-form functions (body_error,
-unicycle_inputs, omni_task_components, wheels_from_world, paper_coupling,
-zoh_components, saturation) in the same order of operations, so it agrees
+unicycle_inputs, omni_task_components, wheels_from_world, the registered
+coupling laws, zoh_components, saturation, the stale-data policies) in the same order of operations, so it agrees
 with the numpy engines to rounding (tests assert 1e-12). Members are
 independent, so the time loop runs inside a ``prange`` over members.
 
@@ -19,6 +19,8 @@ from __future__ import annotations
 import numpy as np
 
 _REFD_BYTES = 6.4e7
+#: coupling law -> its code in the compiled kernel's ``coupling``
+_LAW_CODES = {"paper": 0, "consensus": 1, "consensus-saturated": 2}
 
 
 def available() -> bool:
@@ -85,6 +87,9 @@ def run_numba(plan):
       plan.u_b, plan.o_lim, plan.nb, plan.nb_kx.reshape(B, -1), plan.nb_ky.reshape(B, -1), plan.nb_d, nb_cnt,
       plan.D, p_cnt, plan.p_robot, plan.p_start, plan.p_stop, plan.p_drive, plan.p_twist, plan.p_push, w_cnt, w_k0, w_k1,
       plan.max_err[:, 0].copy(), REF, REFD, use_refd, plan.ref_id, pa, pb, N,
+      np.array([_LAW_CODES[x] for x in plan.laws], dtype=np.int64)[plan.law_id],
+      np.array([sc.coupling_saturation_m for sc in plan.scs], float), plan.chan,
+      plan.src if plan.chan else np.full((1, 1, 1, 1), -1, np.int32), plan.max_age_arr, plan.predict_arr,
       *out.values())
     samples = out["samples"]
     status, message = [], []

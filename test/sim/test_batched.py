@@ -19,7 +19,7 @@ def assert_results_equal(a, b, tol=1e-12):
         x, y = getattr(a, n), getattr(b, n)
         assert x.shape == y.shape, (n, x.shape, y.shape)
         assert np.array_equal(np.isnan(x), np.isnan(y)), n
-        if x.size:
+        if x.size and not np.isnan(x).all():
             scale = max(1.0, float(np.nanmax(np.abs(x))))
             assert np.nanmax(np.abs(x - y)) <= tol * scale, (n, np.nanmax(np.abs(x - y)))
     assert a.meta["status"] == b.meta["status"] and a.meta["message"] == b.meta["message"]
@@ -40,7 +40,9 @@ def scenario_dicts(draw, m, steps):
                                                        min_size=m, max_size=m))},
          "time": {"ts_s": ts, "steps": steps},
          "reference": {"path": path, "formation": form},
-         "coupling": {"sharing": draw(st.sampled_from(["as-measured", "world-frame"])),
+         "coupling": {"law": draw(st.sampled_from(["paper", "consensus", "consensus-saturated"])),
+                      "saturation_m": draw(st.floats(0.01, 1.0)),
+                      "sharing": draw(st.sampled_from(["as-measured", "world-frame"])),
                       "omni_injection": draw(st.sampled_from(["task-space", "wheel"])),
                       "k_x": draw(st.floats(0, 2)), "k_y": draw(st.floats(0, 20))},
          "gains": {"unicycle": {"k_x": draw(st.floats(0.1, 2)), "k_y": draw(st.floats(1, 100)), "k_theta": 0.5},
@@ -49,6 +51,18 @@ def scenario_dicts(draw, m, steps):
          "perturbations": [], "metrics": {"formation_pairs": draw(st.sampled_from(["all", "edges"]))}}
     if topo == "path" and m >= 2 and draw(st.booleans()):
         d["communication"]["link_tau_s"] = [{"between": [1, 2], "tau_s": 5 * ts}]
+    com = d["communication"]
+    com["jitter"] = draw(st.sampled_from([None, {"kind": "uniform", "max_s": 4 * ts},
+                                          {"kind": "shifted-exponential", "shift_s": ts, "mean_s": 2 * ts},
+                                          {"kind": "trace", "delays_s": [0.0, ts, 3.5 * ts], "order": "replay"}]))
+    com["loss"] = draw(st.sampled_from([None, {"kind": "bernoulli", "p": 0.3},
+                                        {"kind": "gilbert-elliott", "p_good_bad": 0.1, "p_bad_good": 0.3}]))
+    com["reordering"] = draw(st.booleans())
+    com["seed"] = draw(st.integers(0, 2 ** 32))
+    com["stale"] = draw(st.sampled_from([{"policy": "hold"}, {"policy": "predict"},
+                                         {"policy": "drop-after-age", "max_age_s": 2 * ts}]))
+    if topo == "path" and draw(st.booleans()):
+        com["link_channels"] = [{"to": 2, "from": 1, "loss": {"kind": "bernoulli", "p": 0.8}}]
     if draw(st.booleans()):
         d["models"] = {"unicycle": {"v_max_mps": draw(st.floats(0.2, 1.0)), "wheel_speed_max_radps": 12.0},
                        "omni3": {"wheel_speed_max_mps": draw(st.floats(0.2, 1.0)), "L_m": draw(st.floats(0.1, 0.4)),
