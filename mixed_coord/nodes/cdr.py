@@ -171,6 +171,17 @@ class TrackingErrorEncoder:
         return CDR_LE + self.s.pack(*_sec_nsec(t_ns), *self.frame_id, robot, seq, k, ex, ey, eth, frame)
 
 
+class StepDoneEncoder:
+    """mixed_coord_msgs/StepDone (empty frame id) of one node: ``encode(t_ns, k)``."""
+
+    def __init__(self, node_id: int, node_name: str):
+        self.frame, self.name, self.node_id = _string_field(""), _string_field(node_name), node_id
+        self.s = cdr_struct(["i", "I", ("str", 1), "I", ("str", self.name[0]), "Q"])
+
+    def encode(self, t_ns: int, k: int) -> bytes:
+        return CDR_LE + self.s.pack(*_sec_nsec(t_ns), *self.frame, self.node_id, *self.name, k)
+
+
 _CLOCK = struct.Struct("<iI")
 
 

@@ -41,8 +41,8 @@ from ..core.delay import DelayLine
 from ..core.topics import robot_topic, sample_time_ns
 from .base import EXIT_FAILED, EXIT_INTERRUPTED, EXIT_OK, GraphNode, run_node
 from . import cdr
-from .messages import LinkStats, NeighbourErrors, TrackingError, link_stats_msg
-from .names import LOCKSTEP_WINDOW, RELAY_ID, RELAY_LINK_STATS_TOPIC, RELAY_NODE
+from .messages import LinkStats, NeighbourErrors, StepDone, TrackingError, link_stats_msg
+from .names import LOCKSTEP_WINDOW, RELAY_DONE_TOPIC, RELAY_ID, RELAY_LINK_STATS_TOPIC, RELAY_NODE
 from .qos import DATA, STATS
 from .validation import EntryChecker
 
@@ -64,6 +64,9 @@ class DelayRelay(GraphNode):
         self.pubs = [self.create_publisher(NeighbourErrors, robot_topic(i + 1, "neighbour_errors"), DATA)
                      for i in range(m)]
         self.pub_stats = self.create_publisher(LinkStats, RELAY_LINK_STATS_TOPIC, STATS)
+        if not self.realtime:
+            self.pub_done = self.create_publisher(StepDone, RELAY_DONE_TOPIC, DATA)
+            self.enc_done = cdr.StepDoneEncoder(RELAY_ID, RELAY_NODE)
         self.k = 0                      # lock-step: the sample being assembled
         self.buffer = {}                # lock-step: sample -> {sender: TrackingError}
         self.newest = [-1] * m          # newest sample seen per sender
@@ -123,6 +126,7 @@ class DelayRelay(GraphNode):
         for j in range(self.m):
             self.line.send(j, k, got[j])
         self._publish(k, self.line.pop_arrivals(k), every_receiver=True)
+        self.pub_done.publish(self.enc_done.encode(sample_time_ns(k, self.ts), k))
         self.k = k + 1
 
     def _release(self, now_k: int) -> None:
@@ -173,6 +177,7 @@ class DelayRelay(GraphNode):
                   for j, s in enumerate(self.subs)]
         checks += [(f"robot_{i + 1} on neighbour_errors",
                     (lambda p: lambda: p.get_subscription_count() >= 1)(p)) for i, p in enumerate(self.pubs)]
+        checks.append(("the supervisor on " + RELAY_DONE_TOPIC, lambda: self.pub_done.get_subscription_count() >= 1))
         missing = self.wait_matched(checks, self.timeout_s)
         if missing:
             log.error(f"gave up after {self.timeout_s:g} s waiting for: {'; '.join(missing)}")

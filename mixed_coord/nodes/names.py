@@ -24,6 +24,9 @@ READY_TOPIC = "/lockstep/ready"
 #: robot's reference, odom, cmd_vel and coupling of one sample; see :mod:`mixed_coord.nodes.cdr`); in
 #: lock-step a robot's record of sample k is also its acknowledgement that it has finished k
 SAMPLE_RECORD_TOPIC = "/mixed_coord/sample_records"
+#: the relay's lock-step acknowledgement: it has published every delivery of sample k (StepDone); lets
+#: the supervisor tell a dead relay from a dead robot when a sample stalls
+RELAY_DONE_TOPIC = "/lockstep/relay_done"
 #: lock-step window: once /clock carries t_c (the supervisor has every robot's record of sample c - 1)
 #: a robot may measure samples up to c + LOCKSTEP_WINDOW. The robots keep in step with each other
 #: through the relay (no robot commands sample k before every error of k is in), so the window

@@ -17,7 +17,7 @@ of sample k it publishes t_{k+1} (the robots may then measure up to k + 1 + LOCK
 the metrics of k and runs the divergence check (the reference engine's rule; after a divergence at k
 nothing later is recorded). Log times are t_k. If sample k is not complete within ``step_timeout_s``
 the run ends as failed, naming what is missing: a robot without its tracking error stopped answering;
-all errors in but no robot's record: the relay; otherwise the robots without a record. At the end (any
+all errors in but no ``/lockstep/relay_done`` for k: the relay; otherwise the robots without a record. At the end (any
 status) it publishes ``/lockstep/finished``.
 
 Real-time: it ticks at Ts like every node, publishes /clock, records with
@@ -51,7 +51,7 @@ from ..sim.engine import check_error
 from . import cdr
 from .base import EXIT_FAILED, EXIT_INTERRUPTED, EXIT_OK, BadParameter, GraphNode, run_node
 from .messages import Clock, FormationMetrics, LinkStats, SampleRecord, StepDone, TrackingError, stamp, step_done_msg
-from .names import (FINISHED_TOPIC, LOCKSTEP_WINDOW, READY_TOPIC, RELAY_ID, RELAY_LINK_STATS_TOPIC, RELAY_NODE,
+from .names import (FINISHED_TOPIC, LOCKSTEP_WINDOW, READY_TOPIC, RELAY_DONE_TOPIC, RELAY_ID, RELAY_LINK_STATS_TOPIC, RELAY_NODE,
                     SAMPLE_RECORD_TOPIC,
                     SUPERVISOR_ID, SUPERVISOR_NODE, robot_link_stats_topic, robot_node_name, sample_of_ns)
 from .qos import DATA, DATA_DEPTH, LATCHED, LATCHED_READER, STATS
@@ -139,6 +139,7 @@ class Supervisor(GraphNode):
             topic = robot_link_stats_topic(r)
             h = self.bag.add_topic(topic, tp.LINK_STATS_TYPE, qos_yaml("transient_local", 100))
             self.loop.subscribe(LinkStats, topic, self._stats_cb(h), STATS, raw=True)
+        self.relay_done = -1       # lock-step: the newest sample whose deliveries the relay has all published
         self.part_handles = [[self.handles[(i, name)] for name in cdr.RECORD_PARTS] for i in range(m)]
         h = self.bag.add_topic(RELAY_LINK_STATS_TOPIC, tp.LINK_STATS_TYPE, qos_yaml("transient_local", 100))
         self.loop.subscribe(LinkStats, RELAY_LINK_STATS_TOPIC, self._stats_cb(h), STATS, raw=True)
@@ -150,6 +151,7 @@ class Supervisor(GraphNode):
         if not self.realtime:
             self.ready = set()
             self.loop.subscribe(StepDone, READY_TOPIC, self.on_ready, LATCHED_READER)
+            self.sub_relay_done = self.loop.subscribe(StepDone, RELAY_DONE_TOPIC, self.on_relay_done, DATA, raw=True)
 
         self.k = 0
         self.to_write = []         # recorded messages not yet in the bag (written off the barrier's path)
@@ -265,6 +267,9 @@ class Supervisor(GraphNode):
                 s.mark(cdr.RECORD_PARTS[idx], i)
         s.mark("record", i)
 
+    def on_relay_done(self, raw) -> None:
+        self.relay_done = max(self.relay_done, sample_of_ns(cdr.stamp_ns(raw), self.ts))
+
     def on_ready(self, msg) -> None:
         self.ready.add(int(msg.node_id))
 
@@ -325,6 +330,7 @@ class Supervisor(GraphNode):
             checks.append((f"{who} on {tp.robot_topic(i + 1, name)}",
                            (lambda s: lambda: s.get_publisher_count() >= 1)(sub)))
         checks.append((f"{self.m} robots on /clock", lambda: self.pub_clock.get_subscription_count() >= self.m))
+        checks.append((f"{RELAY_NODE} on {RELAY_DONE_TOPIC}", lambda: self.sub_relay_done.get_publisher_count() >= 1))
         checks.append((f"{self.m} robots on {SAMPLE_RECORD_TOPIC}",
                        lambda: self.sub_record.get_publisher_count() >= self.m))
         for r in range(1, self.m + 1):
@@ -340,7 +346,7 @@ class Supervisor(GraphNode):
             names = [robot_node_name(i + 1) for i in silent]
             return names, f"no tracking error of sample {k} from {', '.join(names)}"
         stuck = s.absent("record")
-        if len(stuck) == self.m and k < self.N:  # every robot measured, none got its deliveries
+        if k < self.N and self.relay_done < k:  # every robot measured, the relay did not deliver them all
             return [RELAY_NODE], (f"all tracking errors of sample {k} are in but {RELAY_NODE} delivered nothing "
                                   f"to {', '.join(robot_node_name(i + 1) for i in stuck)}")
         names = [robot_node_name(i + 1) for i in stuck]

@@ -146,9 +146,9 @@ def test_cdr_writers_give_the_messages_rclpy_reads():
     from std_msgs.msg import UInt8MultiArray
 
     from mixed_coord.nodes import cdr
-    from mixed_coord.nodes.messages import (Clock, NeighbourErrors, Odometry, PoseStamped, TrackingError, Twist,
-                                            Vector3Stamped, clock_msg, cmd_vel_msg, coupling_msg, odom_msg, pose_msg,
-                                            stamp, tracking_error_msg)
+    from mixed_coord.nodes.messages import (Clock, NeighbourErrors, Odometry, PoseStamped, StepDone, TrackingError,
+                                            Twist, Vector3Stamped, clock_msg, cmd_vel_msg, coupling_msg, odom_msg,
+                                            pose_msg, stamp, step_done_msg, tracking_error_msg)
 
     k, ts = 12345, 0.01
     t_ns = round(k * ts * 1e9)
@@ -168,6 +168,8 @@ def test_cdr_writers_give_the_messages_rclpy_reads():
     assert cdr.tracking_error(serialize_message(want)) == (t_ns, "map", 2, 2**40 + 3, k, 0.125, -7e-3, -2.5,
                                                            FRAME_WORLD)
     assert deserialize_message(cdr.clock_cdr(t_ns), Clock) == clock_msg(k, ts)
+    assert deserialize_message(cdr.StepDoneEncoder(0, "delay_relay").encode(t_ns, k), StepDone) == \
+        step_done_msg(0, "delay_relay", k, ts)
     # neighbour_errors: entries with frame ids of different lengths (alignment), and none
     for errors in ([tracking_error_msg(1, 4, 3, ts, FRAME_BODY, "robot_1/base_link", [0.1, 0.2], 0.3),
                     tracking_error_msg(2, 5, 4, ts, FRAME_WORLD, "map", [0.4, 0.5], 0.6),
