@@ -222,11 +222,12 @@ def _report(study, flat, formations, types, topologies, couplings, taus, losses,
         parts += ["## Delay margins per topology\n",
                   f"Largest uniform delay keeping the linearisation of the sampled closed loop (about the reference, "
                   f"the delay buffer as states; `mixed-coord analyze`) stable, for '{MARGIN_TYPES}' in the "
-                  f"{MARGIN_FORMATION} formation; frozen-time spectral radius over the reference period. "
-                  f"Checked against nonlinear runs (no perturbation, small initial offset) at the margin and one "
-                  f"sample beyond.\n",
-                  _md_table(("coupling", "topology", "margin (samples)", "margin (s)", "ρ at margin",
-                             "ρ beyond", "nonlinear at margin", "nonlinear beyond", "separates"),
+                  f"{MARGIN_FORMATION} formation. The loop is time varying, so stability is that of its "
+                  f"monodromy matrix over the reference period: ρ̄ = exp(λ_max) is the mean growth per sample "
+                  f"(stable below 1). Checked against nonlinear runs (no perturbation, small initial offset, "
+                  f"whole periods) at the margin and one sample beyond.\n",
+                  _md_table(("coupling", "topology", "margin (samples)", "margin (s)", "ρ̄ at margin",
+                             "ρ̄ beyond", "nonlinear at margin", "nonlinear beyond", "separates"),
                             [(m["coupling"], m["topology"],
                               m["margin_samples"] if m["margin_samples"] is not None
                               else f"none up to {m['searched_up_to']}",
