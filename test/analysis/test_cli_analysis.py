@@ -2,6 +2,7 @@
 
 import json
 
+import numpy as np
 import pytest
 
 from mixed_coord.cli import main
@@ -61,12 +62,13 @@ def test_tune_reports_gains_and_comparison(tmp_path, capsys):
     assert len(data["cases"]) == 16
 
 
-def test_tune_falls_back_to_the_reference_engine_when_the_batched_one_lacks_the_law(capsys):
+def test_tune_runs_every_law_batched_equal_to_the_reference_engine():
     from mixed_coord.analysis.runs import run_metrics
     from mixed_coord.core.scenario import load_scenario
 
-    sc = load_scenario("paper", {"time.steps": 40, "perturbations": [], "coupling.law": "consensus"})
-    res = run_metrics([sc])
-    if res.engine == "batched":  # the batched engine has learnt the law meanwhile: nothing to fall back from
-        pytest.skip("the batched engine runs 'consensus'")
-    assert res.engine == "reference" and "reference engine" in res.note and res.p_form.shape == (1,)
+    scs = [load_scenario("paper", {"time.steps": 60, "perturbations": [], "coupling.law": law,
+                                   "communication.tau_s": 0.02})
+           for law in ("paper", "consensus", "consensus-saturated")]
+    a, b = run_metrics(scs), run_metrics(scs, engine="reference")
+    assert a.engine == "batched" and b.engine == "reference"
+    assert np.allclose(a.p_form, b.p_form, rtol=1e-12, atol=0) and len(set(a.p_form.tolist())) == 3
