@@ -53,7 +53,10 @@ class DelayRelay(GraphNode):
         sc, m = self.sc, self.m
         self.links = list(sc.topology.links)
         self.link_delay = list(sc.link_delay_steps)
-        self.line = DelayLine(self.links, self.link_delay)
+        # Jitter and loss: every message's arrival sample from the scenario's seeded channel realisation, the
+        # same table the in-process engines use (core.channels), so deliveries are identical in lock-step.
+        self.line = DelayLine(self.links, self.link_delay,
+                              arrivals=sc.channels.realisation.arrival if sc.channels.random else None)
         # Lock-step: a robot may measure up to LOCKSTEP_WINDOW samples ahead of the one assembled here (it
         # cannot in a regular run, but a stray "deliveries complete" marker can release it early); those
         # samples wait in the buffer. Anything later is from the future.

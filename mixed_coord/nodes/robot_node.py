@@ -96,6 +96,9 @@ class RobotNode(GraphNode):
         self.agent = RobotAgent(sc, i)
         self.neighbours = list(self.agent.neighbours)
         self.delay = {j: int(sc.link_delay_steps[sc.topology.link_index(i, j)]) for j in self.neighbours}
+        # With jitter or loss: the sample each link holds at every k (the channel realisation's src table).
+        self.src = ({j: sc.channels.realisation.src[sc.topology.link_index(i, j)] for j in self.neighbours}
+                    if sc.channels.random else None)
         self.checker = EntryChecker(sc, self.delay)
         self.inbox = Inbox(self.neighbours)
         self.frame, self.frame_id = sent_frame(sc, i)
@@ -246,7 +249,7 @@ class RobotNode(GraphNode):
 
     def _due_complete(self, k: int) -> bool:
         for j in self.neighbours:
-            ks = k - self.delay[j]
+            ks = k - self.delay[j] if self.src is None else (int(self.src[j][k]) if k < self.src[j].size else -1)
             if ks >= 0:
                 got = self.inbox.latest(j)
                 if got is None or got[0] < ks:
@@ -254,14 +257,11 @@ class RobotNode(GraphNode):
         return True
 
     def _held(self, k: int) -> dict:
-        held = {}
-        for j in self.neighbours:
-            got = self.inbox.latest(j)
-            if got is None:
-                continue
-            if self.realtime and self.stale_after_s > 0 and (k - got[0]) * self.ts > self.stale_after_s:
-                continue
-            held[j] = got[1]
+        # The scenario's stale-data policy (core: RobotAgent.held_values), then, in real time, stale_after_s.
+        held = self.agent.held_values(k, self.inbox)
+        if self.realtime and self.stale_after_s > 0:
+            held = {j: v for j, v in held.items()
+                    if not (k - self.inbox.latest(j)[0]) * self.ts > self.stale_after_s}
         return held
 
     def _command(self) -> None:

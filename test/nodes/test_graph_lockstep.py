@@ -36,7 +36,26 @@ SCENARIOS = {
         "coupling.sharing": "world-frame",
         "perturbations": [{"kind": "drive-away", "robot": 4, "start_step": 150, "stop_step": 220,
                            "twist": [0.5, 0.0, 0.0]}]},
+    # consensus coupling over a jittered, lossy, reordering channel (seeded): the relay follows the same
+    # realisation as the in-process engines
+    "ouuo-complete-consensus-channels": {
+        "robots.types": "o-u-u-o", "communication.topology": "complete", "coupling.law": "consensus",
+        "communication.tau_s": 0.01, "communication.jitter": {"kind": "uniform", "max_s": 0.04},
+        "communication.loss": {"kind": "gilbert-elliott", "p_good_bad": 0.1, "p_bad_good": 0.4},
+        "communication.seed": 11,
+        "perturbations": [{"kind": "drive-away", "robot": 3, "start_step": 60, "stop_step": 120,
+                           "twist": [0.5, 0.0, 0.0]}]},
+    # saturated consensus, Bernoulli loss, the predict stale-data policy (values the law uses are
+    # predicted, so only the states are compared with simulate(), not the held raw values)
+    "uoou-ring-saturated-predict": {
+        "robots.types": "u-o-o-u", "communication.topology": "ring", "coupling.law": "consensus-saturated",
+        "communication.tau_s": 0.02, "communication.loss": {"kind": "bernoulli", "p": 0.3},
+        "communication.stale": {"policy": "predict"}, "communication.seed": 5,
+        "perturbations": [{"kind": "push", "robot": 1, "start_step": 50, "stop_step": 100,
+                           "velocity_mps": [0.0, 0.3]}]},
 }
+#: scenarios whose held raw values differ from the values the laws used (a stale-data policy acts)
+POLICY_ACTS = {"uoou-ring-saturated-predict"}
 
 
 @pytest.fixture(scope="module")
@@ -56,7 +75,30 @@ def lockstep_runs(ros_env, tmp_path_factory):
 
 @pytest.mark.parametrize("name", list(SCENARIOS))
 def test_lockstep_equals_simulate(lockstep_runs, name):
-    assert_equals_simulate(lockstep_runs[name])
+    assert_equals_simulate(lockstep_runs[name], compare_received=name not in POLICY_ACTS)
+
+
+@pytest.mark.parametrize("name", ["ouuo-complete-consensus-channels", "uoou-ring-saturated-predict"])
+def test_relay_delivers_the_seeded_channel_realisation(lockstep_runs, name):
+    """Through the relay, message k of link j -> i arrives at exactly the sample the in-process realisation
+    says, lost messages never arrive, and every other one does (identical seeds, identical deliveries)."""
+    from mixed_coord.bag.reader import open_bag
+    from mixed_coord.core.scenario import load_scenario
+
+    out = lockstep_runs[name]
+    sc = load_scenario(out / "scenario.yaml")
+    real = sc.channels.realisation
+    assert sc.channels.random and (real.arrival < 0).any()
+    got = set()
+    for i in range(sc.m):
+        for msg in open_bag(out / "bag", topics=[f"/robot_{i + 1}/neighbour_errors"]):
+            n = int(msg.message.sample_index)
+            for x in msg.message.errors:
+                li = sc.topology.link_index(i, int(x.robot_id) - 1)
+                got.add((li, int(x.sample_index), n))
+    want = {(li, k, int(real.arrival[li, k])) for li in range(len(sc.topology.links)) for k in range(STEPS)
+            if 0 <= real.arrival[li, k] < STEPS}
+    assert got == want
 
 
 @pytest.mark.parametrize("name", list(SCENARIOS))
