@@ -58,7 +58,7 @@ def run(args) -> int:
     if study.report == "beyond" and not args.no_report:
         from ..study.beyond import claims_matrix, write_beyond_report
 
-        rep = write_beyond_report(study, out, rows)
+        rep = write_beyond_report(study, out, rows, jobs=args.jobs)
         print(f"figures, margins.json and REPORT.md in {out}/")
         print(claims_matrix(rep["claims"]))
     if ros_checks:

@@ -78,23 +78,34 @@ def _mean_over(P, formations, types, topology, coupling, tau, loss) -> float:
     return float(np.mean(vals)) if all(math.isfinite(v) for v in vals) else math.inf
 
 
-def _margins(study, topologies, couplings) -> list[dict]:
-    """Delay margins of the linearised loop for the default types and formation, per topology and coupling."""
+def _margin_of(sc) -> dict:
     from ..analysis.margin import delay_margin
 
-    out = []
+    return delay_margin(sc)
+
+
+def _margins(study, topologies, couplings, jobs: int = 1) -> list[dict]:
+    """Delay margins of the linearised loop for the default types and formation, per topology and coupling
+    (spread over ``jobs`` worker processes)."""
+    keys, scs = [], []
     for c in couplings:
         for to in topologies:
             run = next(r for r in study.runs if all(r.columns[k] == v for k, v in (
                 ("types", MARGIN_TYPES), ("formation", MARGIN_FORMATION), ("topology", to), ("coupling", c),
                 ("tau", 0.0), ("loss", 0.0))))
-            sc = study.scenarios[run.index]
-            res = delay_margin(sc)
-            out.append({"coupling": c, "topology": to, **res})
-    return out
+            keys.append((c, to))
+            scs.append(study.scenarios[run.index])
+    if jobs > 1 and len(scs) > 1:
+        from concurrent.futures import ProcessPoolExecutor
+
+        with ProcessPoolExecutor(min(jobs, len(scs))) as pool:
+            results = list(pool.map(_margin_of, scs))
+    else:
+        results = [_margin_of(sc) for sc in scs]
+    return [{"coupling": c, "topology": to, **res} for (c, to), res in zip(keys, results)]
 
 
-def write_beyond_report(study, out: Path, rows: list[dict], margins: bool = True) -> dict:
+def write_beyond_report(study, out: Path, rows: list[dict], margins: bool = True, jobs: int = 1) -> dict:
     """Figures, margins.json and REPORT.md; returns {'claims': {coupling: [...]}, 'figures': [...]}."""
     from .. import plotting
 
@@ -126,7 +137,7 @@ def write_beyond_report(study, out: Path, rows: list[dict], margins: bool = True
                                  ylabel="mean P_T^form (m)")
     margin_rows = []
     if margins:
-        margin_rows = _margins(study, [t for t in topologies if t != "none"], couplings)
+        margin_rows = _margins(study, [t for t in topologies if t != "none"], couplings, jobs)
         atomic_write_text(out / "margins.json", json.dumps(margin_rows, indent=2, default=str))
         cap = max(m["searched_up_to"] for m in margin_rows)
         series = [{c: [(m["margin_samples"] if m["margin_samples"] is not None else cap) for m in margin_rows

@@ -51,7 +51,7 @@ def small_beyond(tmp_path):
 
 def test_small_beyond_study_report(tmp_path, capsys):
     out = tmp_path / "out"
-    assert main(["study", str(small_beyond(tmp_path)), "--out", str(out), "--quiet"]) == 0
+    assert main(["study", str(small_beyond(tmp_path)), "--out", str(out), "--quiet", "--jobs", "2"]) == 0
     text = capsys.readouterr().out
     rows = read_results_csv(out / "results.csv")
     assert len(rows) == 3 * 3 * 2 * 3 * 2
