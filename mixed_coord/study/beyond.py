@@ -5,7 +5,7 @@ Writes into the study folder::
     fig_pform_vs_delay.{png,svg}   mean P_T^form over types x formations vs delay, per topology, per coupling
     fig_pform_vs_loss.{png,svg}    the same vs message loss (delay-free)
     fig_delay_margins.{png,svg}    delay margin of the linearised loop per topology and coupling
-    margins.json                   the margins and their nonlinear checks
+    margins.json                   the margins and their nonlinear checks (reused by a rerun of the same study)
     REPORT.md
 
 Every verdict is computed by :mod:`mixed_coord.study.claims` from ``results.csv``
@@ -105,6 +105,10 @@ def _margins(study, topologies, couplings, jobs: int = 1) -> list[dict]:
     return [{"coupling": c, "topology": to, **res} for (c, to), res in zip(keys, results)]
 
 
+def _dash(x):
+    return "-" if x is None else ("yes" if x is True else "no" if x is False else x)
+
+
 def write_beyond_report(study, out: Path, rows: list[dict], margins: bool = True, jobs: int = 1) -> dict:
     """Figures, margins.json and REPORT.md; returns {'claims': {coupling: [...]}, 'figures': [...]}."""
     from .. import plotting
@@ -137,8 +141,14 @@ def write_beyond_report(study, out: Path, rows: list[dict], margins: bool = True
                                  ylabel="mean P_T^form (m)")
     margin_rows = []
     if margins:
-        margin_rows = _margins(study, [t for t in topologies if t != "none"], couplings, jobs)
-        atomic_write_text(out / "margins.json", json.dumps(margin_rows, indent=2, default=str))
+        cache = out / "margins.json"
+        old = json.loads(cache.read_text()) if cache.is_file() else {}
+        if isinstance(old, dict) and old.get("fingerprint") == study.fingerprint:
+            margin_rows = old["margins"]                   # same study: a rerun reuses its margins
+        else:
+            margin_rows = _margins(study, [t for t in topologies if t != "none"], couplings, jobs)
+            atomic_write_text(cache, json.dumps({"fingerprint": study.fingerprint, "margins": margin_rows},
+                                                indent=2, default=str))
         cap = max(m["searched_up_to"] for m in margin_rows)
         series = [{c: [(m["margin_samples"] if m["margin_samples"] is not None else cap) for m in margin_rows
                        if m["coupling"] == c] for c in couplings}]
@@ -236,15 +246,18 @@ def _report(study, flat, formations, types, topologies, couplings, taus, losses,
                   f"{MARGIN_FORMATION} formation. The loop is time varying, so stability is that of its "
                   f"monodromy matrix over the reference period: ρ̄ = exp(λ_max) is the mean growth per sample "
                   f"(stable below 1). Checked against nonlinear runs (no perturbation, small initial offset, "
-                  f"whole periods) at the margin and one sample beyond.\n",
+                  f"whole periods) at the margin and one sample beyond. 'none up to N': no instability "
+                  f"up to N samples (the scan's limit). Near the margin the growth per sample is tiny (|λ_max| ~ "
+                  f"1e-6 .. 1e-4), so a {sc.steps}-step run beyond the margin need not diverge within the run.\n",
                   _md_table(("coupling", "topology", "margin (samples)", "margin (s)", "ρ̄ at margin",
                              "ρ̄ beyond", "nonlinear at margin", "nonlinear beyond", "separates"),
                             [(m["coupling"], m["topology"],
                               m["margin_samples"] if m["margin_samples"] is not None
                               else f"none up to {m['searched_up_to']}",
                               m["margin_s"] if m["margin_s"] is not None else "-",
-                              m.get("rho_at_margin"), m.get("rho_beyond"), m.get("nonlinear_at_margin", "-"),
-                              m.get("nonlinear_beyond", "-"), m.get("separates", "-")) for m in margin_rows],
+                              *[_dash(m.get(key)) for key in ("rho_at_margin", "rho_beyond", "nonlinear_at_margin",
+                                                               "nonlinear_beyond", "separates")])
+                             for m in margin_rows],
                             nd=6), ""]
     for c in couplings:
         for cl in claims[c]:

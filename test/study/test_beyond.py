@@ -74,7 +74,9 @@ def test_small_beyond_study_report(tmp_path, capsys):
         assert f"complete is the best topology in {best} of 3 cases" in report
         assert f"### `{c}`, claim 4:" in report
     assert "1. with every robot communicating" in text and "consensus" in text.splitlines()[-5]
-    margins = json.loads((out / "margins.json").read_text())
+    stored = json.loads((out / "margins.json").read_text())
+    assert stored["fingerprint"] == load_study(str(tmp_path / "small-beyond.yaml")).fingerprint
+    margins = stored["margins"]
     assert {(m["coupling"], m["topology"]) for m in margins} == {(c, t) for c in ("paper", "consensus")
                                                                  for t in ("complete", "ring")}
     paper = [m for m in margins if m["coupling"] == "paper"]
