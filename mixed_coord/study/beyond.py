@@ -149,12 +149,20 @@ def write_beyond_report(study, out: Path, rows: list[dict], margins: bool = True
             margin_rows = _margins(study, [t for t in topologies if t != "none"], couplings, jobs)
             atomic_write_text(cache, json.dumps({"fingerprint": study.fingerprint, "margins": margin_rows},
                                                 indent=2, default=str))
-        cap = max(m["searched_up_to"] for m in margin_rows)
-        series = [{c: [(m["margin_samples"] if m["margin_samples"] is not None else cap) for m in margin_rows
-                       if m["coupling"] == c] for c in couplings}]
+        series = [{c: [(m["margin_samples"] if m["margin_samples"] is not None else m["searched_up_to"])
+                       for m in margin_rows if m["coupling"] == c] for c in couplings}]
+        open_ = []
+        for c in couplings:
+            tops = [f"{m['topology']}" for m in margin_rows if m["coupling"] == c and m["margin_samples"] is None]
+            lims = sorted({m["searched_up_to"] for m in margin_rows if m["coupling"] == c
+                           and m["margin_samples"] is None})
+            if tops:
+                open_.append(f"{c}: {', '.join(tops)} (up to {'/'.join(map(str, lims))})")
         figs += plotting.slices(series, [t for t in topologies if t != "none"],
-                                [f"'{MARGIN_TYPES}', {MARGIN_FORMATION}: largest stable delay (samples; "
-                                 f"{cap} = none found up to {cap})"], out / "fig_delay_margins",
+                                [f"'{MARGIN_TYPES}', {MARGIN_FORMATION}: largest stable delay (samples)"],
+                                out / "fig_delay_margins",
+                                "delay margin of the linearised sampled loop\nbar at the scan limit, no instability "
+                                "found, for\n" + "\n".join(open_) if open_ else
                                 "delay margin of the linearised sampled loop", ylabel="delay margin (samples)")
     text = _report(study, flat, formations, types, topologies, couplings, taus, losses, P, claims, margin_rows, ts)
     atomic_write_text(out / "REPORT.md", text)
