@@ -8,6 +8,8 @@ robot's :class:`Inbox`, exactly as through the relay node.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from ..core.agent import RobotAgent
@@ -17,8 +19,14 @@ from ..core.scenario import Scenario
 from .result import Result
 
 
-def check_error(sc: Scenario, i: int, k: int, q: np.ndarray, e: np.ndarray) -> None:
+def check_error(sc: Scenario, i: int, k: int, q, e) -> None:
     """Raise :class:`SimulationDiverged` if robot i's pose or error at step k is unusable."""
+    ex, ey = float(e[0]), float(e[1])
+    d2 = ex * ex + ey * ey
+    lim = sc.max_error_m
+    # fast exact pass: finite values well inside the limit (NaN fails every comparison)
+    if d2 < 0.999999 * lim * lim and math.isfinite(float(q[0]) + float(q[1]) + float(q[2]) + float(e[2])):
+        return
     if not (np.all(np.isfinite(q)) and np.all(np.isfinite(e))):
         raise SimulationDiverged(i + 1, k * sc.ts_s, k, "its state is not finite")
     dist = float(np.hypot(e[0], e[1]))
@@ -52,30 +60,34 @@ def simulate(sc: Scenario) -> Result:
     coupling = np.zeros((N, m, 2))
     received = np.full((N, len(links), 2), np.nan)
     status, message, last = "completed", "", N
+    link_of = [{j: sc.topology.link_index(i, j) for j in a.neighbours} for i, a in enumerate(agents)]
+    robots = list(enumerate(agents))
     try:
         for k in range(T):
-            for i, a in enumerate(agents):
-                q[k, i] = a.q
-                e[k, i] = a.measure(k)
-            for i in range(m):
-                check_error(sc, i, k, q[k, i], e[k, i])
+            errs = [a.measure(k) for a in agents]
+            q[k] = [a.q for a in agents]
+            e[k] = errs
+            for i, a in robots:
+                check_error(sc, i, k, a.q, errs[i])
             if k == N:
                 break
-            for i, a in enumerate(agents):
-                line.send(i, k, a.shared(e[k, i]))
+            for i, a in robots:
+                line.send(i, k, a.shared(errs[i]))
             for link, ks, val in line.pop_arrivals(k):
                 r, s = links[link]
                 inboxes[r].offer(s, ks, val)
             cmds = []
-            for i, a in enumerate(agents):
+            rk = received[k]
+            for i, a in robots:
                 held = a.held_values(k, inboxes[i])
+                li = link_of[i]
                 for j, val in held.items():
-                    received[k, sc.topology.link_index(i, j)] = val
-                cmd = a.command(k, e[k, i], held)
+                    rk[li[j]] = val
+                cmd = a.command(k, errs[i], held)
                 cmds.append(cmd)
-                inputs[k, i, :cmd.inp.shape[0]] = cmd.inp
-                twists[k, i] = cmd.twist
-                coupling[k, i] = cmd.coupling
+                inputs[k, i, :len(cmd.inp)] = cmd.inp
+            twists[k] = [c.twist for c in cmds]
+            coupling[k] = [c.coupling for c in cmds]
             for a, cmd in zip(agents, cmds):
                 a.advance(cmd)
     except SimulationDiverged as exc:
