@@ -301,40 +301,29 @@ def _link_taus(cfg, topo: Topology, tau_s: float) -> tuple:
                           "or {to: i, from: j, tau_s: s}")
     for n, e in enumerate(entries):
         f = join("communication.link_tau_s", n)
-        if not isinstance(e, dict):
-            raise ConfigError(f, e, "must be {between: [i, j], tau_s: s} or {to: i, from: j, tau_s: s}")
-        if "between" in e:
-            check_keys(e, ("between", "tau_s"), f, required=("between", "tau_s"))
-            pair = e["between"]
-            if not isinstance(pair, (list, tuple)) or len(pair) != 2:
-                raise ConfigError(join(f, "between"), pair, "must be two robot numbers [i, j]")
-            dirs = [(pair[0], pair[1]), (pair[1], pair[0])]
-        else:
-            check_keys(e, ("to", "from", "tau_s"), f, required=("to", "from", "tau_s"))
-            dirs = [(e["to"], e["from"])]
+        idx = _link_keys(e, f, topo, ("tau_s",), "{between: [i, j], tau_s: s} or {to: i, from: j, tau_s: s}")
         tau = number(e["tau_s"], join(f, "tau_s"), nonneg=True)
-        for r, s in dirs:
-            for v in (r, s):
-                number(v, f, integer=True)
-            key = (int(r) - 1, int(s) - 1)
-            if key not in topo.links:
-                raise ConfigError(f, [int(r), int(s)], f"there is no link {s} -> {r} in topology {topo.name!r}")
-            taus[topo.links.index(key)] = tau
+        for li in idx:
+            taus[li] = tau
     return tuple(taus)
 
 
-def _link_keys(e, f: str, topo: Topology, extra: tuple) -> list:
-    """Directed links named by a per-link entry {between: [i, j]} or {to: i, from: j} (1-based) -> link indices."""
+def _link_keys(e, f: str, topo: Topology, extra: tuple, form: str | None = None) -> list:
+    """Directed links named by a per-link entry {between: [i, j]} or {to: i, from: j} (1-based) -> link indices.
+
+    ``extra``: the entry's other keys; all required when ``form`` (the entry's shape, for messages) is given.
+    """
     if not isinstance(e, dict):
-        raise ConfigError(f, e, "must be {between: [i, j], ...} or {to: i, from: j, ...}")
+        raise ConfigError(f, e, f"must be {form or '{between: [i, j], ...} or {to: i, from: j, ...}'}")
+    need = extra if form else ()
     if "between" in e:
-        check_keys(e, ("between",) + extra, f, required=("between",))
+        check_keys(e, ("between",) + extra, f, required=("between",) + need)
         pair = e["between"]
         if not isinstance(pair, (list, tuple)) or len(pair) != 2:
             raise ConfigError(join(f, "between"), pair, "must be two robot numbers [i, j]")
         dirs = [(pair[0], pair[1]), (pair[1], pair[0])]
     else:
-        check_keys(e, ("to", "from") + extra, f, required=("to", "from"))
+        check_keys(e, ("to", "from") + extra, f, required=("to", "from") + need)
         dirs = [(e["to"], e["from"])]
     out = []
     for r, s in dirs:
