@@ -38,7 +38,7 @@ from contextlib import contextmanager
 import numpy as np
 
 from ..core.scenario import Scenario
-from .linear import StepMap
+from .linear import StepMap, difference_columns
 
 #: Rescale the propagated basis every this many samples (no overflow or underflow).
 RESCALE = 25
@@ -111,9 +111,7 @@ def blocks_at_all_samples(step: StepMap, ks, eps: float = 1e-5, chunk: int = 500
     m, L = step.m, step.L
     nq, ne = 3 * m, 2 * L
     n = nq + ne
-    P = np.zeros((2 * n, n))
-    P[np.arange(n), np.arange(n)] = eps
-    P[n + np.arange(n), np.arange(n)] = -eps
+    P = difference_columns(n, eps)
     ks = np.asarray(ks, dtype=np.int64)
     K = ks.size
     A = np.empty((K, nq, nq))

@@ -160,6 +160,14 @@ class StepMap:
         return out, shared
 
 
+def difference_columns(n: int, eps: float) -> np.ndarray:
+    """(2n, n) central-difference perturbations: +eps on each state, then -eps on each."""
+    P = np.zeros((2 * n, n))
+    P[np.arange(n), np.arange(n)] = eps
+    P[n + np.arange(n), np.arange(n)] = -eps
+    return P
+
+
 def frozen_blocks(step: StepMap, k: int, eps: float = 1e-5) -> Blocks:
     """A_k, E_k, S_k by central differences of :class:`StepMap` about δq = 0, ê = 0.
 
@@ -170,9 +178,7 @@ def frozen_blocks(step: StepMap, k: int, eps: float = 1e-5) -> Blocks:
     m, L = step.m, step.L
     nq, ne = 3 * m, 2 * L
     n = nq + ne
-    P = np.zeros((2 * n, n))
-    P[np.arange(n), np.arange(n)] = eps
-    P[n + np.arange(n), np.arange(n)] = -eps
+    P = difference_columns(n, eps)
     dq = P[:, :nq].reshape(2 * n, m, 3)
     enb = P[:, nq:].reshape(2 * n, L, 2)
     nxt, sh = step(k, dq, enb)
