@@ -95,3 +95,40 @@ def test_killed_relay_cuts_deliveries_until_it_returns(graph_env, tmp_path):
     assert not during, f"deliveries while the relay was dead: {during}"
     assert any(k < KILL_AT for k in ks), f"no deliveries before the kill: {ks[:5]}..{ks[-5:]}"
     assert any(k > RESTART_AT + 60 for k in ks), f"no deliveries after the restart (last {ks[-5:]}); {stats}"
+
+
+def test_realtime_delays_saved_as_a_trace_and_replayed(graph_env, tmp_path):
+    """`bag trace` of a real-time run: the relay's measured per-link delays (τ = 30 ms plus what the graph
+    adds), written as a trace file that a scenario's jitter model replays in-process."""
+    import subprocess
+    import sys
+
+    import numpy as np
+    import yaml
+
+    from mixed_coord.bag.trace import delay_trace
+    from mixed_coord.core.scenario import load_scenario
+
+    scenario = write_scenario(tmp_path / "input.yaml", {"time.steps": 300, "perturbations": [],
+                                                        "communication.tau_s": 0.03})
+    out = tmp_path / "run"
+    child = start_launch(out, graph_env, scenario, "--mode", "realtime", "--start-delay", 3.0)
+    try:
+        assert child.wait(60) == 0, child.describe()
+    finally:
+        child.close()
+    assert_no_node_left(out)
+    tr = delay_trace(out / "bag")
+    d = np.asarray(tr["delays_s"])
+    assert len(tr["links"]) == 12 and d.size > 12 * 250
+    # log times are the recorder's: the sender's sample reaches it late by a few ms at most
+    assert d.min() >= 0.01 and 0.025 <= np.median(d) <= 0.08, (d.min(), np.median(d))
+    trace = tmp_path / "trace.yaml"
+    p = subprocess.run([sys.executable, "-m", "mixed_coord.cli", "bag", "trace", str(out / "bag"), "--out",
+                        str(trace)], capture_output=True, text=True, timeout=120)
+    assert p.returncode == 0, p.stderr
+    assert np.array_equal(yaml.safe_load(trace.read_text())["delays_s"], tr["delays_s"])
+    sc = load_scenario("paper", {"time.steps": 300, "perturbations": [], "communication.tau_s": 0.0,
+                                 "communication.jitter": {"kind": "trace", "file": str(trace)}})
+    lag = sc.channels.realisation.arrival - np.arange(300)
+    assert set(np.unique(lag)) <= {int(np.ceil(x / 0.01 - 1e-9)) for x in d} and lag.min() >= 2
