@@ -81,7 +81,7 @@ def analyze(sc: Scenario, max_delay: int = 200, grid: int = 60, laws=LAWS, skip=
             out["margins"].append(mg)
     if "sensitivity" not in skip:
         t0 = time.perf_counter()
-        say("perturbation-direction sensitivity (pushes in ±x, ±y), coupled and k = 0")
+        say("perturbation-direction sensitivity (drive-aways and pushes in ±x, ±y), coupled and k = 0")
         out["sensitivity"] = sensitivity(sc)
         out["timings_s"]["sensitivity"] = time.perf_counter() - t0
     return out
@@ -162,12 +162,15 @@ def report(a: dict) -> str:
                          + (f"; small-gain bound {fr['small_gain_bound']:.4g}" if fr.get("small_gain_bound") else ""))
     if "sensitivity" in a:
         s = a["sensitivity"]
-        L += ["", f"== Perturbation-direction sensitivity: P_T^form, push of {_f(s['speed_mps'], 'g')} m/s over steps "
+        L += ["", f"== Perturbation-direction sensitivity: P_T^form, drive-away or push at {_f(s['speed_mps'], 'g')} m/s over steps "
               f"{s['window'][0]}..{s['window'][1]} (engine {s['engine']}) =="]
         if s.get("note"):
             L.append(f"note: {s['note']}")
-        L.append(f"{'robot':>5} {'type':>8} {'dir':>4} {'coupled':>12} {'k = 0':>12} {'ratio':>8}")
+        L.append("drive-away: the body twist (±v, 0, 0) or, omni robots only, (0, ±v, 0) replaces the law; "
+                 "push: the world velocity is added")
+        L.append(f"{'robot':>5} {'type':>8} {'kind':>10} {'dir':>4} {'coupled':>12} {'k = 0':>12} {'ratio':>8}")
         for r in s["rows"]:
-            L.append(f"{r['robot']:>5} {r['type']:>8} {r['direction']:>4} {_f(r['p_form_coupled'], '12.6f'):>12} "
+            L.append(f"{r['robot']:>5} {r['type']:>8} {r['kind']:>10} {r['direction']:>4} "
+                     f"{_f(r['p_form_coupled'], '12.6f'):>12} "
                      f"{_f(r['p_form_uncoupled'], '12.6f'):>12} {_f(r['ratio'], '8.4f'):>8}")
     return "\n".join(L)

@@ -14,7 +14,7 @@ import numpy as np
 from ..core.errors import ConfigError
 from ..core.scenario import Scenario
 from .runs import run_metrics
-from .variants import perturbation_dicts, push_cases, topology_with_gains, variant
+from .variants import drive_away_cases, perturbation_dicts, push_cases, topology_with_gains, variant
 
 CASE_KINDS = ("own", "push")
 
@@ -49,7 +49,8 @@ def gain_variants(sc: Scenario, gains, cases, law: str | None = None) -> list:
 
 
 def sensitivity(sc: Scenario, engine: str = "auto") -> dict:
-    """P_T^form of a push of each robot in ±x, ±y, with the scenario's coupling and with k = 0.
+    """P_T^form of a drive-away of each robot in body ±x (and ±y for omni robots) and a push in world ±x, ±y,
+    with the scenario's coupling and with k = 0.
 
     Returns
     -------
@@ -57,7 +58,7 @@ def sensitivity(sc: Scenario, engine: str = "auto") -> dict:
         ``rows``: one per (robot, direction) with ``p_form_coupled``, ``p_form_uncoupled``, ``ratio``;
         ``engine``, ``note``, ``speed_mps``, ``window``.
     """
-    pushes = push_cases(sc)
+    pushes = [(r, lab, p) for r, lab, p in drive_away_cases(sc)] + push_cases(sc)
     on = [variant(sc, {"perturbations": [p]}) for _, _, p in pushes]
     off_topo = topology_with_gains(sc, 0.0, 0.0)
     off = [variant(sc, {"perturbations": [p], "communication.topology": off_topo, "coupling.k_x": 0.0,
@@ -67,9 +68,10 @@ def sensitivity(sc: Scenario, engine: str = "auto") -> dict:
     rows = []
     for i, (robot, label, p) in enumerate(pushes):
         a, b = float(res.p_form[i]), float(res.p_form[n + i])
-        rows.append({"robot": robot, "type": sc.types[robot - 1], "direction": label, "p_form_coupled": a,
+        rows.append({"robot": robot, "type": sc.types[robot - 1], "kind": p["kind"], "direction": label,
+                     "p_form_coupled": a,
                      "p_form_uncoupled": b, "ratio": a / b if b > 0 and math.isfinite(b) else None})
-    p0 = pushes[0][2] if pushes else {}
+    p0 = next((p for _, _, p in pushes if p["kind"] == "push"), {})
     return {"rows": rows, "engine": res.engine, "note": res.note,
             "speed_mps": float(np.hypot(*p0.get("velocity_mps", [0, 0]))) if p0 else None,
             "window": [p0.get("start_step"), p0.get("stop_step")] if p0 else None}

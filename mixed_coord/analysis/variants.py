@@ -7,6 +7,8 @@ variant is exactly what a scenario file with those fields would give.
 
 from __future__ import annotations
 
+import numpy as np
+
 import copy
 from pathlib import Path
 
@@ -96,6 +98,31 @@ def push_cases(sc: Scenario, speed_mps: float | None = None, window: tuple | Non
             out.append((i + 1, label, {"kind": "push", "robot": i + 1, "start_step": int(window[0]),
                                        "stop_step": int(window[1]),
                                        "velocity_mps": [speed_mps * ux, speed_mps * uy]}))
+    return out
+
+
+def drive_away_cases(sc: Scenario, speed_mps: float | None = None, window: tuple | None = None) -> list:
+    """One drive-away per robot and body direction: +x, −x for every robot, +y, −y for omni robots.
+
+    The robot replaces its law by the body twist (±v, 0, 0) or (0, ±v, 0) over the window (a unicycle
+    cannot move sideways, so it has no ±y drive-away; its world ±y case is the push). Speed and
+    window as :func:`push_cases`.
+
+    Returns
+    -------
+    list of (robot 1-based, direction label, perturbation mapping)
+    """
+    pushes = push_cases(sc, speed_mps, window)
+    v = float(np.hypot(*pushes[0][2]["velocity_mps"])) if pushes else 0.5
+    a, z = (pushes[0][2]["start_step"], pushes[0][2]["stop_step"]) if pushes else (0, 1)
+    dirs = (("+x", (v, 0.0)), ("-x", (-v, 0.0)), ("+y", (0.0, v)), ("-y", (0.0, -v)))
+    out = []
+    for i in range(sc.m):
+        for label, (u, s_) in dirs:
+            if s_ != 0.0 and sc.types[i] == "unicycle":
+                continue
+            out.append((i + 1, label, {"kind": "drive-away", "robot": i + 1, "start_step": int(a),
+                                       "stop_step": int(z), "twist": [u, s_, 0.0]}))
     return out
 
 

@@ -18,12 +18,16 @@ def test_analyze_prints_report_and_writes_json(tmp_path, capsys):
     assert rc == 0
     text = capsys.readouterr().out
     assert "Theorem 1's identity" in text and "HOLDS" in text and "Theorem 2's identity" in text and "FAILS" in text
-    assert "monodromy" in text and "frozen time (extra information" in text and "Delay margin" in text and "push of 0.5 m/s" in text
+    assert "monodromy" in text and "frozen time (extra information" in text and "Delay margin" in text and "drive-away or push at 0.5 m/s" in text
     data = json.loads(out.read_text())
     assert data["theorems"]["theorem1"]["holds"] is True
     assert [m["law"] for m in data["margins"]] == ["paper", "consensus"]
     assert len(data["linear"]["rho"]) == 3 and data["linear"]["rho_max"] < 1.0
-    assert len(data["sensitivity"]["rows"]) == 16
+    rows = data["sensitivity"]["rows"]
+    # paper types o-u-u-o: drive-aways ±x for all four robots, ±y for the two omni robots; pushes ±x, ±y for all
+    assert len(rows) == 4 * 2 + 2 * 2 + 16
+    assert {(r["robot"], r["direction"]) for r in rows if r["kind"] == "drive-away"} == \
+        {(i, d) for i in (1, 2, 3, 4) for d in ("+x", "-x")} | {(i, d) for i in (1, 4) for d in ("+y", "-y")}
     assert not list(tmp_path.glob(".*tmp"))
 
 
