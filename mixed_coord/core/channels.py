@@ -54,7 +54,8 @@ class Jitter:
     ``uniform``: J ~ U[0, max_s]; ``shifted-exponential``: J = shift_s + Exp(mean_s);
     ``trace``: J taken from ``delays_s`` (measured delays), drawn at random
     (``order: sample``) or in order from a seeded random start, cycling
-    (``order: replay``).
+    (``order: replay``); with ``per_link: true`` and a trace file, each link
+    uses the delays measured on it (``per_link_s``: (("i<-j", delays), ...)).
     """
 
     kind: str = "none"
@@ -63,6 +64,17 @@ class Jitter:
     mean_s: float = 0.0
     delays_s: tuple = ()
     order: str = "sample"
+    per_link_s: tuple = ()
+
+    def for_link(self, key: str, field: str) -> "Jitter":
+        """This jitter on link ``key`` ("i<-j", 1-based): its own measured delays with ``per_link``."""
+        if not self.per_link_s:
+            return self
+        table = dict(self.per_link_s)
+        if key not in table:
+            raise ConfigError(field, key, f"the trace file has no delays for link {key} (it has: "
+                                          f"{', '.join(sorted(table))})")
+        return Jitter(self.kind, delays_s=table[key], order=self.order)
 
     def draw(self, rng: np.random.Generator, n: int) -> np.ndarray:
         if self.kind == "none":
@@ -252,23 +264,30 @@ def parse_jitter(cfg: Any, field: str, base_dir=None) -> Jitter:
         check_keys(cfg, ("kind", "shift_s", "mean_s"), field, required=("kind", "mean_s"))
         return Jitter(kind, shift_s=number(cfg.get("shift_s", 0.0), join(field, "shift_s"), nonneg=True),
                       mean_s=number(cfg["mean_s"], join(field, "mean_s"), nonneg=True))
-    check_keys(cfg, ("kind", "delays_s", "file", "order"), field, required=("kind",))
+    check_keys(cfg, ("kind", "delays_s", "file", "order", "per_link"), field, required=("kind",))
     if ("delays_s" in cfg) == ("file" in cfg):
         raise ConfigError(field, cfg, "a trace needs exactly one of delays_s (a list of delays in s) "
                                       "or file (a trace file written by `mixed-coord bag trace`)")
+    per_link = cfg.get("per_link", False)
+    if not isinstance(per_link, bool) or (per_link and "file" not in cfg):
+        raise ConfigError(join(field, "per_link"), per_link, "must be true or false; true needs a trace file")
+    links = ()
     if "file" in cfg:
-        delays = load_trace_file(cfg["file"], join(field, "file"), base_dir)
+        delays, table = load_trace_file(cfg["file"], join(field, "file"), base_dir)
+        if per_link:
+            links = tuple((k, tuple(v)) for k, v in sorted(table.items()))
     else:
         delays = cfg["delays_s"]
         if not isinstance(delays, (list, tuple)) or not delays:
             raise ConfigError(join(field, "delays_s"), delays, "must be a non-empty list of delays in s")
         delays = [number(v, join(join(field, "delays_s"), i), nonneg=True) for i, v in enumerate(delays)]
     order = choice(cfg.get("order", "sample"), join(field, "order"), TRACE_ORDERS)
-    return Jitter(kind, delays_s=tuple(float(v) for v in delays), order=order)
+    return Jitter(kind, delays_s=tuple(float(v) for v in delays), order=order, per_link_s=links)
 
 
-def load_trace_file(path, field: str, base_dir=None) -> list:
-    """Delays (s) from a trace file: YAML with ``delays_s: [...]`` (all links pooled)."""
+def load_trace_file(path, field: str, base_dir=None) -> tuple[list, dict]:
+    """(pooled delays, {"i<-j": delays}) in s from a trace file (``mixed-coord bag trace``): YAML with
+    ``delays_s: [...]`` (all links pooled) and optionally ``links: {"i<-j": [...]}``."""
     from pathlib import Path
 
     from .io import read_yaml
@@ -284,7 +303,13 @@ def load_trace_file(path, field: str, base_dir=None) -> list:
     d = raw["delays_s"]
     if not isinstance(d, list) or not d:
         raise ConfigError(field, str(path), "its delays_s must be a non-empty list of delays in s")
-    return [number(v, f"{field}: delays_s[{i}]", nonneg=True) for i, v in enumerate(d)]
+    pooled = [number(v, f"{field}: delays_s[{i}]", nonneg=True) for i, v in enumerate(d)]
+    links = raw.get("links") or {}
+    if not isinstance(links, dict) or not all(isinstance(v, list) and v for v in links.values()):
+        raise ConfigError(field, str(path), "its links must map 'i<-j' to non-empty lists of delays in s")
+    table = {str(k): [number(x, f"{field}: links[{k}][{i}]", nonneg=True) for i, x in enumerate(v)]
+             for k, v in links.items()}
+    return pooled, table
 
 
 def parse_loss(cfg: Any, field: str) -> Loss:

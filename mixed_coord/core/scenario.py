@@ -339,7 +339,8 @@ def _link_keys(e, f: str, topo: Topology, extra: tuple, form: str | None = None)
 def _channels(com: dict, topo: Topology, link_tau: tuple, ts: float, steps: int, base_dir) -> Channels:
     jit = parse_jitter(com.get("jitter"), "communication.jitter", base_dir)
     loss = parse_loss(com.get("loss"), "communication.loss")
-    per = [LinkChannel(t, jit, loss) for t in link_tau]
+    per = [LinkChannel(t, jit.for_link(f"{r + 1}<-{s + 1}", "communication.jitter"), loss)
+           for t, (r, s) in zip(link_tau, topo.links)]
     entries = com.get("link_channels") or []
     if not isinstance(entries, list):
         raise ConfigError("communication.link_channels", entries, "must be a list of {between: [i, j] | to: i, "
@@ -348,8 +349,9 @@ def _channels(com: dict, topo: Topology, link_tau: tuple, ts: float, steps: int,
         f = join("communication.link_channels", n)
         for idx in _link_keys(e, f, topo, ("jitter", "loss")):
             lc = per[idx]
-            per[idx] = LinkChannel(lc.tau_s, parse_jitter(e["jitter"], join(f, "jitter"), base_dir)
-                                   if "jitter" in e else lc.jitter,
+            r, s = topo.links[idx]
+            per[idx] = LinkChannel(lc.tau_s, parse_jitter(e["jitter"], join(f, "jitter"), base_dir).for_link(
+                                       f"{r + 1}<-{s + 1}", join(f, "jitter")) if "jitter" in e else lc.jitter,
                                    parse_loss(e["loss"], join(f, "loss")) if "loss" in e else lc.loss)
     reorder = com.get("reordering", True)
     if not isinstance(reorder, bool):

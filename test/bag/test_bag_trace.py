@@ -55,3 +55,30 @@ def test_trace_cli_writes_a_file_a_scenario_replays(tmp_path, short_bag):
                           f"communication.jitter={{kind: trace, file: {tmp_path / 'nope.yaml'}}}"],
                          capture_output=True, text=True, timeout=120)
     assert bad.returncode == 2 and "communication.jitter.file" in bad.stderr and "Traceback" not in bad.stderr
+
+
+def test_per_link_trace_replays_each_links_own_delays(tmp_path):
+    sc = load_scenario("paper", {**JITTERED, "communication.loss": None})
+    bag = result_to_bag(simulate(sc), sc, tmp_path / "jit")
+    tr = delay_trace(bag)
+    from mixed_coord.bag.trace import write_trace
+
+    f = write_trace(tr, tmp_path / "t.yaml")
+    rp = load_scenario("paper", {"time.steps": 200, "perturbations": [], "communication.jitter": {
+        "kind": "trace", "file": str(f), "per_link": True, "order": "sample"}})
+    real = rp.channels.realisation
+    for n, (r, s) in enumerate(rp.topology.links):
+        own = {int(round(x / 0.01)) for x in tr["links"][f"{r + 1}<-{s + 1}"]}
+        assert set((real.arrival[n] - np.arange(200)).tolist()) <= own
+    ring = load_scenario("paper", {"time.steps": 50, "perturbations": [], "communication.topology": "ring",
+                                   "communication.jitter": {"kind": "trace", "file": str(f), "per_link": True}})
+    assert ring.channels.random
+    import pytest
+
+    from mixed_coord.core.errors import ConfigError
+
+    f2 = tmp_path / "few.yaml"
+    f2.write_text("delays_s: [0.01]\nlinks: {'1<-2': [0.01]}\n")
+    with pytest.raises(ConfigError, match="no delays for link"):
+        load_scenario("paper", {"time.steps": 50, "communication.jitter": {"kind": "trace", "file": str(f2),
+                                                                           "per_link": True}})
