@@ -14,6 +14,8 @@ SCENARIO_OPTIONS = {
     "topology": "communication.topology",
     "formation": "reference.formation",
     "tau": "communication.tau_s",
+    "coupling": "coupling.law",
+    "loss": "communication.loss",
 }
 
 
@@ -25,6 +27,8 @@ def add_scenario_arguments(p: argparse.ArgumentParser) -> None:
                    "none, or a topology YAML file")
     p.add_argument("--formation", help="formation preset: triangle, platoon, line, wedge, circle, grid")
     p.add_argument("--tau", type=_tau, help="uniform communication delay tau in s (>= 0)")
+    p.add_argument("--coupling", metavar="LAW", help="coupling law: paper, consensus, consensus-saturated")
+    p.add_argument("--loss", type=_prob, metavar="P", help="Bernoulli message loss probability on every link")
     p.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
                    help="override any scenario field, e.g. --set time.steps=1000 (value parsed as YAML)")
 
@@ -47,6 +51,13 @@ def number_type(what: str, minimum: float = 0.0, strict: bool = False, integer: 
 _tau = number_type("a finite delay in s, >= 0")
 
 
+def _prob(text: str) -> float:
+    v = number_type("a probability in [0, 1]")(text)
+    if v > 1:
+        raise argparse.ArgumentTypeError(f"invalid value {text!r}: must be a probability in [0, 1]")
+    return v
+
+
 def overrides_from_args(args) -> tuple[dict, dict]:
     """(dotted overrides, dotted field -> option name) from the parsed options."""
     import yaml
@@ -58,6 +69,8 @@ def overrides_from_args(args) -> tuple[dict, dict]:
             continue
         if opt == "formation":
             val = {"kind": val}
+        if opt == "loss":
+            val = {"kind": "bernoulli", "p": val}
         over[dotted] = val
         origin[dotted] = f"--{opt}"
     for item in getattr(args, "set", []) or []:

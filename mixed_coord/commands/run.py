@@ -24,13 +24,28 @@ def add_arguments(p) -> None:
 def summary_for(sc, result) -> dict:
     s = summarize(result, sc.perturbations, sc.ts_s, sc.metric_pairs)
     head = {"scenario": sc.name, "types": sc.type_string, "topology": sc.topology.name,
-            "formation": sc.formation.name, "tau_s": sc.tau_s, "engine": result.meta.get("engine")}
+            "formation": sc.formation.name, "tau_s": sc.tau_s, "coupling_law": sc.coupling_law,
+            "channel": channel_text(sc), "engine": result.meta.get("engine")}
     return {**head, **s}
 
 
+def channel_text(sc) -> str:
+    """'' for the paper's channel (constant delays, hold), else e.g. 'jitter uniform, loss bernoulli, stale predict'."""
+    ch = sc.channels
+    kinds = lambda attr: sorted({getattr(lc, attr).kind for lc in ch.links} - {"none"})  # noqa: E731
+    parts = [f"{name} {'/'.join(k)}" for name, k in (("jitter", kinds("jitter")), ("loss", kinds("loss"))) if k]
+    if ch.random and not ch.reordering:
+        parts.append("FIFO links")
+    if ch.stale_policy != "hold":
+        parts.append(f"stale {ch.stale_policy}")
+    return ", ".join(parts)
+
+
 def format_table(sc, s: dict) -> str:
+    law = f", coupling {s['coupling_law']}" if s.get("coupling_law", "paper") != "paper" else ""
+    ch = f", {s['channel']}" if s.get("channel") else ""
     lines = [f"scenario {s['scenario']}: types {s['types']}, topology {s['topology']}, formation {s['formation']}, "
-             f"tau {s['tau_s']:g} s, {sc.steps} steps of {sc.ts_s:g} s",
+             f"tau {s['tau_s']:g} s{law}{ch}, {sc.steps} steps of {sc.ts_s:g} s",
              f"P_T^form = {s['p_form']:.12g} m   ({s['status']})"]
     if s.get("message"):
         lines.append(f"  {s['message']}")

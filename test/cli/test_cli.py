@@ -118,3 +118,26 @@ def test_help_and_unknown_command(capsys):
         main(["frobnicate"])
     assert exc.value.code == 2
     assert "invalid choice" in capsys.readouterr().err
+
+
+def test_run_coupling_and_loss_options(tmp_path, capsys):
+    out = tmp_path / "o"
+    rc = main(["run", "--coupling", "consensus-saturated", "--loss", "0.25", "--tau", "0.02", "--engine",
+               "reference", "--out", str(out), *SHORT])
+    assert rc == 0
+    text = capsys.readouterr().out
+    assert "coupling consensus-saturated, loss bernoulli" in text
+    sc = load_scenario("paper", {"coupling.law": "consensus-saturated", "communication.tau_s": 0.02,
+                                 "communication.loss": {"kind": "bernoulli", "p": 0.25}, "time.steps": 400,
+                                 "perturbations": [{"kind": "drive-away", "robot": 2, "start_step": 100,
+                                                    "stop_step": 150, "twist": [0.5, 0, 0]}]})
+    ref = simulate(sc)
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["coupling_law"] == "consensus-saturated"
+    assert math.isclose(summary["p_form"], p_form(ref.q, ref.q_ref), rel_tol=1e-12)
+    p = subprocess.run([sys.executable, "-m", "mixed_coord.cli", "run", "--coupling", "synchron"],
+                       capture_output=True, text=True, timeout=120)
+    assert p.returncode == 2 and "--coupling: coupling.law: invalid value 'synchron'" in p.stderr
+    p = subprocess.run([sys.executable, "-m", "mixed_coord.cli", "run", "--loss", "1.5"],
+                       capture_output=True, text=True, timeout=120)
+    assert p.returncode == 2 and "--loss: invalid value '1.5': must be a probability in [0, 1]" in p.stderr
