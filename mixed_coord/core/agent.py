@@ -138,6 +138,10 @@ class RobotAgent:
     def q(self, value) -> None:
         self._x, self._y, self._th = (float(v) for v in value)
 
+    def reference_pose(self, k: int) -> tuple:
+        """The reference pose (x_r, y_r, θ_r) at t_k, as floats."""
+        return tuple(self._q_ref[k])
+
     # --- one sample ---------------------------------------------------------
 
     def measure(self, k: int) -> tuple:

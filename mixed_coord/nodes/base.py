@@ -122,14 +122,18 @@ def run_node(factory, args=None) -> int:
 
     With ``MIXED_COORD_PROFILE_DIR`` set, the node runs under cProfile and writes
     ``<dir>/<node name>.prof`` (pstats) when it ends: how the speed figures of the
-    README were traced to their causes.
+    README were traced to their causes. ``MIXED_COORD_PROFILE_TIMER=cpu`` times the node's own thread's
+    CPU (``time.thread_time``) instead of wall time: on a machine with fewer cores than processes a wall
+    clock profile charges a call for the time other processes ran meanwhile (a publish that wakes a
+    subscriber on the only free core looks slow).
     """
     prof_dir = os.environ.get("MIXED_COORD_PROFILE_DIR")
     if not prof_dir:
         return _run_node(factory, args)
     import cProfile
 
-    prof = cProfile.Profile()
+    timer = os.environ.get("MIXED_COORD_PROFILE_TIMER", "wall")
+    prof = cProfile.Profile(time.thread_time) if timer == "cpu" else cProfile.Profile()
     holder = []
     try:
         return prof.runcall(_run_node, factory, args, holder)

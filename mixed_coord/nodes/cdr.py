@@ -87,13 +87,14 @@ def _string_field(text: str) -> tuple[int, bytes]:
     return len(b), b
 
 
-def cdr_struct(tokens) -> struct.Struct:
+def cdr_struct(tokens, start: int = 0) -> struct.Struct:
     """A little-endian ``struct.Struct`` of a CDR body (after the encapsulation header).
 
     ``tokens``: primitive codes ``B I i Q d`` (aligned to their size) or ``("str", n)`` for a string
-    of n bytes with its NUL (packed as a uint32 length and ``n`` bytes: pass both).
+    of n bytes with its NUL (packed as a uint32 length and ``n`` bytes: pass both). ``start``: the
+    body offset the packed bytes will start at (alignment counts from the body's start).
     """
-    fmt, off = ["<"], 0
+    fmt, off = ["<"], start
     for t in tokens:
         if isinstance(t, tuple):
             size, code, n = 4, "I", t[1]
@@ -182,6 +183,24 @@ class StepDoneEncoder:
         return CDR_LE + self.s.pack(*_sec_nsec(t_ns), *self.frame, self.node_id, *self.name, k)
 
 
+class FormationMetricsEncoder:
+    """mixed_coord_msgs/FormationMetrics with a fixed frame id and pair list:
+    ``encode(t_ns, k, p_form, pair_distance_errors, lyapunov_v, coupling_power, samples)``."""
+
+    def __init__(self, frame_id: str, pair_i, pair_j):
+        self.frame = _string_field(frame_id)
+        self.pair_i, self.pair_j = [int(a) for a in pair_i], [int(b) for b in pair_j]
+        n = len(self.pair_i)
+        self.n = n
+        self.s = cdr_struct(["i", "I", ("str", self.frame[0]), "Q", "d", "I", *["I"] * n, "I", *["I"] * n, "I",
+                             *["d"] * n, "d", "d", "I"])
+        self.pairs = (n, *self.pair_i, n, *self.pair_j, n)
+
+    def encode(self, t_ns, k, p_form, deltas, lyapunov_v, coupling_power, samples) -> bytes:
+        return CDR_LE + self.s.pack(*_sec_nsec(t_ns), *self.frame, k, p_form, *self.pairs, *deltas, lyapunov_v,
+                                    coupling_power, samples)
+
+
 _CLOCK = struct.Struct("<iI")
 
 
@@ -259,6 +278,60 @@ class _Buffer:
         n, b = _string_field(text)
         self.put("I", 4, n)
         self.b += b
+
+
+_TE_ENTRY_TOKENS = ("i", "I", None, *_TE_TAIL)
+_entry_structs: dict = {}
+
+
+def _entry_struct(n: int, phase: int) -> struct.Struct:
+    """Struct of one NeighbourErrors entry (a TrackingError) with an n-byte frame id, starting at a body
+    offset that is ``phase`` (0 or 4) modulo 8."""
+    s = _entry_structs.get((n, phase))
+    if s is None:
+        tokens = [("str", n) if t is None else t for t in _TE_ENTRY_TOKENS]
+        s = _entry_structs[(n, phase)] = cdr_struct(tokens, start=phase)
+    return s
+
+
+class Entry:
+    """A TrackingError (field tuple, :data:`TE_FIELDS` order) to forward in NeighbourErrors, with its CDR
+    for both alignments an entry can start at, encoded once however many receivers it goes to."""
+
+    __slots__ = ("fields", "_cdr")
+
+    def __init__(self, fields):
+        self.fields = fields
+        self._cdr = [None, None]
+
+    def cdr(self, phase: int) -> bytes:
+        """The entry's bytes when it starts at a body offset ``phase`` (0 or 4) modulo 8."""
+        b = self._cdr[phase >> 2]
+        if b is None:
+            stamp, frame_id, robot, seq, ks, ex, ey, eth, frame = self.fields
+            n, fb = _string_field(frame_id)
+            b = self._cdr[phase >> 2] = _entry_struct(n, phase).pack(*_sec_nsec(stamp), n, fb, robot, seq, ks,
+                                                                      ex, ey, eth, frame)
+        return b
+
+
+_NE_HEAD = cdr_struct(["i", "I", ("str", 1), "I", "Q", "I"])
+
+
+def neighbour_errors_entries_cdr(t_ns: int, receiver: int, k: int, entries) -> bytes:
+    """:func:`neighbour_errors_cdr` of :class:`Entry` objects (each entry encoded once and reused):
+    the same bytes."""
+    parts = [CDR_LE, _NE_HEAD.pack(*_sec_nsec(t_ns), 1, b"\x00", receiver, k, len(entries))]
+    off = _NE_HEAD.size
+    for entry in entries:
+        pad = -off % 4
+        if pad:
+            parts.append(bytes(pad))
+            off += pad
+        b = entry.cdr(off % 8)
+        parts.append(b)
+        off += len(b)
+    return b"".join(parts)
 
 
 def neighbour_errors_cdr(t_ns: int, receiver: int, k: int, entries) -> bytes:

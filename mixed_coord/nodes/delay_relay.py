@@ -79,6 +79,7 @@ class DelayRelay(GraphNode):
         self.last_delay = [0.0] * len(self.links)
         self.published = 0
         self.done = False
+        self.release_due = False        # real time: something was put into the line since the last release
         self.late = self.skipped = 0
 
     def _receiver_for(self, topic_robot: int):
@@ -110,10 +111,11 @@ class DelayRelay(GraphNode):
             self.stale[j] += 1
             return
         self.newest[j] = ks
+        msg = cdr.Entry(msg)  # encoded once for all its receivers
         if self.realtime:
             if ks < self.N:
                 self.line.send(j, ks, msg)
-            self._release(now_k)
+            self.release_due = True  # released once the messages that are ready now are all taken
             return
         self.buffer.setdefault(ks, {})[j] = msg
         while len(self.buffer.get(self.k, ())) == self.m and not self.done:
@@ -147,9 +149,10 @@ class DelayRelay(GraphNode):
             else:
                 self.last_delay[link] = (k - ks) * self.ts
         t_ns = sample_time_ns(k, self.ts)
+        encode = cdr.neighbour_errors_entries_cdr
         for i, entries in enumerate(per):
             if entries or every_receiver:
-                self.pubs[i].publish(cdr.neighbour_errors_cdr(t_ns, i + 1, k, entries))
+                self.pubs[i].publish(encode(t_ns, i + 1, k, entries))
                 self.published += 1
 
     def publish_stats(self) -> None:
@@ -205,6 +208,15 @@ class DelayRelay(GraphNode):
         self.loop.spin_until(lambda: self.finished, self.timeout_s)
         return EXIT_OK if self.loop.ok() or self.finished else EXIT_INTERRUPTED
 
+    def _spin(self, timeout_ns: int) -> bool:
+        """Real time: wait for messages, take all that are ready, then release what has come due
+        (one NeighbourErrors per receiver for all the errors taken together, not one per error)."""
+        ok = self.loop.spin_once(timeout_ns / 1e9)
+        if self.release_due:
+            self.release_due = False
+            self._release(self.ticker.k_now())
+        return ok
+
     def _run_realtime(self) -> int:
         t = self.ticker
         stats_every = max(1, int(round(1.0 / self.ts)))
@@ -214,13 +226,13 @@ class DelayRelay(GraphNode):
             kn = t.k_now(now)
             if next_k is None:
                 if kn < 0:
-                    if not self.loop.spin_once((t.deadline_ns(0) - now) / 1e9):
+                    if not self._spin(t.deadline_ns(0) - now):
                         return EXIT_INTERRUPTED
                     continue
                 next_k = kn
             deadline = t.deadline_ns(next_k)
             if now < deadline:
-                if not self.loop.spin_once((deadline - now) / 1e9):
+                if not self._spin(deadline - now):
                     return EXIT_INTERRUPTED
                 continue
             if kn > next_k:
@@ -228,13 +240,14 @@ class DelayRelay(GraphNode):
                 next_k = kn
             if now - t.deadline_ns(next_k) > t.ts_ns // 2:
                 self.late += 1
+            self.release_due = False
             self._release(next_k)
             if next_k % stats_every == 0:
                 self.publish_stats()
             next_k += 1
             if next_k > self.N:
                 break
-            if not self.loop.spin_once(0.0):
+            if not self._spin(0):
                 return EXIT_INTERRUPTED
         self.done = True
         if self.loop.ok():

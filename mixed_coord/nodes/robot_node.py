@@ -57,8 +57,6 @@ import struct
 import sys
 import time
 
-import numpy as np
-
 from ..core.agent import RobotAgent
 from ..core.delay import Inbox
 from ..core.topics import CLOCK_TOPIC, WORLD_FRAME, body_frame, robot_topic, sample_time_ns
@@ -170,7 +168,7 @@ class RobotNode(GraphNode):
                 self.rejected_by[sender] = self.rejected_by.get(sender, 0) + 1
                 continue
             j = sender - 1
-            if self.inbox.offer(j, ks, np.array([ex, ey])):
+            if self.inbox.offer(j, ks, (ex, ey)):
                 self.delivered[j] += 1
                 self.last_delay[j] = (k_msg - ks) * self.ts
             else:
@@ -228,10 +226,9 @@ class RobotNode(GraphNode):
         r = self.robot_id
         t_ns = sample_time_ns(k, self.ts)
         shared = a.shared(e)
-        self.pub_te.publish(self.enc_te.encode(t_ns, r, self.seq, k, float(shared[0]), float(shared[1]), float(e[2]),
-                                               self.frame))
+        self.pub_te.publish(self.enc_te.encode(t_ns, r, self.seq, k, shared[0], shared[1], e[2], self.frame))
         self.seq += 1
-        self.ref_cdr = ref = self.enc_pose.encode(t_ns, *self._pose(a.q_ref[k]))
+        self.ref_cdr = ref = self.enc_pose.encode(t_ns, *self._pose(a.reference_pose(k)))
         if self._viz(k):
             self.viz_samples += 1
             self.pub_ref.publish(ref)
@@ -269,9 +266,9 @@ class RobotNode(GraphNode):
         a = self.agent
         cmd = a.command(k, e, self._held(k))
         t_ns = sample_time_ns(k, self.ts)
-        u, sv, w = (float(x) for x in cmd.twist)
+        u, sv, w = cmd.twist  # floats (RobotAgent works on Python floats)
         twist = cdr.twist_cdr(u, sv, w)
-        coupling = self.enc_coupling.encode(t_ns, float(cmd.coupling[0]), float(cmd.coupling[1]), 0.0)
+        coupling = self.enc_coupling.encode(t_ns, cmd.coupling[0], cmd.coupling[1], 0.0)
         odom = self.enc_odom.encode(t_ns, *self._pose(a.q), u, sv, w)
         if self._viz(k):
             self.pub_cmd.publish(twist)
@@ -339,8 +336,11 @@ class RobotNode(GraphNode):
             return EXIT_FAILED if self.loop.ok() else EXIT_INTERRUPTED
         self.announce_ready(self.robot_id)
         last, progress = time.monotonic(), (self.k_next, self.pending is None)
+        wake_ne = [self.sub_ne]
         while not self.done:
-            if not self.loop.spin_once(0.5):
+            # Waiting for a sample's deliveries, only they can let it go on: /clock (which only gates
+            # measuring) is taken with them instead of waking this thread once more per sample.
+            if not self.loop.spin_once(0.5, wake_on=wake_ne if self.pending is not None else None):
                 return EXIT_INTERRUPTED
             if self.error:
                 log.error(self.error)
@@ -379,11 +379,13 @@ class RobotNode(GraphNode):
                     return EXIT_OK
                 next_k = self.joined_at = kn
                 if kn > 0:
-                    self.agent.q = np.array(self.agent.q_ref[kn], dtype=float)
+                    self.agent.q = self.agent.reference_pose(kn)
                     log.info(f"joined at sample {kn}: starting from the reference pose (zero error)")
             deadline = t.deadline_ns(next_k)
             if now < deadline:
-                if not self.loop.spin_once((deadline - now) / 1e9):
+                # sleep to the tick and take whatever has arrived then: the neighbours' values are only
+                # used at the tick, so they do not each wake this thread
+                if not self.loop.spin_once((deadline - now) / 1e9, wake_on=()):
                     return EXIT_INTERRUPTED
                 continue
             kn = min(t.k_now(now), self.N)

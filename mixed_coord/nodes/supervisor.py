@@ -34,6 +34,7 @@ Exit status: 0 completed, 1 failed or diverged, 130 interrupted.
 from __future__ import annotations
 
 import json
+import math
 import struct
 import sys
 import time
@@ -50,7 +51,7 @@ from ..core.metrics import MetricsAccumulator, settle_windows
 from ..sim.engine import check_error
 from . import cdr
 from .base import EXIT_FAILED, EXIT_INTERRUPTED, EXIT_OK, BadParameter, GraphNode, run_node
-from .messages import Clock, FormationMetrics, LinkStats, SampleRecord, StepDone, TrackingError, stamp, step_done_msg
+from .messages import Clock, FormationMetrics, LinkStats, SampleRecord, StepDone, TrackingError, step_done_msg
 from .names import (FINISHED_TOPIC, LOCKSTEP_WINDOW, READY_TOPIC, RELAY_DONE_TOPIC, RELAY_ID, RELAY_LINK_STATS_TOPIC, RELAY_NODE,
                     SAMPLE_RECORD_TOPIC,
                     SUPERVISOR_ID, SUPERVISOR_NODE, robot_link_stats_topic, robot_node_name, sample_of_ns)
@@ -72,13 +73,16 @@ NOTED = PER_SAMPLE + cdr.RECORD_PARTS
 class Sample:
     """What has arrived of one sample: flags per topic and robot, and the values the metrics need."""
 
+    __slots__ = ("need", "have", "missing", "q", "e", "c")
+
     def __init__(self, m: int, last: bool):
         self.need = LAST_SAMPLE if last else PER_SAMPLE
-        self.have = {name: np.zeros(m, bool) for name in NOTED}
+        self.have = {name: [False] * m for name in NOTED}
         self.missing = m * len(self.need)
-        self.q = np.full((m, 3), np.nan)
-        self.e = np.full((m, 3), np.nan)
-        self.c = np.full((m, 2), np.nan)
+        nan3 = (np.nan, np.nan, np.nan)
+        self.q = [nan3] * m
+        self.e = [nan3] * m
+        self.c = [nan3[:2]] * m
 
     def mark(self, name: str, i: int) -> None:
         have = self.have[name]
@@ -88,7 +92,7 @@ class Sample:
                 self.missing -= 1
 
     def absent(self, name: str) -> list:
-        return [i for i in np.nonzero(~self.have[name])[0]]
+        return [i for i, h in enumerate(self.have[name]) if not h]
 
 
 class Supervisor(GraphNode):
@@ -119,6 +123,7 @@ class Supervisor(GraphNode):
         pairs = self.metrics.pairs
         self.pair_i, self.pair_j = [int(a) + 1 for a in pairs[:, 0]], [int(b) + 1 for b in pairs[:, 1]]
         self.engine = f"ros-{self.mode}"
+        self.enc_metrics = cdr.FormationMetricsEncoder(tp.WORLD_FRAME, self.pair_i, self.pair_j)
 
         self.bag = open_recorder(self.bag_path, {"mixed_coord.engine": self.engine,
                                                  "mixed_coord.status": "running", "mixed_coord.message": ""})
@@ -224,7 +229,7 @@ class Supervisor(GraphNode):
             self.off_sample += 1
             return
         if name == "tracking_error":
-            s.e[i] = cdr.tracking_error_values(raw)[1:]
+            s.e[i] = cdr.tracking_error_values(raw)[1:]  # (e_x, e_y, e_theta)
         s.mark(name, i)
 
     def on_record(self, raw) -> None:
@@ -284,21 +289,27 @@ class Supervisor(GraphNode):
         """Metrics of sample k (if complete) and the divergence check; False if the run diverged."""
         s = self.samples.pop(k)
         self.finalised = k
-        ok = np.isfinite(s.q[:, 0]) & np.isfinite(s.e[:, 0])
+        isfinite = math.isfinite
+        ok = [isfinite(q[0]) and isfinite(e[0]) for q, e in zip(s.q, s.e)]
         if self.realtime:
-            for i in np.nonzero(~ok)[0]:
-                rng = self.gaps.setdefault(int(i) + 1, [])
+            for i, good in enumerate(ok):
+                if good:
+                    continue
+                rng = self.gaps.setdefault(i + 1, [])
                 if rng and rng[-1][1] == k - 1:
                     rng[-1][1] = k
                 else:
                     rng.append([k, k])
-        if ok.all():
-            c = s.c if k < self.N and np.isfinite(s.c).all() else None
-            self.metrics.update(k, s.q, self.q_ref[k], s.e, c)
+        if all(ok):
+            c = np.array(s.c) if k < self.N else None
+            if c is not None and not np.isfinite(c).all():
+                c = None
+            self.metrics.update(k, np.array(s.q), self.q_ref[k], np.array(s.e), c)
             self.publish_metrics(k)
         try:
-            for i in np.nonzero(ok)[0]:
-                check_error(self.sc, int(i), k, s.q[i], s.e[i])
+            for i, good in enumerate(ok):
+                if good:
+                    check_error(self.sc, i, k, s.q[i], s.e[i])
         except SimulationDiverged as exc:
             self.status, self.message = "diverged", str(exc)
             return False
@@ -306,18 +317,9 @@ class Supervisor(GraphNode):
 
     def publish_metrics(self, k: int) -> None:
         a = self.metrics
-        msg = FormationMetrics()
-        msg.header.stamp = stamp(tp.sample_time_ns(k, self.ts))
-        msg.header.frame_id = tp.WORLD_FRAME
-        msg.sample_index = k
-        msg.p_form = a.p_form()
-        msg.pair_i = self.pair_i
-        msg.pair_j = self.pair_j
-        msg.pair_distance_errors = [float(x) for x in a.last_delta]
-        msg.lyapunov_v = a.last_v
-        msg.coupling_power = a.last_phi
-        msg.samples = a.samples
-        raw = serialize_message(msg)  # once, for the graph and the bag
+        # CDR written directly (the bytes a FormationMetrics message serialises to), once for graph and bag
+        raw = self.enc_metrics.encode(tp.sample_time_ns(k, self.ts), k, float(a.p_form()), a.last_delta.tolist(),
+                                      float(a.last_v), float(a.last_phi), int(a.samples))
         self.pub_metrics.publish(raw)
         self.record(self.h_metrics, raw, k)
 
@@ -415,7 +417,7 @@ class Supervisor(GraphNode):
             # A robot's sample record comes after everything else of its sample: wake on the records
             # alone, then take all that has arrived at once; only if something is still missing wait on
             # every topic.
-            acked = s.have["record"].all()
+            acked = all(s.have["record"])
             wake = None if acked else self.wake_on
             if not self.loop.spin_once(min(left, 0.5 if wake is not None else 0.002), wake_on=wake):
                 return self._end("interrupted", f"interrupted at sample {k}")
@@ -439,7 +441,9 @@ class Supervisor(GraphNode):
                 self.finalised = max(-1, min(kn, self.N + 1) - lag - 1)
             deadline = t.deadline_ns(next_k)
             if now < deadline:
-                if not self.loop.spin_once((deadline - now) / 1e9):
+                # woken by the robots' records only (each robot's tracking error comes just before its
+                # record and is taken with it), not by every message
+                if not self.loop.spin_once((deadline - now) / 1e9, wake_on=self.wake_on):
                     return self._end("interrupted", f"interrupted at sample {next_k}")
                 continue
             if kn > next_k:

@@ -179,6 +179,24 @@ def test_cdr_writers_give_the_messages_rclpy_reads():
         fields = cdr.neighbour_errors(serialize_message(ne))
         assert fields[:3] == (5 * 10**7, 3, 5) and len(fields[3]) == len(errors)
         assert deserialize_message(cdr.neighbour_errors_cdr(*fields), NeighbourErrors) == ne
+        # the relay's encoder (each entry encoded once, reused at either alignment) gives the same bytes
+        ents = [cdr.Entry(f) for f in fields[3]]
+        assert cdr.neighbour_errors_entries_cdr(*fields[:3], ents) == cdr.neighbour_errors_cdr(*fields)
+        assert cdr.neighbour_errors_entries_cdr(*fields[:3], ents[::-1]) == \
+            cdr.neighbour_errors_cdr(*fields[:3], fields[3][::-1])
+        assert cdr.neighbour_errors_entries_cdr(*fields[:3], ents[1:]) == cdr.neighbour_errors_cdr(*fields[:3],
+                                                                                                   fields[3][1:])
+    # formation metrics, with and without pairs
+    from mixed_coord_msgs.msg import FormationMetrics
+    for pairs in ([(1, 2), (1, 3), (2, 3)], [(1, 2)], []):
+        fm = FormationMetrics(sample_index=k, p_form=0.125, pair_i=[a for a, _ in pairs], pair_j=[b for _, b in pairs],
+                              pair_distance_errors=[0.5 * n - 0.3 for n in range(len(pairs))], lyapunov_v=1e-3,
+                              coupling_power=-2.5, samples=k + 1)
+        fm.header.stamp = stamp(t_ns)
+        fm.header.frame_id = "map"
+        enc = cdr.FormationMetricsEncoder("map", [a for a, _ in pairs], [b for _, b in pairs])
+        got = enc.encode(t_ns, k, 0.125, [0.5 * n - 0.3 for n in range(len(pairs))], 1e-3, -2.5, k + 1)
+        assert deserialize_message(got, FormationMetrics) == fm and len(got) == len(serialize_message(fm))
     # a sample record is a std_msgs/UInt8MultiArray whose parts come back byte for byte
     parts = [(0, cdr.PoseEncoder("map").encode(t_ns, *pose)), (2, cdr.twist_cdr(1.0, 2.0, 3.0)), (4, b"\x00\x01\x00\x00")]
     rec = cdr.record_cdr(7, k, parts)
