@@ -253,17 +253,6 @@ def _sinc(z):
     return out
 
 
-def _couple(plan: _Plan, e, enb, k):
-    """One axis of every link's coupling term: the registry's law of each member (the one call of the law)."""
-    if len(plan.law_fns) == 1:
-        return plan.law_fns[0](e, enb, k, plan.sat)
-    out = None
-    for fn, mask in zip(plan.law_fns, plan.law_masks):
-        t = fn(e, enb, k, plan.sat)
-        out = t if out is None else np.where(mask, t, out)
-    return out
-
-
 def simulate_batch(scenarios, histories: bool = False, kernel: str = "numpy"):
     """Run B scenarios together.
 
@@ -291,255 +280,488 @@ def simulate_batch(scenarios, histories: bool = False, kernel: str = "numpy"):
         return _run(plan, histories)
 
 
+def _couple(fns, masks, e, enb, k, sat):
+    """One link term per padded link and axis: the registry's law of each member (the one call of the law)."""
+    if len(fns) == 1:
+        return fns[0](e, enb, k, sat)
+    out = None
+    for fn, mask in zip(fns, masks):
+        t = fn(e, enb, k, sat)
+        out = t if out is None else np.where(mask, t, out)
+    return out
+
+
+def _settle_threshold(tol: float) -> float:
+    """The largest double v with sqrt(v) <= tol, so that sqrt(p) > tol exactly when p > v (sqrt is monotone)."""
+    v = tol * tol
+    while np.sqrt(np.nextafter(v, np.inf)) <= tol:
+        v = np.nextafter(v, np.inf)
+    while np.sqrt(v) > tol:
+        v = np.nextafter(v, -np.inf)
+    return float(v)
+
+
+class _Slots:
+    """The engine's layout: every (member b, robot i) is a slot of flat arrays, unicycles first.
+
+    Slots are sorted by (type, robot, member), so each law runs on one contiguous slice of its own robots,
+    and where every member has the same types a robot's slots across the batch are one block of B.
+    """
+
+    def __init__(self, plan: _Plan):
+        B, m = plan.B, plan.m
+        flat_uni = plan.uni.ravel()
+        bm = np.arange(B * m)
+        self.bm = np.lexsort((bm // m, bm % m, ~flat_uni))    # flat (b * m + i) of each slot
+        self.b, self.i = self.bm // m, self.bm % m
+        self.n, self.nu = B * m, int(flat_uni.sum())
+        sidx = np.empty(B * m, dtype=np.int64)
+        sidx[self.bm] = np.arange(B * m)
+        self.sidx = sidx.reshape(B, m)                        # slot of (b, i)
+        self.B, self.m = B, m
+
+    def of(self, a):
+        """A (B, m)-broadcastable array as one value per slot, (n,)."""
+        return np.broadcast_to(np.asarray(a), (self.B, self.m)).ravel()[self.bm]
+
+
+def _small(a):
+    """A float where every entry is equal (cheaper in the hot loop), else the array."""
+    a = np.asarray(a, dtype=float)
+    return float(a.flat[0]) if a.size and np.all(a == a.flat[0]) else a
+
+
+def _rows(vals, sl):
+    """Per-slot rows stacked as (n_rows, 1) where each row is constant on slice sl, else (n_rows, len)."""
+    rows = [np.asarray(v)[sl] for v in vals]
+    if all(r.size == 0 or np.all(r == r.flat[0]) for r in rows):
+        return np.array([[float(r.flat[0]) if r.size else 0.0] for r in rows])
+    return np.stack([np.asarray(r, dtype=float) for r in rows])
+
+
 def _run(plan: _Plan, histories: bool):
     B, m, N, G, D = plan.B, plan.m, plan.N, plan.G, plan.D
     T = N + 1
-    bix = np.arange(B)
-    q0 = np.stack([s.initial_state() for s in plan.scs])
-    x, y, th = q0[..., 0].copy(), q0[..., 1].copy(), q0[..., 2].copy()
-    uni = plan.uni
+    S = _Slots(plan)
+    NS, nu = S.n, S.nu
+    no = NS - nu
+    of, sidx = S.of, S.sidx
+    pi = np.pi
+    mul, add, sub, div, cos, sin, sqrt = (np.multiply, np.add, np.subtract, np.divide, np.cos, np.sin, np.sqrt)
+    maxr, minr = np.maximum.reduce, np.minimum.reduce
+    # State and errors, one row per component: Q = (x, y, θ), E = (e_x, e_y, e_θ) in each robot's own frame.
+    q0 = np.stack([s.initial_state() for s in plan.scs]).reshape(B * m, 3)
+    Q = np.ascontiguousarray(q0[S.bm].T)
+    x, y, th = Q
+    Qxy = Q[0:2]
+    E = np.zeros((3, NS))
+    ex, ey, eth = E
+    Exy = E[0:2]
+    CS = np.empty((2, NS))                                   # cos θ, sin θ
+    cth, sth = CS
+    h = _small(of(plan.ts))
+    h2 = 0.5 * h
+    uS, oS = slice(0, nu), slice(nu, NS)
+    # Gains and matrices per slot (floats where uniform).
+    kxu, kyu, ktu = (_small(of(g)[uS]) for g in plan.ug)
+    OG = _rows([of(g) for g in plan.og], oS)                     # (3, 1) or (3, no)
+    BiC = [_rows([of(plan.Bi[i][j]) for i in range(3)], oS) for j in range(3)]
+    BmC = [_rows([of(plan.Bm[i][j]) for i in (0, 2, 1)], oS) for j in range(3)]   # rows (u, r, s)
+    world = of(plan.world_tx) if plan.world_tx is not None else None
+    wheel = of(plan.wheel_inj)[oS] if plan.wheel_inj is not None else None
+    if wheel is not None and not wheel.any():
+        wheel = None
+    if plan.limited:
+        u_lim = plan.u_lim.reshape(-1, 2)[S.bm][uS]
+        u_wheel = plan.u_wheel.reshape(-1, 2)[S.bm][uS]
+        u_r, u_b = of(plan.u_r)[uS], of(plan.u_b)[uS]
+        o_lim = plan.o_lim.reshape(-1, 3)[S.bm][oS]
+    max_err_s = of(plan.max_err)
+    max_e2 = float(np.min(max_err_s)) ** 2 * 0.999999 if NS else np.inf   # exact pre-check of |e| <= max_err
+    # Links: (2, G, NS) arrays of every slot's padded neighbour list (neighbour order: the reference's sum).
+    if G:
+        sb, si = S.b, S.i
+        nb_slot = sidx[sb[None, :], plan.nb[sb, si].T]           # (G, NS)
+        valid = np.ascontiguousarray(plan.nb_valid[sb, si].T)
+        dly = np.ascontiguousarray(plan.nb_d[sb, si].T)
+        kx, ky = plan.nb_kx[sb, si].T, plan.nb_ky[sb, si].T
+        if plan.all_valid and np.all(kx == kx.flat[0]) and np.all(ky == ky.flat[0]):
+            K = np.array([kx.flat[0], ky.flat[0]])[:, None, None]
+        else:
+            K = np.ascontiguousarray(np.stack([kx, ky]))
+        gidx = np.arange(2)[:, None, None] * NS + nb_slot[None]   # flat into one (2, NS) block
+        law_s = plan.law_id[sb]
+        fns = plan.law_fns
+        masks = [(law_s == n)[None, None, :] for n in range(len(fns))]
+        sat = plan.sat if np.ndim(plan.sat) == 0 else of(np.asarray(plan.sat).reshape(B, 1))[None, None, :]
+        ENB = np.empty((2, G, NS))
+        d0 = int(dly[valid][0]) if plan.uniform_d else None
+        direct = D == 0 and not plan.chan and world is None       # deliveries read E itself (no ring needed)
+        e_flat = E.reshape(-1)[:2 * NS]
+        ring = np.zeros((D + 1, 2, NS))
+        ring_flat = ring.reshape(-1)
+        if plan.chan:
+            srcT = np.ascontiguousarray(plan.src[sb, si].transpose(2, 1, 0))   # (N, G, NS)
+            held_src = np.full((G, NS), -1, dtype=np.int32)
+            heldE = np.zeros((2, G, NS))
+        max_age = of(plan.max_age.reshape(B, 1))[None, :] if plan.max_age is not None else None
+        if plan.pred_turn is not None:
+            pred_turn = plan.pred_turn[sb, si].T
+            rid_s = plan.ref_id[sb][None, :]
+            nb_rob = plan.nb[sb, si].T
+        mask_free = plan.all_valid and not plan.chan and max_age is None
+    C = np.zeros((2, NS))                                        # coupling (c_x, c_y)
+    # Buffers of the laws and the step.
+    UA, UB = np.empty(nu), np.empty(nu)
+    VW = np.empty((2, nu))
+    O3, W, WT = np.empty((3, no)), np.empty((3, no)), np.empty((3, no))
+    OA, OB, BV = np.empty((2, no)), np.empty((2, no)), np.empty((2, no))
+    U = np.zeros((3, NS))                                        # twist rows (u, r, s); s = 0 for unicycles
+    Uo = U[:, oS]
+    TA, TB = np.empty((2, nu)), np.empty((2, nu))
+    HALF, SC, MID = np.empty(NS), np.empty(NS), np.empty(NS)
+    CSM, P1, P2 = np.empty((2, NS)), np.empty((2, NS)), np.empty((2, NS))
+    WT1, WT2 = np.empty(NS), np.empty(NS)
+    WB = np.empty(NS, dtype=bool)
+    # Metrics: M = (|p_ref - p|² of every slot, δ² of every pair of every member (pair-major)).
     pairs = plan.pairs
-    pa, pb = pairs[:, 0], pairs[:, 1]
-    sum_d2 = np.zeros((B, len(pairs)))
-    sum_pe2 = np.zeros((B, m))
-    max_pe = np.zeros((B, m))
+    P = len(pairs)
+    PB = P * B
+    M = np.zeros(NS + PB)
+    PE2, DEL = M[:NS], M[NS:]
+    SUM_M = np.zeros(NS + PB)
+    MAXPE2 = np.zeros(NS)
+    if P:
+        bb = np.tile(np.arange(B), P)
+        pp = np.repeat(np.arange(P), B)
+        pidx = (np.arange(2)[:, None, None] * NS
+                + np.stack([sidx[bb, pairs[pp, 0]], sidx[bb, pairs[pp, 1]]])[None])   # (2, 2, PB) into Q[0:2]
+        PG, PD = np.empty((2, 2, PB)), np.empty((2, PB))
+        PDIST = np.empty(PB)
+        refd_idx = plan.ref_id[bb] * P + pp                      # into (R, P) per step
+    q_flat = Q.reshape(-1)[:2 * NS]
+    thr_settle = _settle_threshold(SETTLE_TOLERANCE_M)
     alive = np.ones(B, dtype=bool)
     all_alive = True
-    samples = np.zeros(B, dtype=np.int64)
+    count = 0
+    samples = None
+    live_ext = None
     status, message = ["completed"] * B, [""] * B
+    # Settling windows per slot: lastk[n] = 1 + the last step inside window n with |p_ref - p| > 5 cm (0: none).
     nw = max([len(w) for w in plan.windows] + [0])
     w_k0 = np.full((B, max(nw, 1)), N + 2, dtype=np.int64)
     w_k1 = np.full((B, max(nw, 1)), -1, dtype=np.int64)
     for b, ws in enumerate(plan.windows):
         for n, (a, z) in enumerate(ws):
             w_k0[b, n], w_k1[b, n] = a, z
-    last_out = np.full((B, max(nw, 1), m), -1, dtype=np.int64)
-    win_steps = np.zeros(T + 1, dtype=bool)          # steps inside some member's settling window
+    win_steps = np.zeros(T + 1, dtype=bool)
     for ws in plan.windows:
         for a, z in ws:
             win_steps[max(a, 0):max(z + 1, 0)] = True
-    BM = B * m
-    ringx, ringy = np.zeros((D + 1, BM)), np.zeros((D + 1, BM))
-    if plan.chan:
-        held_src = np.full(plan.nb.shape, -1, dtype=np.int32)
-        heldx, heldy = np.zeros(plan.nb.shape), np.zeros(plan.nb.shape)
-    zeros = np.zeros((B, m))
+    wk0_s = [of(w_k0[:, n:n + 1]) for n in range(nw)]
+    wk1_s = [of(w_k1[:, n:n + 1]) for n in range(nw)]
+    w_edges = set(w_k0.ravel().tolist()) | set((w_k1.ravel() + 1).tolist())   # steps where a window opens/closes
+    inw = [None] * nw                                            # None: no slot, True: every slot, else a mask
+    lastk = np.zeros((max(nw, 1), NS), dtype=np.int64)
+    OUT, OUTK = np.empty(NS, dtype=bool), np.empty(NS, dtype=np.int64)
     if histories:
         H = {"q": np.full((T, B, m, 3), np.nan), "e": np.full((T, B, m, 3), np.nan),
              "q_ref": np.full((T, B, m, 3), np.nan), "inputs": np.zeros((N, B, m, 3)),
              "twists": np.zeros((N, B, m, 3)), "coupling": np.zeros((N, B, m, 2)),
              "received": np.full((N, B, m, max(G, 1), 2), np.nan)}
-    per_step = 8 * 8 * m * (B if plan.R > 1 else 1)
-    chunk = int(max(1, min(T, _CHUNK_BYTES // per_step)))
-    ref_k1 = 0
-    refd_chunks = chunk * (B if plan.R > 1 else 1) * len(pairs) * 8 <= _CHUNK_BYTES / 4
+        IN = np.zeros((3, NS))                                   # model inputs: (v, ω, 0) or wheel speeds
+    # References, laid out per slot in chunks: rows x_r, y_r, θ_r, then (v_r, ω_r, k_yu v_r) for unicycles
+    # and (ẋ_r, ẏ_r, θ̇_r) for omni robots.
+    R = plan.R
+    rid = plan.ref_id[S.b]
+    comp = np.array([[0, 1, 2, 6, 7, 6], [0, 1, 2, 3, 4, 5]])[(np.arange(NS) >= nu).astype(int)].T
+    ridx = comp * (R * m) + (rid * m + S.i)[None, :]             # (6, NS) into (8, R, m) per step
+    refs = [plan.scs[b].reference for b in plan.ref_owner]
+    chunk = int(max(1, min(T, 4e6 // (8 * 6 * max(NS, 1)))))
+    ref_k0 = ref_k1 = 0
     for k in range(T):
         if k >= ref_k1:
             ref_k0, ref_k1 = k, min(T, k + chunk)
-            REF = _reference_chunk(plan, ref_k0, ref_k1)
-            if refd_chunks:                                # reference pair distances, (C, B or 1, P)
-                drx, dry = REF[0][..., pa] - REF[0][..., pb], REF[1][..., pa] - REF[1][..., pb]
-                REFD = np.sqrt(drx * drx + dry * dry)
-        xr, yr, thr, xdr, ydr, thdr, vr, wr = REF[:, k - ref_k0]
-        if refd_chunks:
-            dref = REFD[k - ref_k0]
+            sl = slice(ref_k0, ref_k1)
+            SRC = np.stack([np.stack([r.q_ref[sl, :, 0], r.q_ref[sl, :, 1], r.q_ref[sl, :, 2], r.qdot_ref[sl, :, 0],
+                                      r.qdot_ref[sl, :, 1], r.qdot_ref[sl, :, 2], r.v_ref[sl], r.omega_ref[sl]], 1)
+                            for r in refs], 2)                   # (C, 8, R, m)
+            RC = np.take(SRC.reshape(SRC.shape[0], -1), ridx, axis=1)      # (C, 6, NS)
+            if nu:
+                mul(kyu, RC[:, 5, :nu], out=RC[:, 5, :nu])
+            if P:
+                drx = SRC[:, 0][..., pairs[:, 0]] - SRC[:, 0][..., pairs[:, 1]]
+                dry = SRC[:, 1][..., pairs[:, 0]] - SRC[:, 1][..., pairs[:, 1]]
+                REFD = np.take(np.sqrt(drx * drx + dry * dry).reshape(SRC.shape[0], -1), refd_idx, axis=1)
+        RCk = RC[k - ref_k0]
+        # Errors: core.laws.body_error (unicycles) and world_error transcribed, cos θ and sin θ once per step.
+        sub(RCk[0:3], Q, out=E)                                  # x_r - x, y_r - y, θ_r - θ
+        cos(th, out=cth)
+        sin(th, out=sth)
+        mul(Exy, Exy, out=P1)
+        add(P1[0], P1[1], out=PE2)                               # |p_ref - p|² (world frame)
+        if nu:
+            mul(CS[:, :nu], ex[:nu], out=TA)                     # c dx, s dx
+            mul(CS[:, :nu], ey[:nu], out=TB)                     # c dy, s dy
+            add(TA[0], TB[1], out=ex[:nu])                       # c dx + s dy
+            sub(TB[0], TA[1], out=ey[:nu])                       # -s dx + c dy
+        # e_θ = wrap(θ_r - θ), exactly: for |π − a| < 2π numpy's float mod is t or t + 2π.
+        sub(pi, eth, out=WT1)
+        hi, lo = maxr(WT1), minr(WT1)
+        fast = hi < TWO_PI and lo > -TWO_PI
+        if fast:
+            if lo < 0.0:
+                np.less(WT1, 0.0, out=WB)
+                mul(WB, TWO_PI, out=WT2)
+                add(WT1, WT2, out=WT1)
+            sub(pi, WT1, out=eth)
         else:
-            drx, dry = xr[..., pa] - xr[..., pb], yr[..., pa] - yr[..., pb]
-            dref = np.sqrt(drx * drx + dry * dry)
-        # Errors (body frame for unicycles, world frame for omni robots): core.laws.body_error and
-        # world_error transcribed, with cos θ and sin θ computed once per step for every use below.
-        cth, sth = np.cos(th), np.sin(th)
-        dx, dy = xr - x, yr - y
-        ex = np.where(uni, cth * dx + sth * dy, dx)
-        ey = np.where(uni, -sth * dx + cth * dy, dy)
-        eth = _wrap(thr - th)
-        # Divergence: the reference engine's check (first robot, non-finite first). A non-finite θ makes
-        # e_θ NaN, so one combined test suffices; the exact reasons are worked out only when it fails.
-        dist = np.hypot(ex, ey)
-        chk = dist + 0.0 * eth
-        any_bad = not (chk <= plan.max_err).all()
+            eth[:] = wrap_angle(eth)
         # Metrics of sample k.
-        pe = np.sqrt(dx * dx + dy * dy)
-        dax, day = x[..., pa] - x[..., pb], y[..., pa] - y[..., pb]
-        delta = dref - np.sqrt(dax * dax + day * day)
-        if all_alive:
-            sum_d2 += delta * delta
-            sum_pe2 += pe * pe
-            np.maximum(max_pe, pe, out=max_pe)
-            samples += 1
-        else:
-            live = alive[:, None]
-            sum_d2 += np.where(live, delta * delta, 0.0)
-            sum_pe2 += np.where(live, pe * pe, 0.0)
-            max_pe = np.where(live, np.maximum(max_pe, pe), max_pe)
+        if P:
+            np.take(q_flat, pidx, out=PG, mode="clip")
+            sub(PG[:, 0], PG[:, 1], out=PD)
+            mul(PD, PD, out=PD)
+            add(PD[0], PD[1], out=PDIST)
+            sqrt(PDIST, out=PDIST)
+            sub(REFD[k - ref_k0], PDIST, out=DEL)
+            mul(DEL, DEL, out=DEL)
+        if not all_alive:
+            mul(M, live_ext, out=M)
             samples += alive
+        else:
+            count += 1
+        add(SUM_M, M, out=SUM_M)
+        np.maximum(MAXPE2, PE2, out=MAXPE2)
+        if nw and k in w_edges:
+            for n in range(nw):
+                a_ = (wk0_s[n] <= k) & (k <= wk1_s[n])
+                inw[n] = True if a_.all() else (a_ if a_.any() else None)
         if nw and win_steps[k]:
-            inw = alive[:, None] & (w_k0 <= k) & (k <= w_k1)
-            if inw.any():
-                upd = inw[..., None] & (pe[:, None, :] > SETTLE_TOLERANCE_M)
-                last_out = np.where(upd, (k - w_k0)[..., None], last_out)
+            np.greater(PE2, thr_settle, out=OUT)
+            for n in range(nw):
+                if inw[n] is None:
+                    continue
+                mul(OUT if inw[n] is True else OUT & inw[n], k + 1, out=OUTK)
+                np.maximum(lastk[n], OUTK, out=lastk[n])
         if histories:
-            H["q"][k] = np.stack([x, y, th], -1)
-            H["e"][k] = np.stack([ex, ey, eth], -1)
-            H["q_ref"][k] = np.stack([np.broadcast_to(xr, (B, m)), np.broadcast_to(yr, (B, m)),
-                                      np.broadcast_to(thr, (B, m))], -1)
-        if any_bad:
-            bad = ~(dist <= plan.max_err) | np.isnan(eth) | ~np.isfinite(th)
-            newly = alive & bad.any(-1)
+            H["q"][k] = Q[:, sidx].transpose(1, 2, 0)
+            H["e"][k] = E[:, sidx].transpose(1, 2, 0)
+            H["q_ref"][k] = RCk[0:3][:, sidx].transpose(1, 2, 0)
+        # Divergence: the reference engine's check (first robot, non-finite first). |e|² well below max² with a
+        # finite wrap (a non-finite θ makes it fail) is conclusive; otherwise the exact test.
+        if not (fast and (maxr(PE2) <= max_e2 if NS else True)):
+            dist = np.hypot(ex, ey)
+            bad = ~(dist <= max_err_s) | np.isnan(eth) | ~np.isfinite(th)
+            bad_bm = bad[sidx]
+            newly = alive & bad_bm.any(-1)
             for b in np.nonzero(newly)[0]:
-                i = int(np.argmax(bad[b]))
-                fin = np.isfinite([x[b, i], y[b, i], th[b, i], ex[b, i], ey[b, i], eth[b, i]]).all()
+                i = int(np.argmax(bad_bm[b]))
+                s_ = sidx[b, i]
+                fin = np.isfinite([x[s_], y[s_], th[s_], ex[s_], ey[s_], eth[s_]]).all()
                 reason = ("its state is not finite" if not fin else
-                          f"its position error {dist[b, i]:.4g} m exceeds safety.max_error_m = "
+                          f"its position error {dist[s_]:.4g} m exceeds safety.max_error_m = "
                           f"{plan.max_err[b, 0]} m")
                 status[b] = "diverged"
                 message[b] = f"robot {i + 1} diverged at t = {k * plan.scs[b].ts_s:.4f} s (step {k}): {reason}"
-            alive = alive & ~newly
-            all_alive = bool(alive.all())
+            if newly.any():
+                if all_alive:
+                    samples = np.full(B, count, dtype=np.int64)
+                alive = alive & ~newly
+                all_alive = False
+                live_ext = np.concatenate([of(alive[:, None]), np.tile(alive, P)]).astype(float)
+            reset = ~alive[S.b]                  # stopped members: their values are never read again; keep them finite
+        else:
+            reset = None
         if k == N or not alive.any():
             break
-        # Share (as measured, or world frame for unicycles), deliver through the ring buffer, couple.
-        # Deliver: the one read of the ring buffer (enbx, enby, present per padded link).
-        if plan.world_tx is not None:
-            c, s = cth, sth
-            shx = np.where(plan.world_tx, c * ex - s * ey, ex)
-            shy = np.where(plan.world_tx, s * ex + c * ey, ey)
-        else:
-            shx, shy = ex, ey
-        slot_now = k % (D + 1)
-        ringx[slot_now] = shx.ravel()
-        ringy[slot_now] = shy.ravel()
+        # Share (as measured, or world frame for unicycles), deliver, couple.
+        # Deliver: the one read of delayed values (ENB, present per padded link).
         if G:
-            if plan.chan:                 # held sample per link from the channel realisation
-                s_now = plan.src[..., k]
+            if world is not None:
+                SH = np.stack([np.where(world, cth * ex - sth * ey, ex), np.where(world, sth * ex + cth * ey, ey)])
+            else:
+                SH = Exy
+            present = valid
+            src_k = None
+            if plan.chan:                         # held sample per link from the channel realisation
+                ring[k % (D + 1)] = SH
+                s_now = srcT[k]
                 new = s_now != held_src
                 if new.any():
-                    flat = (s_now % (D + 1)) * BM + plan.flat_nb
-                    heldx = np.where(new, ringx.ravel()[flat], heldx)
-                    heldy = np.where(new, ringy.ravel()[flat], heldy)
+                    heldE = np.where(new, ring_flat[(s_now % (D + 1)) * (2 * NS) + gidx], heldE)
                     held_src = s_now
-                enbx, enby = heldx, heldy
-                present = plan.nb_valid & (s_now >= 0)
+                enb = heldE
+                present = valid & (s_now >= 0)
                 src_k = s_now
+            elif direct:
+                np.take(e_flat, gidx, out=ENB, mode="clip")
+                enb = ENB
             elif plan.uniform_d:
-                d0 = int(plan.nb_d[plan.nb_valid][0])
-                present = plan.nb_valid if k >= d0 else np.zeros_like(plan.nb_valid)
-                srcx, srcy = ringx[(k - d0) % (D + 1)], ringy[(k - d0) % (D + 1)]
-                enbx, enby = srcx[plan.flat_nb], srcy[plan.flat_nb]
+                ring[k % (D + 1)] = SH
+                if k >= d0:
+                    np.take(ring[(k - d0) % (D + 1)].reshape(-1), gidx, out=ENB, mode="clip")
+                else:
+                    present = np.zeros_like(valid)
+                enb = ENB
                 src_k = k - d0
             else:
-                flat = ((k - plan.nb_d) % (D + 1)) * BM + plan.flat_nb
-                enbx, enby = ringx.ravel()[flat], ringy.ravel()[flat]
-                present = plan.nb_valid & (k >= plan.nb_d)
-                src_k = k - plan.nb_d
-            if plan.max_age is not None:  # stale policy drop-after-age
-                present = present & ((k - src_k) <= plan.max_age)
-            if plan.pred_turn is not None:  # stale policy predict: turn body-frame values with θ_r,j
-                turn = plan.pred_turn & present & (src_k != k)
+                ring[k % (D + 1)] = SH
+                enb = ring_flat[((k - dly) % (D + 1)) * (2 * NS) + gidx]
+                present = valid & (k >= dly)
+                src_k = k - dly
+            if max_age is not None and src_k is not None:   # stale policy drop-after-age
+                present = present & ((k - src_k) <= max_age)
+            if plan.pred_turn is not None and src_k is not None:   # stale policy predict: turn with θ_r,j
+                turn = pred_turn & present & (src_k != k)
                 if turn.any():
-                    sk = np.broadcast_to(np.maximum(src_k, 0), plan.nb.shape)
-                    rid = plan.ref_id[:, None, None]
-                    dth = plan.thr_full[rid, k, plan.nb] - plan.thr_full[rid, sk, plan.nb]
+                    sk = np.broadcast_to(np.maximum(src_k, 0), nb_rob.shape)
+                    dth = plan.thr_full[rid_s, k, nb_rob] - plan.thr_full[rid_s, sk, nb_rob]
                     c_, s_ = np.cos(dth), np.sin(dth)
-                    enbx, enby = (np.where(turn, c_ * enbx + s_ * enby, enbx),
-                                  np.where(turn, -s_ * enbx + c_ * enby, enby))
+                    enb = np.stack([np.where(turn, c_ * enb[0] + s_ * enb[1], enb[0]),
+                                    np.where(turn, -s_ * enb[0] + c_ * enb[1], enb[1])])
             if histories:
-                H["received"][k] = np.where(present[..., None], np.stack([enbx, enby], -1), np.nan)
-            if plan.world_tx is not None:  # a unicycle receiver rotates world errors into its body frame
-                c3, s3 = cth[..., None], sth[..., None]
-                rx = plan.world_tx[..., None]
-                enbx, enby = np.where(rx, c3 * enbx + s3 * enby, enbx), np.where(rx, -s3 * enbx + c3 * enby, enby)
-            tx = _couple(plan, ex[..., None], enbx, plan.nb_kx)
-            ty = _couple(plan, ey[..., None], enby, plan.nb_ky)
-            if not (plan.all_valid and k >= D and not plan.chan and plan.max_age is None):
-                tx = np.where(present, tx, 0.0)
-                ty = np.where(present, ty, 0.0)
-            if G <= 16:
-                cx, cy = tx[..., 0].copy(), ty[..., 0].copy()
-                for g in range(1, G):
-                    cx += tx[..., g]
-                    cy += ty[..., g]
+                H["received"][k] = np.where(present, enb, np.nan)[:, :, sidx].transpose(2, 3, 1, 0)
+            if world is not None:             # a unicycle receiver rotates world errors into its body frame
+                enb = np.stack([np.where(world, cth * enb[0] + sth * enb[1], enb[0]),
+                                np.where(world, -sth * enb[0] + cth * enb[1], enb[1])])
+            if present is not valid and not present.any():
+                C[:] = 0.0
             else:
-                cx, cy = tx.sum(-1), ty.sum(-1)
-        else:
-            cx, cy = zeros, zeros
+                t_ = _couple(fns, masks, Exy[:, None, :], enb, K, sat)
+                if not (mask_free and present is valid):
+                    t_ = np.where(present, t_, 0.0)
+                if G == 1:
+                    C[:] = t_[:, 0]
+                else:
+                    add(t_[:, 0], t_[:, 1], out=C)
+                    for g in range(2, G):
+                        add(C, t_[:, g], out=C)
         # Perturbations active at k.
         fixed = push = None
         if plan.active_steps[k]:
             act = (plan.p_start <= k) & (k < plan.p_stop)
-            fixed = np.zeros((B, m), dtype=bool)
+            fx = np.zeros((B, m), dtype=bool)
             ftw = np.zeros((B, m, 3))
-            push = np.zeros((B, m, 2))
+            pu_ = np.zeros((B, m, 2))
+            bix = np.arange(B)
             for n in range(plan.P):
                 a = act[:, n]
                 if not a.any():
                     continue
                 d = a & plan.p_drive[:, n]
-                fixed[bix[d], plan.p_robot[d, n]] = True
+                fx[bix[d], plan.p_robot[d, n]] = True
                 ftw[bix[d], plan.p_robot[d, n]] = plan.p_twist[d, n]
                 pu = a & ~plan.p_drive[:, n]
-                push[bix[pu], plan.p_robot[pu, n]] += plan.p_push[pu, n]
-            cx = np.where(fixed, 0.0, cx)
-            cy = np.where(fixed, 0.0, cy)
-        # Both laws; the type selects.
-        if plan.any_uni:
+                pu_[bix[pu], plan.p_robot[pu, n]] += plan.p_push[pu, n]
+            if fx.any():
+                fixed = fx.ravel()[S.bm]
+                ftw = ftw.reshape(-1, 3)[S.bm].T
+                C[:, fixed] = 0.0
+            if pu_.any():
+                push = pu_.reshape(-1, 2)[S.bm].T
+        # Each law on its own robots.
+        if nu:
             # core.laws.unicycle_inputs, transcribed (same order of operations).
-            v = vr * np.cos(eth) + plan.ug[0] * ex + cx
-            w = wr + plan.ug[1] * vr * ey * _sinc(eth) + plan.ug[2] * eth + cy
+            etu = eth[:nu]
+            cos(etu, out=UA)
+            mul(RCk[3, :nu], UA, out=UA)                         # v_r cos e_θ
+            mul(kxu, ex[:nu], out=UB)
+            add(UA, UB, out=VW[0])
+            sin(etu, out=UA)
+            div(UA, etu, out=UA)                                 # sinc e_θ
+            if np.count_nonzero(etu) < nu:
+                UA[etu == 0.0] = 1.0
+            mul(RCk[5, :nu], ey[:nu], out=UB)                    # k_yu v_r e_y
+            mul(UB, UA, out=UB)
+            add(RCk[4, :nu], UB, out=UB)
+            mul(ktu, etu, out=UA)
+            add(UB, UA, out=VW[1])
+            add(VW, C[:, :nu], out=U[0:2, :nu])                  # (v, ω)
             if fixed is not None:
-                v, w = np.where(fixed, ftw[..., 0], v), np.where(fixed, ftw[..., 2], w)
-        else:
-            v = w = zeros
-        if plan.any_omni:
-            if plan.wheel_inj is not None:
-                tcx, tcy = np.where(plan.wheel_inj, 0.0, cx), np.where(plan.wheel_inj, 0.0, cy)
-            else:
-                tcx, tcy = cx, cy
-            vx, vy, vt = omni_task_components(ex, ey, eth, xdr, ydr, thdr, plan.og[0], plan.og[1], plan.og[2],
-                                              tcx, tcy)
-            # core.laws.wheels_from_world with the step's cos θ, sin θ.
-            w1, w2, w3 = mat3_apply(plan.Bi, cth * vx + sth * vy, -sth * vx + cth * vy, vt)
-            if plan.wheel_inj is not None:
-                w1, w2 = np.where(plan.wheel_inj, w1 + cx, w1), np.where(plan.wheel_inj, w2 + cy, w2)
+                fu = fixed[:nu]
+                U[0, :nu][fu] = ftw[0, :nu][fu]
+                U[1, :nu][fu] = ftw[2, :nu][fu]
+            if plan.limited:
+                v, w = U[0, :nu], U[1, :nu]
+                su = saturation_scale(np.stack([v, w], -1), u_lim)
+                half = 0.5 * u_b * w
+                wheels = np.stack([(v + half) / u_r, (v - half) / u_r], -1)
+                su = np.minimum(su, saturation_scale(wheels, u_wheel))
+                mul(v, su, out=v)
+                mul(w, su, out=w)
+            if histories:
+                IN[0:2, :nu] = U[0:2, :nu]
+        if no:
+            # core.laws.omni_task_components and wheels_from_world with the step's cos θ, sin θ.
+            mul(OG, E[:, oS], out=O3)
+            add(RCk[3:6, oS], O3, out=O3)                        # q̇_r + K e
+            add(O3[0:2], C[:, oS] if wheel is None else np.where(wheel, 0.0, C[:, oS]), out=O3[0:2])
+            mul(CS[:, oS], O3[0], out=OA)
+            mul(CS[:, oS], O3[1], out=OB)
+            add(OA[0], OB[1], out=BV[0])                         # c v_x + s v_y
+            sub(OB[0], OA[1], out=BV[1])                         # -s v_x + c v_y
+            mul(BiC[0], BV[0], out=W)                            # B⁻¹ (…), summed left to right
+            mul(BiC[1], BV[1], out=WT)
+            add(W, WT, out=W)
+            mul(BiC[2], O3[2], out=WT)
+            add(W, WT, out=W)
+            if wheel is not None:
+                W[0:2] = np.where(wheel, W[0:2] + C[:, oS], W[0:2])
             if fixed is not None:
-                f1, f2, f3 = mat3_apply(plan.Bi, ftw[..., 0], ftw[..., 1], ftw[..., 2])
-                w1, w2, w3 = np.where(fixed, f1, w1), np.where(fixed, f2, w2), np.where(fixed, f3, w3)
-        else:
-            w1 = w2 = w3 = zeros
-        if plan.limited:
-            inp_u = np.stack([v, w], -1)
-            su = saturation_scale(inp_u, plan.u_lim)
-            half = 0.5 * plan.u_b * w
-            wheels = np.stack([(v + half) / plan.u_r, (v - half) / plan.u_r], -1)
-            su = np.minimum(su, saturation_scale(wheels, plan.u_wheel))
-            v, w = v * su, w * su
-            so = saturation_scale(np.stack([w1, w2, w3], -1), plan.o_lim)
-            w1, w2, w3 = w1 * so, w2 * so, w3 * so
-        if plan.any_omni:
-            uo, so_, ro = mat3_apply(plan.Bm, w1, w2, w3)
-            u = np.where(uni, v, uo)
-            s_ = np.where(uni, 0.0, so_)
-            r = np.where(uni, w, ro)
-        else:
-            u, s_, r = v, zeros, w
-        # core.geometry.zoh_components, transcribed (same order of operations).
-        half = 0.5 * r * plan.ts
-        scale = plan.ts * _sinc(half)
-        mid = th + half
-        cm, sm = np.cos(mid), np.sin(mid)
-        nx, ny, nth = x + scale * (cm * u - sm * s_), y + scale * (sm * u + cm * s_), th + r * plan.ts
-        if push is not None:
-            nx = nx + push[..., 0] * plan.ts
-            ny = ny + push[..., 1] * plan.ts
+                fo = fixed[oS]
+                if fo.any():
+                    fw = ftw[:, oS]
+                    W[:] = np.where(fo, BiC[0] * fw[0] + BiC[1] * fw[1] + BiC[2] * fw[2], W)   # B⁻¹ twist
+            if plan.limited:
+                mul(W, saturation_scale(W.T, o_lim), out=W)
+            if histories:
+                IN[:, oS] = W
+            mul(BmC[0], W[0], out=Uo)                            # twist B w, rows (u, r, s)
+            mul(BmC[1], W[1], out=WT)
+            add(Uo, WT, out=Uo)
+            mul(BmC[2], W[2], out=WT)
+            add(Uo, WT, out=Uo)
         if histories:
-            H["inputs"][k] = np.stack([np.where(uni, v, w1), np.where(uni, w, w2), np.where(uni, 0.0, w3)], -1)
-            H["twists"][k] = np.stack([u, np.broadcast_to(s_, (B, m)), r], -1)
-            H["coupling"][k] = np.stack([np.broadcast_to(cx, (B, m)), np.broadcast_to(cy, (B, m))], -1)
-        if all_alive:
-            x, y, th = nx, ny, nth
-        else:
-            live = alive[:, None]
-            x, y, th = np.where(live, nx, x), np.where(live, ny, y), np.where(live, nth, th)
+            H["inputs"][k] = IN[:, sidx].transpose(1, 2, 0)
+            H["twists"][k] = U[(0, 2, 1), :][:, sidx].transpose(1, 2, 0)
+            H["coupling"][k] = C[:, sidx].transpose(1, 2, 0)
+        # core.geometry.zoh_components, transcribed (same order of operations).
+        r_ = U[1]
+        mul(r_, h2, out=HALF)                                    # r h / 2
+        sin(HALF, out=SC)
+        div(SC, HALF, out=SC)
+        if np.count_nonzero(HALF) < NS:
+            SC[HALF == 0.0] = 1.0
+        mul(h, SC, out=SC)                                       # h sinc(r h / 2)
+        add(th, HALF, out=MID)
+        cos(MID, out=CSM[0])
+        sin(MID, out=CSM[1])
+        mul(CSM, U[0], out=P1)                                   # c u, s u
+        mul(CSM, U[2], out=P2)                                   # c s, s s
+        sub(P1[0], P2[1], out=P1[0])
+        add(P1[1], P2[0], out=P1[1])
+        mul(SC, P1, out=P1)
+        add(Qxy, P1, out=Qxy)
+        mul(r_, h, out=HALF)
+        add(th, HALF, out=th)
+        if push is not None:
+            add(Qxy, push * h, out=Qxy)
+        if reset is not None and reset.any():
+            Q[:, reset] = RCk[0:3, reset]
+            if G:
+                ring[:, :, reset] = 0.0
+                if plan.chan:
+                    heldE[:, :, reset] = 0.0
+    if all_alive:
+        samples = np.full(B, count, dtype=np.int64)
+    sum_pe2 = SUM_M[:NS][sidx]
+    sum_d2 = SUM_M[NS:].reshape(P, B).T
+    max_pe = np.sqrt(MAXPE2)[sidx]
+    last_out = np.full((B, max(nw, 1), m), -1, dtype=np.int64)
+    for n in range(nw):
+        lk = lastk[n][sidx]
+        last_out[:, n] = np.where(lk > 0, lk - 1 - w_k0[:, n:n + 1], -1)
     metrics = finish_metrics(plan, sum_d2, sum_pe2, max_pe, samples, last_out, status, message)
     if not histories:
         return metrics
