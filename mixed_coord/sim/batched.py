@@ -319,6 +319,11 @@ class _Slots:
         sidx[self.bm] = np.arange(B * m)
         self.sidx = sidx.reshape(B, m)                        # slot of (b, i)
         self.B, self.m = B, m
+        # Robot-major: every member has the same types, so slot = pos * B + b, pos the robot's place in the order.
+        self.pos_robot = self.i[::B] if B else self.i
+        self.robot_major = bool(B) and np.array_equal(self.b, np.tile(np.arange(B), m)) and \
+            np.array_equal(self.i, np.repeat(self.pos_robot, B))
+        self.pos = np.argsort(self.pos_robot) if self.robot_major else None   # robot -> pos
 
     def of(self, a):
         """A (B, m)-broadcastable array as one value per slot, (n,)."""
@@ -348,7 +353,7 @@ def _run(plan: _Plan, histories: bool):
     of, sidx = S.of, S.sidx
     pi = np.pi
     mul, add, sub, div, cos, sin, sqrt = (np.multiply, np.add, np.subtract, np.divide, np.cos, np.sin, np.sqrt)
-    maxr, minr = np.maximum.reduce, np.minimum.reduce
+    maxr, minr, count_nonzero = np.maximum.reduce, np.minimum.reduce, np.count_nonzero
     # State and errors, one row per component: Q = (x, y, θ), E = (e_x, e_y, e_θ) in each robot's own frame.
     q0 = np.stack([s.initial_state() for s in plan.scs]).reshape(B * m, 3)
     Q = np.ascontiguousarray(q0[S.bm].T)
@@ -390,11 +395,16 @@ def _run(plan: _Plan, histories: bool):
         else:
             K = np.ascontiguousarray(np.stack([kx, ky]))
         gidx = np.arange(2)[:, None, None] * NS + nb_slot[None]   # flat into one (2, NS) block
+        ENB = np.empty((2, G, NS))
+        # Robot-major batches whose members share one graph: a neighbour is a whole block of B slots.
+        nb_pos = None
+        if S.robot_major and np.all(plan.nb == plan.nb[:1]) and np.all(plan.nb_valid == plan.nb_valid[:1]):
+            nb_pos = S.pos[plan.nb[0][S.pos_robot].T]             # (G, m): pos of the g-th neighbour of pos p
+            ENB4 = ENB.reshape(2, G, m, B)
         law_s = plan.law_id[sb]
         fns = plan.law_fns
         masks = [(law_s == n)[None, None, :] for n in range(len(fns))]
         sat = plan.sat if np.ndim(plan.sat) == 0 else of(np.asarray(plan.sat).reshape(B, 1))[None, None, :]
-        ENB = np.empty((2, G, NS))
         d0 = int(dly[valid][0]) if plan.uniform_d else None
         direct = D == 0 and not plan.chan and world is None       # deliveries read E itself (no ring needed)
         e_flat = E.reshape(-1)[:2 * NS]
@@ -423,6 +433,25 @@ def _run(plan: _Plan, histories: bool):
     CSM, P1, P2 = np.empty((2, NS)), np.empty((2, NS)), np.empty((2, NS))
     WT1, WT2 = np.empty(NS), np.empty(NS)
     WB = np.empty(NS, dtype=bool)
+    # Views, made once (a view costs as much as a small ufunc call).
+    ex_u, ey_u, et_u, E_o = ex[:nu], ey[:nu], eth[:nu], E[:, oS]
+    CS_u, CS_o, C_u, C_o, U_u = CS[:, :nu], CS[:, oS], C[:, :nu], C[:, oS], U[0:2, :nu]
+    U0, U1, U2 = U
+    TA0, TA1 = TA
+    TB0, TB1 = TB
+    VW0, VW1 = VW
+    O3xy, (O30, O31, O32) = O3[0:2], O3
+    OA0, OA1 = OA
+    OB0, OB1 = OB
+    BV0, BV1 = BV
+    W0, W1, W2 = W
+    CSM0, CSM1 = CSM
+    P10, P11 = P1
+    P20, P21 = P2
+    BiC0, BiC1, BiC2 = BiC
+    BmC0, BmC1, BmC2 = BmC
+    chan, uniform_d, pred, limited = plan.chan, plan.uniform_d, plan.pred_turn is not None, plan.limited
+    active_steps = plan.active_steps.tolist()
     # Metrics: M = (|p_ref - p|² of every slot, δ² of every pair of every member (pair-major)).
     pairs = plan.pairs
     P = len(pairs)
@@ -437,9 +466,14 @@ def _run(plan: _Plan, histories: bool):
         pidx = (np.arange(2)[:, None, None] * NS
                 + np.stack([sidx[bb, pairs[pp, 0]], sidx[bb, pairs[pp, 1]]])[None])   # (2, 2, PB) into Q[0:2]
         PG, PD = np.empty((2, 2, PB)), np.empty((2, PB))
+        PG0, PG1, (PD0, PD1) = PG[:, 0], PG[:, 1], PD
         PDIST = np.empty(PB)
         refd_idx = plan.ref_id[bb] * P + pp                      # into (R, P) per step
     q_flat = Q.reshape(-1)[:2 * NS]
+    E3, Q3 = Exy.reshape(2, m, B), Qxy.reshape(2, m, B)
+    pair_pos = np.ascontiguousarray(S.pos[pairs.T]) if (P and S.robot_major) else None   # (2, P)
+    if pair_pos is not None:
+        PG4 = PG.reshape(2, 2, P, B)
     thr_settle = _settle_threshold(SETTLE_TOLERANCE_M)
     alive = np.ones(B, dtype=bool)
     all_alive = True
@@ -458,6 +492,7 @@ def _run(plan: _Plan, histories: bool):
     for ws in plan.windows:
         for a, z in ws:
             win_steps[max(a, 0):max(z + 1, 0)] = True
+    win_steps = win_steps.tolist()
     wk0_s = [of(w_k0[:, n:n + 1]) for n in range(nw)]
     wk1_s = [of(w_k1[:, n:n + 1]) for n in range(nw)]
     w_edges = set(w_k0.ravel().tolist()) | set((w_k1.ravel() + 1).tolist())   # steps where a window opens/closes
@@ -499,12 +534,12 @@ def _run(plan: _Plan, histories: bool):
         cos(th, out=cth)
         sin(th, out=sth)
         mul(Exy, Exy, out=P1)
-        add(P1[0], P1[1], out=PE2)                               # |p_ref - p|² (world frame)
+        add(P10, P11, out=PE2)                                   # |p_ref - p|² (world frame)
         if nu:
-            mul(CS[:, :nu], ex[:nu], out=TA)                     # c dx, s dx
-            mul(CS[:, :nu], ey[:nu], out=TB)                     # c dy, s dy
-            add(TA[0], TB[1], out=ex[:nu])                       # c dx + s dy
-            sub(TB[0], TA[1], out=ey[:nu])                       # -s dx + c dy
+            mul(CS_u, ex_u, out=TA)                              # c dx, s dx
+            mul(CS_u, ey_u, out=TB)                              # c dy, s dy
+            add(TA0, TB1, out=ex_u)                              # c dx + s dy
+            sub(TB0, TA1, out=ey_u)                              # -s dx + c dy
         # e_θ = wrap(θ_r - θ), exactly: for |π − a| < 2π numpy's float mod is t or t + 2π.
         sub(pi, eth, out=WT1)
         hi, lo = maxr(WT1), minr(WT1)
@@ -519,10 +554,13 @@ def _run(plan: _Plan, histories: bool):
             eth[:] = wrap_angle(eth)
         # Metrics of sample k.
         if P:
-            np.take(q_flat, pidx, out=PG, mode="clip")
-            sub(PG[:, 0], PG[:, 1], out=PD)
+            if pair_pos is not None:
+                np.take(Q3, pair_pos, axis=1, out=PG4)
+            else:
+                np.take(q_flat, pidx, out=PG, mode="clip")
+            sub(PG0, PG1, out=PD)
             mul(PD, PD, out=PD)
-            add(PD[0], PD[1], out=PDIST)
+            add(PD0, PD1, out=PDIST)
             sqrt(PDIST, out=PDIST)
             sub(REFD[k - ref_k0], PDIST, out=DEL)
             mul(DEL, DEL, out=DEL)
@@ -573,7 +611,7 @@ def _run(plan: _Plan, histories: bool):
             reset = ~alive[S.b]                  # stopped members: their values are never read again; keep them finite
         else:
             reset = None
-        if k == N or not alive.any():
+        if k == N or not (all_alive or alive.any()):
             break
         # Share (as measured, or world frame for unicycles), deliver, couple.
         # Deliver: the one read of delayed values (ENB, present per padded link).
@@ -584,7 +622,7 @@ def _run(plan: _Plan, histories: bool):
                 SH = Exy
             present = valid
             src_k = None
-            if plan.chan:                         # held sample per link from the channel realisation
+            if chan:                              # held sample per link from the channel realisation
                 ring[k % (D + 1)] = SH
                 s_now = srcT[k]
                 new = s_now != held_src
@@ -595,9 +633,12 @@ def _run(plan: _Plan, histories: bool):
                 present = valid & (s_now >= 0)
                 src_k = s_now
             elif direct:
-                np.take(e_flat, gidx, out=ENB, mode="clip")
+                if nb_pos is not None:
+                    np.take(E3, nb_pos, axis=1, out=ENB4)
+                else:
+                    np.take(e_flat, gidx, out=ENB, mode="clip")
                 enb = ENB
-            elif plan.uniform_d:
+            elif uniform_d:
                 ring[k % (D + 1)] = SH
                 if k >= d0:
                     np.take(ring[(k - d0) % (D + 1)].reshape(-1), gidx, out=ENB, mode="clip")
@@ -612,7 +653,7 @@ def _run(plan: _Plan, histories: bool):
                 src_k = k - dly
             if max_age is not None and src_k is not None:   # stale policy drop-after-age
                 present = present & ((k - src_k) <= max_age)
-            if plan.pred_turn is not None and src_k is not None:   # stale policy predict: turn with θ_r,j
+            if pred and src_k is not None:   # stale policy predict: turn with θ_r,j
                 turn = pred_turn & present & (src_k != k)
                 if turn.any():
                     sk = np.broadcast_to(np.maximum(src_k, 0), nb_rob.shape)
@@ -639,7 +680,7 @@ def _run(plan: _Plan, histories: bool):
                         add(C, t_[:, g], out=C)
         # Perturbations active at k.
         fixed = push = None
-        if plan.active_steps[k]:
+        if active_steps[k]:
             act = (plan.p_start <= k) & (k < plan.p_stop)
             fx = np.zeros((B, m), dtype=bool)
             ftw = np.zeros((B, m, 3))
@@ -663,26 +704,25 @@ def _run(plan: _Plan, histories: bool):
         # Each law on its own robots.
         if nu:
             # core.laws.unicycle_inputs, transcribed (same order of operations).
-            etu = eth[:nu]
-            cos(etu, out=UA)
+            cos(et_u, out=UA)
             mul(RCk[3, :nu], UA, out=UA)                         # v_r cos e_θ
-            mul(kxu, ex[:nu], out=UB)
-            add(UA, UB, out=VW[0])
-            sin(etu, out=UA)
-            div(UA, etu, out=UA)                                 # sinc e_θ
-            if np.count_nonzero(etu) < nu:
-                UA[etu == 0.0] = 1.0
-            mul(RCk[5, :nu], ey[:nu], out=UB)                    # k_yu v_r e_y
+            mul(kxu, ex_u, out=UB)
+            add(UA, UB, out=VW0)
+            sin(et_u, out=UA)
+            div(UA, et_u, out=UA)                                # sinc e_θ
+            if count_nonzero(et_u) < nu:
+                UA[et_u == 0.0] = 1.0
+            mul(RCk[5, :nu], ey_u, out=UB)                       # k_yu v_r e_y
             mul(UB, UA, out=UB)
             add(RCk[4, :nu], UB, out=UB)
-            mul(ktu, etu, out=UA)
-            add(UB, UA, out=VW[1])
-            add(VW, C[:, :nu], out=U[0:2, :nu])                  # (v, ω)
+            mul(ktu, et_u, out=UA)
+            add(UB, UA, out=VW1)
+            add(VW, C_u, out=U_u)                                # (v, ω)
             if fixed is not None:
                 fu = fixed[:nu]
                 U[0, :nu][fu] = ftw[0, :nu][fu]
                 U[1, :nu][fu] = ftw[2, :nu][fu]
-            if plan.limited:
+            if limited:
                 v, w = U[0, :nu], U[1, :nu]
                 su = saturation_scale(np.stack([v, w], -1), u_lim)
                 half = 0.5 * u_b * w
@@ -694,17 +734,17 @@ def _run(plan: _Plan, histories: bool):
                 IN[0:2, :nu] = U[0:2, :nu]
         if no:
             # core.laws.omni_task_components and wheels_from_world with the step's cos θ, sin θ.
-            mul(OG, E[:, oS], out=O3)
+            mul(OG, E_o, out=O3)
             add(RCk[3:6, oS], O3, out=O3)                        # q̇_r + K e
-            add(O3[0:2], C[:, oS] if wheel is None else np.where(wheel, 0.0, C[:, oS]), out=O3[0:2])
-            mul(CS[:, oS], O3[0], out=OA)
-            mul(CS[:, oS], O3[1], out=OB)
-            add(OA[0], OB[1], out=BV[0])                         # c v_x + s v_y
-            sub(OB[0], OA[1], out=BV[1])                         # -s v_x + c v_y
-            mul(BiC[0], BV[0], out=W)                            # B⁻¹ (…), summed left to right
-            mul(BiC[1], BV[1], out=WT)
+            add(O3xy, C_o if wheel is None else np.where(wheel, 0.0, C_o), out=O3xy)
+            mul(CS_o, O30, out=OA)
+            mul(CS_o, O31, out=OB)
+            add(OA0, OB1, out=BV0)                               # c v_x + s v_y
+            sub(OB0, OA1, out=BV1)                               # -s v_x + c v_y
+            mul(BiC0, BV0, out=W)                                # B⁻¹ (…), summed left to right
+            mul(BiC1, BV1, out=WT)
             add(W, WT, out=W)
-            mul(BiC[2], O3[2], out=WT)
+            mul(BiC2, O32, out=WT)
             add(W, WT, out=W)
             if wheel is not None:
                 W[0:2] = np.where(wheel, W[0:2] + C[:, oS], W[0:2])
@@ -713,37 +753,36 @@ def _run(plan: _Plan, histories: bool):
                 if fo.any():
                     fw = ftw[:, oS]
                     W[:] = np.where(fo, BiC[0] * fw[0] + BiC[1] * fw[1] + BiC[2] * fw[2], W)   # B⁻¹ twist
-            if plan.limited:
+            if limited:
                 mul(W, saturation_scale(W.T, o_lim), out=W)
             if histories:
                 IN[:, oS] = W
-            mul(BmC[0], W[0], out=Uo)                            # twist B w, rows (u, r, s)
-            mul(BmC[1], W[1], out=WT)
+            mul(BmC0, W0, out=Uo)                                # twist B w, rows (u, r, s)
+            mul(BmC1, W1, out=WT)
             add(Uo, WT, out=Uo)
-            mul(BmC[2], W[2], out=WT)
+            mul(BmC2, W2, out=WT)
             add(Uo, WT, out=Uo)
         if histories:
             H["inputs"][k] = IN[:, sidx].transpose(1, 2, 0)
             H["twists"][k] = U[(0, 2, 1), :][:, sidx].transpose(1, 2, 0)
             H["coupling"][k] = C[:, sidx].transpose(1, 2, 0)
         # core.geometry.zoh_components, transcribed (same order of operations).
-        r_ = U[1]
-        mul(r_, h2, out=HALF)                                    # r h / 2
+        mul(U1, h2, out=HALF)                                    # r h / 2
         sin(HALF, out=SC)
         div(SC, HALF, out=SC)
-        if np.count_nonzero(HALF) < NS:
+        if count_nonzero(HALF) < NS:
             SC[HALF == 0.0] = 1.0
         mul(h, SC, out=SC)                                       # h sinc(r h / 2)
         add(th, HALF, out=MID)
-        cos(MID, out=CSM[0])
-        sin(MID, out=CSM[1])
-        mul(CSM, U[0], out=P1)                                   # c u, s u
-        mul(CSM, U[2], out=P2)                                   # c s, s s
-        sub(P1[0], P2[1], out=P1[0])
-        add(P1[1], P2[0], out=P1[1])
+        cos(MID, out=CSM0)
+        sin(MID, out=CSM1)
+        mul(CSM, U0, out=P1)                                     # c u, s u
+        mul(CSM, U2, out=P2)                                     # c s, s s
+        sub(P10, P21, out=P10)
+        add(P11, P20, out=P11)
         mul(SC, P1, out=P1)
         add(Qxy, P1, out=Qxy)
-        mul(r_, h, out=HALF)
+        mul(U1, h, out=HALF)
         add(th, HALF, out=th)
         if push is not None:
             add(Qxy, push * h, out=Qxy)
