@@ -36,7 +36,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..core.geometry import wrap_angle
-from ..core.laws import COUPLINGS, mat3_apply, omni_task_components
+from ..core.laws import COUPLINGS
 from ..core.metrics import SETTLE_TOLERANCE_M, settle_windows
 from ..core.models import saturation_scale
 from .result import Result
@@ -91,8 +91,12 @@ class _Plan:
         self.law_id = np.array([self.laws.index(x) for x in laws], dtype=np.int64)
         self.sat = _same(np.array([s.coupling_saturation_m for s in scs], float)[:, None, None])
         self.B, self.m, self.N = B, m, N
+        # Members that are the same Scenario object share the per-member loops below (then copied by index).
+        first: dict = {}
+        rep = np.array([first.setdefault(id(s), b) for b, s in enumerate(scs)], dtype=np.int64)
+        uniq = sorted(first.values())
         self.pairs = scs[0].metric_pairs
-        if any(not np.array_equal(s.metric_pairs, self.pairs) for s in scs):
+        if any(not np.array_equal(scs[b].metric_pairs, self.pairs) for b in uniq):
             raise ValueError("every member of a batch must sum P_T^form over the same pairs")
         self.uni = np.array([s.body_frame for s in scs])                          # (B, m)
         self.any_uni, self.any_omni = bool(self.uni.any()), bool((~self.uni).any())
@@ -112,7 +116,8 @@ class _Plan:
         self.u_wheel = np.full((B, m, 2), inf)
         self.u_r, self.u_b = np.ones((B, m)), np.ones((B, m))
         self.o_lim = np.full((B, m, 3), inf)
-        for b, s in enumerate(scs):
+        for b in uniq:
+            s = scs[b]
             for i, mod in enumerate(s.models):
                 if s.types[i] == "omni3":
                     Bm[b, i], Bi[b, i] = mod.B, mod.B_inv
@@ -123,6 +128,9 @@ class _Plan:
                     self.u_lim[b, i] = (mod.v_max_mps or inf, mod.omega_max_radps or inf)
                     if mod.wheel_speed_max_radps is not None:
                         self.u_wheel[b, i] = mod.wheel_speed_max_radps
+        if len(uniq) < B:
+            for a in (Bm, Bi, self.u_lim, self.u_wheel, self.u_r, self.u_b, self.o_lim):
+                a[:] = a[rep]
         om = ~self.uni
         self.Bm = [[_same(Bm[..., i, j][om]) if om.any() and np.all(Bm[..., i, j][om] == Bm[..., i, j][om][0])
                     else Bm[..., i, j] for j in range(3)] for i in range(3)]
@@ -131,8 +139,8 @@ class _Plan:
         self.limited = bool(np.isfinite(self.u_lim).any() or np.isfinite(self.u_wheel).any()
                             or np.isfinite(self.o_lim).any())
         # Neighbour lists, padded to the largest degree G; flat indices into (B * m) arrays.
-        nbs = [[s.topology.neighbours(i) for i in range(m)] for s in scs]
-        G = max([len(n) for row in nbs for n in row] + [0])
+        nbs = {b: [scs[b].topology.neighbours(i) for i in range(m)] for b in uniq}
+        G = max([len(n) for row in nbs.values() for n in row] + [0])
         self.G = G
         Gp = max(G, 1)
         nb = np.tile(np.arange(m)[None, :, None], (B, 1, Gp))
@@ -141,7 +149,8 @@ class _Plan:
         self.nb_d = np.zeros((B, m, Gp), dtype=np.int64)
         self.nb_valid = np.zeros((B, m, Gp), dtype=bool)
         self.nb_link = np.full((B, m, Gp), -1, dtype=np.int64)
-        for b, s in enumerate(scs):
+        for b in uniq:
+            s = scs[b]
             topo = s.topology
             for i in range(m):
                 for g, j in enumerate(nbs[b][i]):
@@ -151,6 +160,9 @@ class _Plan:
                     self.nb_d[b, i, g] = s.link_delay_steps[li]
                     self.nb_valid[b, i, g] = True
                     self.nb_link[b, i, g] = li
+        if len(uniq) < B:
+            for a in (nb, self.nb_kx, self.nb_ky, self.nb_d, self.nb_valid, self.nb_link):
+                a[:] = a[rep]
         self.nb = nb
         self.flat_nb = (np.arange(B)[:, None, None] * m + nb)
         self.D = int(self.nb_d.max()) if G else 0
@@ -197,60 +209,31 @@ class _Plan:
         self.p_stop, self.p_drive = np.zeros(shape, np.int64), np.zeros(shape, bool)
         self.p_twist, self.p_push = np.zeros(shape + (3,)), np.zeros(shape + (2,))
         self.active_steps = np.zeros(N + 1, dtype=bool)
-        for b, s in enumerate(scs):
-            for n, p in enumerate(s.perturbations):
+        for b in uniq:
+            for n, p in enumerate(scs[b].perturbations):
                 self.p_robot[b, n], self.p_start[b, n], self.p_stop[b, n] = p.robot, p.start_step, p.stop_step
                 self.p_drive[b, n] = p.kind == "drive-away"
                 self.p_twist[b, n], self.p_push[b, n] = p.twist, p.velocity_mps
                 self.active_steps[p.start_step:p.stop_step] = True
-        self.windows = [settle_windows(s.perturbations, N) for s in scs]
+        if len(uniq) < B:
+            for a in (self.p_robot, self.p_start, self.p_stop, self.p_drive, self.p_twist, self.p_push):
+                a[:] = a[rep]
+        wins = {b: settle_windows(scs[b].perturbations, N) for b in uniq}
+        self.windows = [wins[r] for r in rep]
         self.max_err = np.array([s.max_error_m for s in scs])[:, None]
         # Unique references (computed once each).
         keys, self.ref_id, self.ref_owner = {}, np.zeros(B, dtype=np.int64), []
-        for b, s in enumerate(scs):
+        for b in uniq:
+            s = scs[b]
             key = (s.path, s.formation, s.types, s.omni_heading, s.ts_s)
             if key not in keys:
                 keys[key] = len(keys)
                 self.ref_owner.append(b)
             self.ref_id[b] = keys[key]
+        self.ref_id = self.ref_id[rep]
         self.R = len(keys)
         if self.pred_turn is not None:                    # reference headings θ_r(k) of every robot, (R, T, m)
             self.thr_full = np.stack([scs[b].reference.q_ref[:, :, 2] for b in self.ref_owner])
-
-
-def _reference_chunk(plan: _Plan, k0: int, k1: int) -> np.ndarray:
-    """(8, C, B or 1, m) components x_r, y_r, θ_r, ẋ_r, ẏ_r, θ̇_r, v_r, ω_r for steps k0..k1-1."""
-    from ..core.fleet_reference import fleet_reference
-
-    comps = []
-    for b in plan.ref_owner:
-        s = plan.scs[b]
-        ref = s.reference if (k0 == 0 and k1 == plan.N + 1) else fleet_reference(
-            s.path, s.formation, s.body_frame, np.arange(k0, k1) * s.ts_s, s.omni_heading)
-        sl = slice(k0, k1) if ref.t.shape[0] == plan.N + 1 else slice(None)
-        comps.append(np.stack([ref.q_ref[sl, :, 0], ref.q_ref[sl, :, 1], ref.q_ref[sl, :, 2],
-                               ref.qdot_ref[sl, :, 0], ref.qdot_ref[sl, :, 1], ref.qdot_ref[sl, :, 2],
-                               ref.v_ref[sl], ref.omega_ref[sl]]))                   # (8, C, m)
-    U = np.stack(comps, 2)                                                         # (8, C, R, m)
-    if plan.R == 1:
-        return U
-    return np.ascontiguousarray(U[:, :, plan.ref_id])                              # (8, C, B, m)
-
-
-def _wrap(a):
-    """core.geometry.wrap_angle, exactly: for |π − a| < 2π numpy's float mod is t or t + 2π (fmod(t, 2π) = t)."""
-    t = np.pi - a
-    if np.abs(t).max(initial=0.0) < TWO_PI:
-        return np.pi - (t + (t < 0.0) * TWO_PI)
-    return wrap_angle(a)
-
-
-def _sinc(z):
-    """core.geometry.sinc for arrays: sin(z)/z, 1 where z = 0 (the fix-up only when some z is 0)."""
-    out = np.sin(z) / z
-    if not np.all(z):
-        out = np.where(z == 0.0, 1.0, out)
-    return out
 
 
 def simulate_batch(scenarios, histories: bool = False, kernel: str = "numpy"):
