@@ -1,32 +1,41 @@
 """The batched engine: B scenarios x m robots advanced together as arrays.
 
 It implements the reference engine's semantics (mixed types, as-measured and
-world-frame sharing, both omni injections, per-link delays, perturbations,
-saturation, divergence) for every member at once, calling the core's
-component-form law functions on (B, m) arrays. Types are masks, not
-branches: both laws are evaluated and the type selects, so one kernel runs
-mixed fleets.
+world-frame sharing, both omni injections, per-link delays, jitter and loss,
+stale-data policies, perturbations, saturation, divergence) for every member
+at once. Every (member, robot) is a slot of flat arrays, sorted by type
+(unicycles first), then robot, then member: each law runs on its own
+contiguous slice of robots (nothing is computed twice and selected), and
+where all members share their types a robot's slots form one block of B, so
+neighbour values and pair distances are gathered block by block. State,
+errors and twists are stacked component rows (x, y, θ), so one ufunc call
+covers several components; every buffer is allocated once and written with
+``out=``.
 
-Work grows with the edges: neighbours are padded lists (B, m, G), G the
+Work grows with the edges: neighbours are padded lists (G, slots), G the
 largest degree, and delayed values come from a ring buffer of the last
 D + 1 shared errors, D the largest delay. With ``histories=False`` only the
 metrics are accumulated as the run goes (memory O(B m (G + D))).
 
-Where the hot loop gains from it (cos θ and sin θ once per step, an exact
-mod-free angle wrap, sinc without its zero fix-up unless needed), the core's
-error, law and step functions are transcribed in the same order of
-operations, as the compiled kernel is; the tests assert equality with the
-reference engine. The coupling law is called in one place (``_couple``: the
+The core's error, law and step functions are transcribed in the same order
+of operations (cos θ and sin θ once per step, an exact mod-free angle wrap,
+sinc without its zero fix-up unless needed), as the compiled kernel is; the
+tests assert equality with the reference engine. Tests that only decide a
+branch use exact equivalents instead of the square root: |p_ref − p| > 5 cm
+is |p_ref − p|² > v with v the largest double whose square root is ≤ 5 cm,
+and the divergence test runs ``hypot`` only when some |e|² comes within
+1e-6 of max². The coupling law is called in one place (``_couple``: the
 registry's function of each member's law) and delayed values are read in one
 place (the ``# Deliver`` block): from the ring buffer at k − d for constant
-delays, or, with jitter or loss, as the held sample ``src[link, k]`` of the
-scenario's channel realisation (a value is copied from the ring when a newer
-sample arrives, so the ring only spans the largest delay); the stale-data
-policies (drop-after-age, predict) apply there too.
+delays (from the errors themselves when there is no delay), or, with jitter
+or loss, as the held sample ``src[link, k]`` of the scenario's channel
+realisation (a value is copied from the ring when a newer sample arrives, so
+the ring only spans the largest delay); the stale-data policies
+(drop-after-age, predict) apply there too.
 
 Members must share m and N; anything numeric may differ (gains, Ts, delays,
 model parameters, offsets, perturbations, references). References that
-members share are computed once, then laid out per member in time chunks.
+members share are computed once, then laid out per slot in time chunks.
 """
 
 from __future__ import annotations
@@ -383,7 +392,6 @@ def _run(plan: _Plan, histories: bool):
         nb_pos = None
         if S.robot_major and np.all(plan.nb == plan.nb[:1]) and np.all(plan.nb_valid == plan.nb_valid[:1]):
             nb_pos = S.pos[plan.nb[0][S.pos_robot].T]             # (G, m): pos of the g-th neighbour of pos p
-            ENB4 = ENB.reshape(2, G, m, B)
         law_s = plan.law_id[sb]
         fns = plan.law_fns
         masks = [(law_s == n)[None, None, :] for n in range(len(fns))]
@@ -417,7 +425,7 @@ def _run(plan: _Plan, histories: bool):
     WT1, WT2 = np.empty(NS), np.empty(NS)
     WB = np.empty(NS, dtype=bool)
     # Views, made once (a view costs as much as a small ufunc call).
-    ex_u, ey_u, et_u, E_o = ex[:nu], ey[:nu], eth[:nu], E[:, oS]
+    ex_u, ey_u, et_u, E_o, E_own = ex[:nu], ey[:nu], eth[:nu], E[:, oS], Exy[:, None, :]
     CS_u, CS_o, C_u, C_o, U_u = CS[:, :nu], CS[:, oS], C[:, :nu], C[:, oS], U[0:2, :nu]
     U0, U1, U2 = U
     TA0, TA1 = TA
@@ -446,17 +454,14 @@ def _run(plan: _Plan, histories: bool):
     if P:
         bb = np.tile(np.arange(B), P)
         pp = np.repeat(np.arange(P), B)
-        pidx = (np.arange(2)[:, None, None] * NS
-                + np.stack([sidx[bb, pairs[pp, 0]], sidx[bb, pairs[pp, 1]]])[None])   # (2, 2, PB) into Q[0:2]
+        pidx = (np.arange(2)[None, :, None] * NS
+                + np.stack([sidx[bb, pairs[pp, 0]], sidx[bb, pairs[pp, 1]]])[:, None])   # (end, axis, PB)
         PG, PD = np.empty((2, 2, PB)), np.empty((2, PB))
-        PG0, PG1, (PD0, PD1) = PG[:, 0], PG[:, 1], PD
+        PG0, PG1, (PD0, PD1) = PG[0], PG[1], PD
         PDIST = np.empty(PB)
         refd_idx = plan.ref_id[bb] * P + pp                      # into (R, P) per step
     q_flat = Q.reshape(-1)[:2 * NS]
-    E3, Q3 = Exy.reshape(2, m, B), Qxy.reshape(2, m, B)
-    pair_pos = np.ascontiguousarray(S.pos[pairs.T]) if (P and S.robot_major) else None   # (2, P)
-    if pair_pos is not None:
-        PG4 = PG.reshape(2, 2, P, B)
+    E3 = Exy.reshape(2, m, B)
     thr_settle = _settle_threshold(SETTLE_TOLERANCE_M)
     alive = np.ones(B, dtype=bool)
     all_alive = True
@@ -481,6 +486,7 @@ def _run(plan: _Plan, histories: bool):
     w_edges = set(w_k0.ravel().tolist()) | set((w_k1.ravel() + 1).tolist())   # steps where a window opens/closes
     inw = [None] * nw                                            # None: no slot, True: every slot, else a mask
     lastk = np.zeros((max(nw, 1), NS), dtype=np.int64)
+    lastk_n = list(lastk)
     OUT, OUTK = np.empty(NS, dtype=bool), np.empty(NS, dtype=np.int64)
     if histories:
         H = {"q": np.full((T, B, m, 3), np.nan), "e": np.full((T, B, m, 3), np.nan),
@@ -537,10 +543,7 @@ def _run(plan: _Plan, histories: bool):
             eth[:] = wrap_angle(eth)
         # Metrics of sample k.
         if P:
-            if pair_pos is not None:
-                np.take(Q3, pair_pos, axis=1, out=PG4)
-            else:
-                np.take(q_flat, pidx, out=PG, mode="clip")
+            np.take(q_flat, pidx, out=PG, mode="clip")
             sub(PG0, PG1, out=PD)
             mul(PD, PD, out=PD)
             add(PD0, PD1, out=PDIST)
@@ -564,7 +567,7 @@ def _run(plan: _Plan, histories: bool):
                 if inw[n] is None:
                     continue
                 mul(OUT if inw[n] is True else OUT & inw[n], k + 1, out=OUTK)
-                np.maximum(lastk[n], OUTK, out=lastk[n])
+                np.maximum(lastk_n[n], OUTK, out=lastk_n[n])
         if histories:
             H["q"][k] = Q[:, sidx].transpose(1, 2, 0)
             H["e"][k] = E[:, sidx].transpose(1, 2, 0)
@@ -617,10 +620,10 @@ def _run(plan: _Plan, histories: bool):
                 src_k = s_now
             elif direct:
                 if nb_pos is not None:
-                    np.take(E3, nb_pos, axis=1, out=ENB4)
+                    enb = E3[:, nb_pos].reshape(2, G, NS)
                 else:
                     np.take(e_flat, gidx, out=ENB, mode="clip")
-                enb = ENB
+                    enb = ENB
             elif uniform_d:
                 ring[k % (D + 1)] = SH
                 if k >= d0:
@@ -652,15 +655,12 @@ def _run(plan: _Plan, histories: bool):
             if present is not valid and not present.any():
                 C[:] = 0.0
             else:
-                t_ = _couple(fns, masks, Exy[:, None, :], enb, K, sat)
+                t_ = _couple(fns, masks, E_own, enb, K, sat)
                 if not (mask_free and present is valid):
                     t_ = np.where(present, t_, 0.0)
-                if G == 1:
-                    C[:] = t_[:, 0]
-                else:
-                    add(t_[:, 0], t_[:, 1], out=C)
-                    for g in range(2, G):
-                        add(C, t_[:, g], out=C)
+                # Σ over links in neighbour order: a reduction over a non-innermost axis adds whole rows in
+                # order, left to right, as the reference sums its neighbours.
+                add.reduce(t_, axis=1, out=C)
         # Perturbations active at k.
         fixed = push = None
         if active_steps[k]:
