@@ -272,6 +272,13 @@ def simulate_batch(scenarios, histories: bool = False, kernel: str = "numpy"):
         return _run(plan, histories)
 
 
+# sinc(z) = sin(z)/z with sinc(0) = 1 is computed as fmin(sin(z)/z, 1) (marked "see _SINC" below): for
+# finite z != 0, |sin z| <= |z| holds for the faithfully rounded libm sin because z itself is a double, so
+# sin(z)/z <= 1 and fmin leaves it alone, while 0/0 is NaN, which fmin turns into 1. A non-finite z gives 1
+# instead of NaN, but then θ is already non-finite and so is the new pose. One call instead of a zero test
+# and a fix-up (omni robots often turn at exactly r = 0).
+
+
 def _couple(fns, masks, e, enb, k, sat):
     """One link term per padded link and axis: the registry's law of each member (the one call of the law)."""
     if len(fns) == 1:
@@ -345,7 +352,7 @@ def _run(plan: _Plan, histories: bool):
     of, sidx = S.of, S.sidx
     pi = np.pi
     mul, add, sub, div, cos, sin, sqrt = (np.multiply, np.add, np.subtract, np.divide, np.cos, np.sin, np.sqrt)
-    maxr, minr, count_nonzero = np.maximum.reduce, np.minimum.reduce, np.count_nonzero
+    maxr, minr, fmin = np.maximum.reduce, np.minimum.reduce, np.fmin
     # State and errors, one row per component: Q = (x, y, θ), E = (e_x, e_y, e_θ) in each robot's own frame.
     q0 = np.stack([s.initial_state() for s in plan.scs]).reshape(B * m, 3)
     Q = np.ascontiguousarray(q0[S.bm].T)
@@ -692,9 +699,8 @@ def _run(plan: _Plan, histories: bool):
             mul(kxu, ex_u, out=UB)
             add(UA, UB, out=VW0)
             sin(et_u, out=UA)
-            div(UA, et_u, out=UA)                                # sinc e_θ
-            if count_nonzero(et_u) < nu:
-                UA[et_u == 0.0] = 1.0
+            div(UA, et_u, out=UA)                                # sinc e_θ ...
+            fmin(UA, 1.0, out=UA)                                # ... = 1 at 0 (see _SINC)
             mul(RCk[5, :nu], ey_u, out=UB)                       # k_yu v_r e_y
             mul(UB, UA, out=UB)
             add(RCk[4, :nu], UB, out=UB)
@@ -753,8 +759,7 @@ def _run(plan: _Plan, histories: bool):
         mul(U1, h2, out=HALF)                                    # r h / 2
         sin(HALF, out=SC)
         div(SC, HALF, out=SC)
-        if count_nonzero(HALF) < NS:
-            SC[HALF == 0.0] = 1.0
+        fmin(SC, 1.0, out=SC)                                    # sinc(0) = 1 (see _SINC)
         mul(h, SC, out=SC)                                       # h sinc(r h / 2)
         add(th, HALF, out=MID)
         cos(MID, out=CSM0)
