@@ -45,7 +45,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..core.geometry import wrap_angle
-from ..core.laws import COUPLINGS
+from ..core.laws import COUPLINGS, paper_coupling
 from ..core.metrics import SETTLE_TOLERANCE_M, settle_windows
 from ..core.models import saturation_scale
 from .result import Result
@@ -279,9 +279,26 @@ def simulate_batch(scenarios, histories: bool = False, kernel: str = "numpy"):
 # and a fix-up (omni robots often turn at exactly r = 0).
 
 
-def _couple(fns, masks, e, enb, k, sat):
-    """One link term per padded link and axis: the registry's law of each member (the one call of the law)."""
+def _paper_into(e, enb, k, out, tmp, small):
+    """core.laws.paper_coupling into preallocated buffers, same order of operations (tests assert equality):
+    k ê (e − ê) / sqrt(1 + e² + ê²)."""
+    np.multiply(k, enb, out=out)
+    np.subtract(e, enb, out=tmp)
+    np.multiply(out, tmp, out=out)
+    np.multiply(e, e, out=small)
+    np.add(1.0, small, out=small)
+    np.multiply(enb, enb, out=tmp)
+    np.add(small, tmp, out=tmp)
+    np.sqrt(tmp, out=tmp)
+    return np.divide(out, tmp, out=out)
+
+
+def _couple(fns, masks, e, enb, k, sat, bufs=None):
+    """One link term per padded link and axis: the registry's law of each member (the one call of the law;
+    the paper law, the common case, writes into ``bufs``)."""
     if len(fns) == 1:
+        if fns[0] is paper_coupling and bufs is not None:
+            return _paper_into(e, enb, k, *bufs)
         return fns[0](e, enb, k, sat)
     out = None
     for fn, mask in zip(fns, masks):
@@ -395,6 +412,7 @@ def _run(plan: _Plan, histories: bool):
             K = np.ascontiguousarray(np.stack([kx, ky]))
         gidx = np.arange(2)[:, None, None] * NS + nb_slot[None]   # flat into one (2, NS) block
         ENB = np.empty((2, G, NS))
+        law_bufs = (np.empty((2, G, NS)), np.empty((2, G, NS)), np.empty((2, 1, NS)))
         # Robot-major batches whose members share one graph: a neighbour is a whole block of B slots.
         nb_pos = None
         if S.robot_major and np.all(plan.nb == plan.nb[:1]) and np.all(plan.nb_valid == plan.nb_valid[:1]):
@@ -662,7 +680,7 @@ def _run(plan: _Plan, histories: bool):
             if present is not valid and not present.any():
                 C[:] = 0.0
             else:
-                t_ = _couple(fns, masks, E_own, enb, K, sat)
+                t_ = _couple(fns, masks, E_own, enb, K, sat, law_bufs)
                 if not (mask_free and present is valid):
                     t_ = np.where(present, t_, 0.0)
                 # Σ over links in neighbour order: a reduction over a non-innermost axis adds whole rows in

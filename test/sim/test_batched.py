@@ -152,3 +152,31 @@ def test_compiled_kernel_on_the_paper_grid_points():
     scs = list(load_study("paper").scenarios)[::7]
     a, b = simulate_batch(scs, kernel="numba"), simulate_batch(scs)
     assert np.allclose(a.p_form, b.p_form, rtol=1e-12, atol=0)
+
+
+def test_exact_shortcuts_of_the_batched_engine():
+    """The transcriptions and exact shortcuts the batched engine uses equal the core's arithmetic bit for bit."""
+    from mixed_coord.core.geometry import sinc
+    from mixed_coord.core.laws import paper_coupling
+    from mixed_coord.core.metrics import SETTLE_TOLERANCE_M
+    from mixed_coord.sim.batched import _paper_into, _settle_threshold
+
+    rng = np.random.default_rng(7)
+    e = rng.standard_normal((2, 1, 50)) * 10.0 ** rng.integers(-6, 3, (2, 1, 50))
+    enb = rng.standard_normal((2, 3, 50)) * 10.0 ** rng.integers(-6, 3, (2, 3, 50))
+    for k in (np.array([0.06, 10.0])[:, None, None], rng.uniform(0, 2, (2, 3, 50))):
+        got = _paper_into(e, enb, k, np.empty((2, 3, 50)), np.empty((2, 3, 50)), np.empty((2, 1, 50)))
+        assert np.array_equal(got, paper_coupling(e, enb, k))
+    # sinc as fmin(sin z / z, 1)
+    z = np.concatenate([[0.0, -0.0, 5e-324, -1e-310], rng.uniform(-4, 4, 10000), rng.uniform(-1e-9, 1e-9, 1000)])
+    with np.errstate(all="ignore"):
+        assert np.array_equal(np.fmin(np.sin(z) / z, 1.0), sinc(z))
+    # |p| > tol exactly when |p|² > v
+    v = _settle_threshold(SETTLE_TOLERANCE_M)
+    assert np.sqrt(v) <= SETTLE_TOLERANCE_M < np.sqrt(np.nextafter(v, np.inf))
+    # the coupling sum: one reduction over the link axis adds links in order, left to right
+    t = rng.standard_normal((2, 7, 300)) * 10.0 ** rng.integers(-8, 8, (2, 7, 300))
+    want = t[:, 0].copy()
+    for g in range(1, 7):
+        want = want + t[:, g]
+    assert np.array_equal(np.add.reduce(t, axis=1), want)
