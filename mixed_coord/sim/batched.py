@@ -526,7 +526,7 @@ def _run(plan: _Plan, histories: bool):
     comp = np.array([[0, 1, 2, 6, 7, 6], [0, 1, 2, 3, 4, 5]])[(np.arange(NS) >= nu).astype(int)].T
     ridx = comp * (R * m) + (rid * m + S.i)[None, :]             # (6, NS) into (8, R, m) per step
     refs = [plan.scs[b].reference for b in plan.ref_owner]
-    chunk = int(max(1, min(T, 4e6 // (8 * 6 * max(NS, 1)))))
+    chunk = int(max(1, min(T, 1.2e6 // (8 * 6 * max(NS, 1)))))   # rows stay in cache
     ref_k0 = ref_k1 = 0
     for k in range(T):
         if k >= ref_k1:
