@@ -801,7 +801,7 @@ def _run(plan: _Plan, histories: bool):
     if all_alive:
         samples = np.full(B, count, dtype=np.int64)
     sum_pe2 = SUM_M[:NS][sidx]
-    sum_d2 = SUM_M[NS:].reshape(P, B).T
+    sum_d2 = np.ascontiguousarray(SUM_M[NS:].reshape(P, B).T)   # (B, P), summed over P as the kernel's is
     max_pe = np.sqrt(MAXPE2)[sidx]
     last_out = np.full((B, max(nw, 1), m), -1, dtype=np.int64)
     for n in range(nw):
