@@ -398,7 +398,7 @@ def _run(plan: _Plan, histories: bool):
         u_r, u_b = of(plan.u_r)[uS], of(plan.u_b)[uS]
         o_lim = plan.o_lim.reshape(-1, 3)[S.bm][oS]
     max_err_s = of(plan.max_err)
-    max_e2 = float(np.min(max_err_s)) ** 2 * 0.999999 if NS else np.inf   # exact pre-check of |e| <= max_err
+    max_e2 = float(np.square(np.min(max_err_s)) * 0.999999) if NS else np.inf   # |e|² < this: |e| <= max_err
     # Links: (2, G, NS) arrays of every slot's padded neighbour list (neighbour order: the reference's sum).
     if G:
         sb, si = S.b, S.i
@@ -599,7 +599,7 @@ def _run(plan: _Plan, histories: bool):
             H["q_ref"][k] = RCk[0:3][:, sidx].transpose(1, 2, 0)
         # Divergence: the reference engine's check (first robot, non-finite first). |e|² well below max² with a
         # finite wrap (a non-finite θ makes it fail) is conclusive; otherwise the exact test.
-        if not (fast and (maxr(PE2) <= max_e2 if NS else True)):
+        if not (fast and (maxr(PE2) < max_e2 if NS else True)):
             dist = np.hypot(ex, ey)
             bad = ~(dist <= max_err_s) | np.isnan(eth) | ~np.isfinite(th)
             bad_bm = bad[sidx]
