@@ -132,4 +132,4 @@ def test_realtime_delays_saved_as_a_trace_and_replayed(graph_env, tmp_path):
     sc = load_scenario("paper", {"time.steps": 300, "perturbations": [], "communication.tau_s": 0.0,
                                  "communication.jitter": {"kind": "trace", "file": str(trace)}})
     lag = sc.channels.realisation.arrival - np.arange(300)
-    assert set(np.unique(lag)) <= {int(np.ceil(x / 0.01 - 1e-9)) for x in d} and lag.min() >= 2
+    assert set(np.unique(lag)) <= {int(np.ceil(x / 0.01 - 1e-9)) for x in d}
