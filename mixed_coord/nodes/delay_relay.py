@@ -25,7 +25,8 @@ Real-time: the relay keeps its own sample clock (CLOCK_MONOTONIC from
 ``start_time_ns``, like every node). A sample sampled at t_k is released at
 the first moment both it has been received and the relay's clock has
 reached sample k + d: at once on receipt if that sample has passed (τ = 0:
-immediately), otherwise at the relay's tick k + d. So the delay is in whole
+immediately; the errors that are ready together are taken first and released
+in one NeighbourErrors per receiver), otherwise at the relay's tick k + d. So the delay is in whole
 samples of a shared clock, as in the spec, plus the transport latency;
 NeighbourErrors are published only when something is released. A relay
 restarted mid-run starts with an empty line at the current sample.

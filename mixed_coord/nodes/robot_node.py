@@ -40,8 +40,9 @@ measures and publishes. Messages are written as CDR bytes (:mod:`mixed_coord.nod
 deliveries read from them, without building rclpy message objects.
 
 Real-time sample k (every Ts on CLOCK_MONOTONIC from ``start_time_ns``):
-measure, publish, command with whatever neighbour values are held (none: no
-term), advance. A tick that starts more than Ts/2 late is an overrun; ticks
+take the deliveries that have arrived (the node sleeps to the tick rather
+than waking for each), measure, publish, command with whatever neighbour
+values are held (none: no term), advance. A tick that starts more than Ts/2 late is an overrun; ticks
 that were missed altogether are overruns too, and the previous command is
 held through them (zero-order hold). A node that starts after sample 0
 (restarted, or started late) joins at the current sample from its reference

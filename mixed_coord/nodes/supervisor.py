@@ -21,7 +21,9 @@ all errors in but no ``/lockstep/relay_done`` for k: the relay; otherwise the ro
 status) it publishes ``/lockstep/finished``.
 
 Real-time: it ticks at Ts like every node, publishes /clock, records with
-wall-clock log times (receive time; the MCAP publish time is the nominal wall
+wall-clock log times (receive time: it wakes on the sample records, and a
+robot's tracking error, published just before its record, is taken with it;
+the MCAP publish time is the nominal wall
 time of the message's sample, start + k Ts, the sample a record names for
 its parts), finalises sample k ``collect_lag_s`` after its tick
 (metrics only over samples where every robot reported) and notes gaps (per
