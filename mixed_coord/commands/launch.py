@@ -47,8 +47,9 @@ def add_arguments(p) -> None:
     p.add_argument("--timeout", type=_positive, default=10.0, metavar="S",
                    help="lock-step: a node that does not answer within S seconds ends the run as failed "
                    "(default 10)")
-    p.add_argument("--startup-timeout", type=_positive, default=60.0, metavar="S",
-                   help="how long the nodes may take to start and discover each other (default 60)")
+    p.add_argument("--startup-timeout", type=_positive, default=None, metavar="S",
+                   help="how long the nodes may take to start and discover each other (default 60 s, or "
+                   "2 s per node for graphs of more than 28 robots: 64 robots start in ~60 s on 2 cores)")
     p.add_argument("--start-delay", type=_positive, default=5.0, metavar="S",
                    help="real-time: sample 0 starts S seconds after launch (default 5)")
     p.add_argument("--stale-after", type=_nonneg, default=0.0, metavar="S",
@@ -201,6 +202,8 @@ def run(args) -> int:
     from ..nodes.processes import NodeProcess, stop_all
 
     sc = scenario_from_args(args)
+    if args.startup_timeout is None:
+        args.startup_timeout = max(60.0, 2.0 * (sc.m + 2))
     out = Path(args.out) if args.out else Path("runs") / f"{sc.name}-{args.mode}"
     bag = out / "bag"
     if bag.exists() and (not bag.is_dir() or any(bag.iterdir())):

@@ -6,6 +6,8 @@ Arrays put batch axes first and components last.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 TWO_PI = 2.0 * np.pi
@@ -38,6 +40,8 @@ def sinc(z):
     -------
     float or ndarray, same shape
     """
+    if isinstance(z, float) and math.isfinite(z):  # one number (RobotAgent's hot path): no array round trip
+        return math.sin(z) / z if z != 0.0 else 1.0
     z = np.asarray(z, dtype=float)
     zero = z == 0.0
     safe = np.where(zero, 1.0, z)

@@ -83,3 +83,17 @@ def test_rotations_are_inverse(theta, x, y):
     v = np.array([x, y])
     assert np.allclose(rotate_inv(theta, rotate(theta, v)), v, atol=1e-12)
     assert np.allclose(rotation(theta) @ v, rotate(theta, v), atol=1e-12)
+
+
+def test_sinc_scalar_path_equals_the_array_path():
+    import math
+
+    import numpy as np
+
+    from mixed_coord.core.geometry import sinc
+
+    zs = np.concatenate([np.linspace(-4, 4, 2001), np.logspace(-12, 1, 500), -np.logspace(-12, 1, 500), [0.0]])
+    arr = sinc(zs)
+    for z, a in zip(zs.tolist(), arr.tolist()):
+        assert sinc(z) == a
+    assert sinc(0.0) == 1.0 and math.isnan(sinc(float("nan")))
