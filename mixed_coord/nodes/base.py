@@ -43,9 +43,25 @@ class Ticker:
     def __init__(self, start_ns: int, ts_s: float):
         self.start_ns = int(start_ns)
         self.ts_ns = int(round(ts_s * 1e9))
+        self.late = 0        # ticks started more than Ts/2 after their deadline
+        self.skipped = 0     # ticks passed over because a later one was already due
 
     def deadline_ns(self, k: int) -> int:
         return self.start_ns + k * self.ts_ns
+
+    def catch_up(self, next_k: int, k_now: int, now_ns: int) -> int:
+        """The tick to run at ``now_ns`` when ``next_k`` is due and ``k_now`` has begun: skips the ticks
+        already passed (counted in ``skipped``) and counts a start more than Ts/2 late in ``late``."""
+        if k_now > next_k:
+            self.skipped += k_now - next_k
+            next_k = k_now
+        if now_ns - self.deadline_ns(next_k) > self.ts_ns // 2:
+            self.late += 1
+        return next_k
+
+    @property
+    def overruns(self) -> int:
+        return self.late + self.skipped
 
     def k_now(self, now_ns: int | None = None) -> int:
         """The current sample (−1 before the start)."""

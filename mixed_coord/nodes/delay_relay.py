@@ -81,7 +81,6 @@ class DelayRelay(GraphNode):
         self.published = 0
         self.done = False
         self.release_due = False        # real time: something was put into the line since the last release
-        self.late = self.skipped = 0
 
     def _receiver_for(self, topic_robot: int):
         return lambda msg: self.on_error(topic_robot, msg)
@@ -168,8 +167,8 @@ class DelayRelay(GraphNode):
                 "rejected_reasons": dict(self.checker.counts),
                 "stale_by_sender": {str(j + 1): n for j, n in enumerate(self.stale)},
                 "delivered_by_link": {f"{s + 1}->{r + 1}": n for (r, s), n in zip(self.links, self.delivered)},
-                "in_flight": self.line.in_flight(), "overruns": self.late + self.skipped, "late_ticks": self.late,
-                "skipped_ticks": self.skipped}
+                "in_flight": self.line.in_flight(), "overruns": self.ticker.overruns,
+                "late_ticks": self.ticker.late, "skipped_ticks": self.ticker.skipped}
 
     def run(self) -> int:
         try:
@@ -236,11 +235,7 @@ class DelayRelay(GraphNode):
                 if not self._spin(deadline - now):
                     return EXIT_INTERRUPTED
                 continue
-            if kn > next_k:
-                self.skipped += kn - next_k
-                next_k = kn
-            if now - t.deadline_ns(next_k) > t.ts_ns // 2:
-                self.late += 1
+            next_k = t.catch_up(next_k, kn, now)
             self.release_due = False
             self._release(next_k)
             if next_k % stats_every == 0:

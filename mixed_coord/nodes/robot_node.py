@@ -138,7 +138,6 @@ class RobotNode(GraphNode):
         self.messages = 0
         self.viz_samples = 0     # samples published on the visualisation topics
         self.stray_markers = 0
-        self.late = self.skipped = 0
 
     # --- receiving -------------------------------------------------------
 
@@ -306,8 +305,8 @@ class RobotNode(GraphNode):
                 "accepted": self.inbox.accepted, "dropped": self.inbox.dropped, "rejected": self.inbox.rejected,
                 "rejected_reasons": dict(self.checker.counts), "messages": self.messages,
                 "stray_markers": self.stray_markers, "viz_samples": self.viz_samples,
-                "overruns": self.late + self.skipped, "late_ticks": self.late,
-                "skipped_ticks": self.skipped, "joined_at": self.joined_at,
+                "overruns": self.ticker.overruns, "late_ticks": self.ticker.late,
+                "skipped_ticks": self.ticker.skipped, "joined_at": self.joined_at,
                 "delivered_by_sender": {str(j + 1): n for j, n in self.delivered.items()},
                 "rejected_by_sender": {str(s): n for s, n in sorted(self.rejected_by.items())}}
 
@@ -390,14 +389,11 @@ class RobotNode(GraphNode):
                     return EXIT_INTERRUPTED
                 continue
             kn = min(t.k_now(now), self.N)
-            if kn > next_k:
-                self.skipped += kn - next_k
-                for _ in range(next_k, kn):
-                    if self.last_cmd is not None:
-                        self.agent.advance(self.last_cmd)  # zero-order hold through the missed ticks
-                next_k = kn
-            if now - t.deadline_ns(next_k) > t.ts_ns // 2:
-                self.late += 1
+            k_due = next_k
+            next_k = t.catch_up(next_k, kn, now)
+            for _ in range(k_due, next_k):
+                if self.last_cmd is not None:
+                    self.agent.advance(self.last_cmd)  # zero-order hold through the missed ticks
             if self._measure(next_k) is not None:
                 self._command()
             if next_k % stats_every == 0 and next_k < self.N:

@@ -172,7 +172,6 @@ class Supervisor(GraphNode):
         self.stats_seen = 0
         self.gaps = {}             # robot (1-based) -> [[first, last], ...]
         self.status, self.message, self.missing_nodes = "running", "", []
-        self.late = self.skipped = 0
         self.t_start = self.t_end = None
 
     # --- recording ---------------------------------------------------------
@@ -448,11 +447,7 @@ class Supervisor(GraphNode):
                 if not self.loop.spin_once((deadline - now) / 1e9, wake_on=self.wake_on):
                     return self._end("interrupted", f"interrupted at sample {next_k}")
                 continue
-            if kn > next_k:
-                self.skipped += kn - next_k
-                next_k = kn
-            if now - t.deadline_ns(next_k) > t.ts_ns // 2:
-                self.late += 1
+            next_k = t.catch_up(next_k, kn, now)
             self.k = min(next_k, self.N)
             if next_k <= self.N:
                 self.sample(next_k)
@@ -527,8 +522,8 @@ class Supervisor(GraphNode):
                "samples_per_s": (done / wall) if wall and not self.realtime else None, "p_form": self.metrics.p_form(),
                "missing_nodes": self.missing_nodes, "bag": str(self.bag_path)}
         if self.realtime:
-            out.update(gaps={str(r): rs for r, rs in sorted(self.gaps.items())}, overruns=self.late + self.skipped,
-                       late_ticks=self.late, skipped_ticks=self.skipped)
+            out.update(gaps={str(r): rs for r, rs in sorted(self.gaps.items())}, overruns=self.ticker.overruns,
+                       late_ticks=self.ticker.late, skipped_ticks=self.ticker.skipped)
         else:
             out["off_sample_messages"] = self.off_sample
         return out
