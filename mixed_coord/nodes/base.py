@@ -115,6 +115,11 @@ class GraphNode(Node):
     def _on_finished(self, msg) -> None:
         self.finished = True
 
+    def wait_finished(self) -> int:
+        """After its last sample: wait (bounded by timeout_s) for the supervisor's end of run; the exit status."""
+        self.loop.spin_until(lambda: self.finished, self.timeout_s)
+        return EXIT_OK if self.loop.ok() or self.finished else EXIT_INTERRUPTED
+
     def announce_ready(self, node_id: int) -> None:
         self._ready_pub.publish(step_done_msg(node_id, self.get_name(), 0, self.ts))
 

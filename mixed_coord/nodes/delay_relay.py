@@ -205,8 +205,7 @@ class DelayRelay(GraphNode):
                 log.error(f"no progress for {self.timeout_s:g} s: waiting for the tracking_error of "
                           f"{', '.join(missing)} for sample {self.k}")
                 return EXIT_FAILED
-        self.loop.spin_until(lambda: self.finished, self.timeout_s)
-        return EXIT_OK if self.loop.ok() or self.finished else EXIT_INTERRUPTED
+        return self.wait_finished()
 
     def _spin(self, timeout_ns: int) -> bool:
         """Real time: wait for messages, take all that are ready, then release what has come due
@@ -248,8 +247,7 @@ class DelayRelay(GraphNode):
         self.done = True
         if self.loop.ok():
             self.publish_stats()
-        self.loop.spin_until(lambda: self.finished, self.timeout_s)
-        return EXIT_OK if self.loop.ok() or self.finished else EXIT_INTERRUPTED
+        return self.wait_finished()
 
 
 def main(args=None) -> int:

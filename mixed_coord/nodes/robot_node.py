@@ -358,8 +358,7 @@ class RobotNode(GraphNode):
                 log.error(f"no progress for {self.timeout_s:g} s: waiting for {what}")
                 return EXIT_FAILED
         # Stay until the supervisor has seen everything (it says so on /lockstep/finished).
-        self.loop.spin_until(lambda: self.finished, self.timeout_s)
-        return EXIT_OK if self.loop.ok() or self.finished else EXIT_INTERRUPTED
+        return self.wait_finished()
 
     def _run_realtime(self) -> int:
         log = self.get_logger()
@@ -401,8 +400,7 @@ class RobotNode(GraphNode):
             next_k += 1
             if not self.loop.spin_once(0.0):
                 return EXIT_INTERRUPTED
-        self.loop.spin_until(lambda: self.finished, self.timeout_s)
-        return EXIT_OK if self.loop.ok() or self.finished else EXIT_INTERRUPTED
+        return self.wait_finished()
 
 
 def main(args=None) -> int:
