@@ -28,6 +28,7 @@ from typing import Iterator, NamedTuple
 import yaml
 
 from ..core.errors import ConfigError
+from ..core.io import load_yaml
 from .types import make_typestore, register_definitions
 
 MCAP_MAGIC = b"\x89MCAP0\r\n"
@@ -323,7 +324,7 @@ def bag_info(path) -> dict:
     if SCENARIO_TOPIC in counts and counts[SCENARIO_TOPIC]:
         text = read_scenario_text(path)
         try:
-            scen = (yaml.safe_load(text) or {}).get("name") if text else None
+            scen = (load_yaml(text) or {}).get("name") if text else None
         except (yaml.YAMLError, AttributeError):
             scen = None
     total = sum(counts.values())

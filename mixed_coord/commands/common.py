@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import math
 
-from ..core.errors import ConfigError
+from ..core.errors import ConfigError, quote
 from ..core.scenario import Scenario, load_scenario
 
 #: option -> dotted scenario field it overrides
@@ -40,9 +40,9 @@ def number_type(what: str, minimum: float = 0.0, strict: bool = False, integer: 
         try:
             v = int(text) if integer else float(text)
         except ValueError:
-            raise argparse.ArgumentTypeError(f"invalid value {text!r}: must be {what}") from None
+            raise argparse.ArgumentTypeError(f"invalid value {quote(text)}: must be {what}") from None
         if not (math.isfinite(v) and (v > minimum if strict else v >= minimum)):
-            raise argparse.ArgumentTypeError(f"invalid value {text!r}: must be {what}")
+            raise argparse.ArgumentTypeError(f"invalid value {quote(text)}: must be {what}")
         return v
 
     return parse
@@ -54,13 +54,15 @@ _tau = number_type("a finite delay in s, >= 0")
 def _prob(text: str) -> float:
     v = number_type("a probability in [0, 1]")(text)
     if v > 1:
-        raise argparse.ArgumentTypeError(f"invalid value {text!r}: must be a probability in [0, 1]")
+        raise argparse.ArgumentTypeError(f"invalid value {quote(text)}: must be a probability in [0, 1]")
     return v
 
 
 def overrides_from_args(args) -> tuple[dict, dict]:
     """(dotted overrides, dotted field -> option name) from the parsed options."""
     import yaml
+
+    from ..core.io import load_yaml
 
     over, origin = {}, {}
     for opt, dotted in SCENARIO_OPTIONS.items():
@@ -78,7 +80,7 @@ def overrides_from_args(args) -> tuple[dict, dict]:
             raise ConfigError("--set", item, "must be FIELD=VALUE, e.g. time.steps=1000", "--set")
         k, v = item.split("=", 1)
         try:
-            over[k.strip()] = yaml.safe_load(v)
+            over[k.strip()] = load_yaml(v)
         except yaml.YAMLError:
             raise ConfigError(k.strip(), v, "the value must parse as YAML", "--set") from None
         origin[k.strip()] = f"--set {k.strip()}"

@@ -38,7 +38,7 @@ from typing import Any
 
 import numpy as np
 
-from .errors import ConfigError
+from .errors import ConfigError, quote
 from .schema import check_keys, choice, join, number
 
 JITTER_KINDS = ("none", "uniform", "shifted-exponential", "trace")
@@ -352,5 +352,6 @@ def parse_stale(cfg: Any, ts_s: float) -> tuple[str, float | None]:
             raise ConfigError(join(field, "max_age_s"), age, "drop-after-age needs max_age_s (s, >= 0)")
         return policy, number(age, join(field, "max_age_s"), nonneg=True)
     if age is not None:
-        raise ConfigError(join(field, "max_age_s"), age, f"is only used by policy drop-after-age (policy is {policy!r})")
+        raise ConfigError(join(field, "max_age_s"), age,
+                          f"is only used by policy drop-after-age (policy is {quote(policy)})")
     return policy, None

@@ -2,13 +2,52 @@
 
 Every invalid input ends as one :class:`ConfigError` that names the file, the
 field, the offending value and what is allowed; the command line prints its
-message and exits with status 2.
+message and exits with status 2. Values quoted into messages go through
+:func:`quote`, so a message stays one readable line whatever was given (a
+whole file, a long list).
 """
 
 from __future__ import annotations
 
 import difflib
 from typing import Any, Iterable
+
+#: Longest quoted value (characters) before :func:`quote` cuts it.
+QUOTE_LIMIT = 80
+
+
+def quote(value: Any, limit: int = QUOTE_LIMIT) -> str:
+    """``repr(value)`` for a message, cut to at most ``limit`` characters plus its size.
+
+    Parameters
+    ----------
+    value : object
+        What the user gave (a string, a number, a list, ...).
+    limit : int, optional
+        Longest quote kept whole; a longer one is cut and ends in ``...``.
+
+    Returns
+    -------
+    str
+        The repr when it fits, e.g. ``'ring'``; otherwise its first characters,
+        an ellipsis (inside the quotes for a string) and the full size:
+        ``'root:x:0:0:...' (2345 characters)`` for a string, ``[1, 2, ...]
+        (5000 items)`` for a list, tuple or mapping, ``(N characters)`` of the
+        repr otherwise.
+    """
+    text = repr(value)
+    if len(text) <= limit:
+        return text
+    if isinstance(value, str):
+        # Cut the string, not its repr, so the quotes stay balanced and no escape is split.
+        keep = limit
+        while keep > 0 and len(repr(value[:keep])) > limit - 3:
+            keep -= 1
+        head = repr(value[:keep])
+        return f"{head[:-1]}...{head[-1]} ({len(value)} characters)"
+    size = f"{len(value)} items" if isinstance(value, (list, tuple, dict, set, frozenset)) else \
+        f"{len(text)} characters"
+    return f"{text[:limit - 3]}... ({size})"
 
 
 class ConfigError(ValueError):
@@ -40,7 +79,9 @@ class ConfigError(ValueError):
     def _compose(self) -> str:
         where = f"{self.source}: " if self.source else ""
         field = self.field or "<top level>"
-        msg = f"{where}{field}: invalid value {self.value!r}; {self.allowed}"
+        if len(field) > QUOTE_LIMIT:  # a field path can hold a user's key
+            field = f"{field[:QUOTE_LIMIT - 3]}... ({len(field)} characters)"
+        msg = f"{where}{field}: invalid value {quote(self.value)}; {self.allowed}"
         if self.hint:
             msg += f" ({self.hint})"
         return msg
@@ -66,4 +107,4 @@ class SimulationDiverged(RuntimeError):
 def suggest(name: str, candidates: Iterable[str]) -> str | None:
     """Return a "did you mean" hint for ``name`` among ``candidates``."""
     close = difflib.get_close_matches(str(name), list(candidates), n=1, cutoff=0.5)
-    return f"did you mean {close[0]!r}?" if close else None
+    return f"did you mean {quote(close[0])}?" if close else None

@@ -1,14 +1,52 @@
-"""File helpers: YAML reading with clear errors, atomic writes."""
+"""File helpers: YAML reading with clear errors, atomic writes.
+
+Every YAML a user writes (scenario, topology, study and trace files, the
+values of ``--set``, the scenario a bag records) is parsed by
+:func:`load_yaml`, so a value means the same wherever it is written.
+"""
 
 from __future__ import annotations
 
 import os
+import re
 import tempfile
 from pathlib import Path
 
 import yaml
 
 from .errors import ConfigError
+
+
+class ConfigLoader(yaml.SafeLoader):
+    """``yaml.SafeLoader`` that also reads YAML 1.2 core-schema floats.
+
+    PyYAML follows YAML 1.1, whose floats need a dot in the mantissa and a
+    sign in the exponent, so ``5e-3``, ``1e6``, ``1.0e5`` and ``-.5`` load as
+    strings there. This loader adds the YAML 1.2 core-schema float forms
+    ``[-+]?(\\.[0-9]+|[0-9]+(\\.[0-9]*)?)([eE][-+]?[0-9]+)?`` (less the plain
+    integers, which stay ints) and ``.inf``/``.nan``; ``1e6`` is the float
+    1000000.0, as YAML 1.2 says.
+
+    Everything else stays as ``SafeLoader`` reads it today, YAML 1.1 forms
+    included: ints (``1_000`` is 1000, ``0x1F`` is 31, ``010`` is 8),
+    floats with underscores (``1_000.5``), booleans (``yes``/``no``/``on``/
+    ``off`` are booleans; no field takes such a word as a string, so this
+    causes no trouble), null and timestamps. The resolver is added to this
+    subclass only; ``yaml.SafeLoader`` itself is left unchanged.
+    """
+
+
+#: YAML 1.2 core-schema floats, less the digit-only strings (the int resolver keeps those).
+_YAML12_FLOAT = re.compile(r"""^(?:[-+]?(?:\.[0-9]+|[0-9]+\.[0-9]*)(?:[eE][-+]?[0-9]+)?
+                               |[-+]?[0-9]+[eE][-+]?[0-9]+
+                               |[-+]?\.(?:inf|Inf|INF)
+                               |\.(?:nan|NaN|NAN))$""", re.X)
+ConfigLoader.add_implicit_resolver("tag:yaml.org,2002:float", _YAML12_FLOAT, list("-+0123456789."))
+
+
+def load_yaml(text: str | bytes) -> object:
+    """Parse YAML text with :class:`ConfigLoader` (YAML 1.2 floats); raises ``yaml.YAMLError``."""
+    return yaml.load(text, Loader=ConfigLoader)  # noqa: S506 -- ConfigLoader is a SafeLoader
 
 
 def read_yaml(path) -> object:
@@ -20,7 +58,7 @@ def read_yaml(path) -> object:
         raise ConfigError("", str(path), f"the file cannot be read ({exc.__class__.__name__}: "
                           f"{getattr(exc, 'strerror', None) or exc})", str(path)) from None
     try:
-        return yaml.safe_load(text)
+        return load_yaml(text)
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""

@@ -20,7 +20,7 @@ import numpy as np
 
 from .channels import Channels, LinkChannel, parse_jitter, parse_loss, parse_stale
 from .delay import delay_samples
-from .errors import ConfigError
+from .errors import ConfigError, quote
 from .fleet_reference import FleetReference, fleet_reference
 from .formations import Formation, formation_from_config
 from .io import read_yaml
@@ -237,7 +237,7 @@ def parse_types(value, field: str = "robots.types") -> tuple:
             from .errors import suggest
 
             if isinstance(value, str):
-                raise ConfigError(field, value, f"robot {n + 1}'s type {it!r} is unknown; allowed: "
+                raise ConfigError(field, value, f"robot {n + 1}'s type {quote(it)} is unknown; allowed: "
                                   f"{', '.join(allowed)}, joined by '-' (e.g. 'u-o-o-u')", hint=suggest(str(it), allowed))
             raise ConfigError(f"{field}[{n}]", it, f"unknown robot type; allowed: {', '.join(allowed)}",
                               hint=suggest(str(it), allowed))
@@ -256,15 +256,34 @@ def _perturbation(p, n: int, m: int, steps: int, types) -> Perturbation:
         raise ConfigError(join(f, "robot"), robot, f"must name a robot 1..{m}")
     start = number(p["start_step"], join(f, "start_step"), integer=True)
     stop = number(p["stop_step"], join(f, "stop_step"), integer=True)
+    if kind == "drive-away":
+        key, motion = "twist", vector(p["twist"], join(f, "twist"), 3)
+        if types[robot - 1] == "unicycle" and motion[1] != 0.0:
+            raise ConfigError(join(f, "twist"), list(motion),
+                              f"robot {robot} is a unicycle: the lateral speed s must be 0")
+    else:
+        key, motion = "velocity_mps", vector(p["velocity_mps"], join(f, "velocity_mps"), 2)
     if not (0 <= start < stop <= steps):
         raise ConfigError(join(f, "start_step" if not 0 <= start < steps else "stop_step"), [start, stop],
-                          f"the window [start_step, stop_step) must lie inside the run, 0 <= start < stop <= {steps}")
+                          f"the window [start_step, stop_step) must lie inside the run, 0 <= start < stop <= {steps}",
+                          hint=_window_hint(kind, robot, key, motion, stop - start, steps))
     if kind == "drive-away":
-        tw = vector(p["twist"], join(f, "twist"), 3)
-        if types[robot - 1] == "unicycle" and tw[1] != 0.0:
-            raise ConfigError(join(f, "twist"), list(tw), f"robot {robot} is a unicycle: the lateral speed s must be 0")
-        return Perturbation(kind, robot - 1, start, stop, twist=tw)
-    return Perturbation(kind, robot - 1, start, stop, velocity_mps=vector(p["velocity_mps"], join(f, "velocity_mps"), 2))
+        return Perturbation(kind, robot - 1, start, stop, twist=motion)
+    return Perturbation(kind, robot - 1, start, stop, velocity_mps=motion)
+
+
+def _window_hint(kind: str, robot: int, key: str, motion: tuple, length: int, steps: int) -> str:
+    """How to proceed when a perturbation lies outside the run (e.g. the paper's after ``time.steps=1000``).
+
+    ``--set`` replaces a whole value (it has no list indices), so the example gives
+    the whole list: this perturbation moved to start a quarter into the run.
+    """
+    start = steps // 4
+    stop = start + max(1, min(length, steps - start))
+    moved = (f"{{kind: {kind}, robot: {robot}, start_step: {start}, stop_step: {stop}, "
+             f"{key}: [{', '.join(repr(x) for x in motion)}]}}")
+    return (f"remove the perturbations with --set 'perturbations=[]', or replace the list with windows inside "
+            f"the run, e.g. --set 'perturbations=[{moved}]'")
 
 
 def _gains(cfg, field):
@@ -331,7 +350,7 @@ def _link_keys(e, f: str, topo: Topology, extra: tuple, form: str | None = None)
             number(v, f, integer=True)
         key = (int(r) - 1, int(s) - 1)
         if key not in topo.links:
-            raise ConfigError(f, [int(r), int(s)], f"there is no link {s} -> {r} in topology {topo.name!r}")
+            raise ConfigError(f, [int(r), int(s)], f"there is no link {s} -> {r} in topology {quote(topo.name)}")
         out.append(topo.link_index(*key))
     return out
 

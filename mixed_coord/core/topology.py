@@ -29,7 +29,7 @@ from pathlib import Path as FsPath
 
 import numpy as np
 
-from .errors import ConfigError
+from .errors import ConfigError, quote
 from .registry import Registry
 from .schema import check_keys, join, number
 
@@ -247,7 +247,7 @@ def topology_from_dict(cfg, default_gains: tuple[float, float], m: int | None = 
                                   f"coupling gains must be symmetric (k^ij = k^ji, Theorem 1): robots {i + 1} and "
                                   f"{j + 1} have k_x {kx[i, j]} vs {kx[j, i]}, k_y {ky[i, j]} vs {ky[j, i]}; "
                                   "set allow_asymmetric: true to run it anyway")
-            warnings.warn(f"topology {topo.name!r} has asymmetric coupling gains: Theorem 1 no longer applies",
+            warnings.warn(f"topology {quote(topo.name)} has asymmetric coupling gains: Theorem 1 no longer applies",
                           AsymmetricGainsWarning, stacklevel=2)
         return topo
     except ConfigError as exc:
@@ -267,4 +267,7 @@ def load_topology_file(path: FsPath, default_gains, m: int | None = None) -> Top
     from .io import read_yaml
 
     data = read_yaml(path)
+    if not isinstance(data, dict):
+        raise ConfigError("", data, "a topology file must be a YAML mapping, e.g. {robots: 4, edges: [[1, 2]]}",
+                          str(path))
     return topology_from_dict(data, default_gains, m, "", str(path))

@@ -23,7 +23,7 @@ import time
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
-from ..core.errors import ConfigError
+from ..core.errors import ConfigError, quote
 from ..core.io import atomic_write_text
 from .spec import Study
 
@@ -185,7 +185,7 @@ def prepare_dir(study: Study, out: Path) -> Journal:
             old = {}
         if old.get("fingerprint") != study.fingerprint:
             raise ConfigError("--out", str(out),
-                              f"this folder holds results of a different study ({old.get('name', '?')!r} from "
+                              f"this folder holds results of a different study ({quote(old.get('name', '?'))} from "
                               f"{old.get('source', '?')}, fingerprint {str(old.get('fingerprint', '?'))[:12]}); "
                               "the study file or its base scenario changed since: use another --out folder or "
                               "remove this one")

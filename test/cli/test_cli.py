@@ -1,4 +1,5 @@
 import json
+import re
 import math
 import subprocess
 import sys
@@ -8,6 +9,7 @@ import pytest
 
 from mixed_coord.cli import main
 from mixed_coord.core.metrics import p_form
+from mixed_coord.core.resources import config_dir
 from mixed_coord.core.scenario import load_scenario
 from mixed_coord.sim.engine import simulate
 from mixed_coord.sim.result import Result
@@ -141,3 +143,65 @@ def test_run_coupling_and_loss_options(tmp_path, capsys):
     p = subprocess.run([sys.executable, "-m", "mixed_coord.cli", "run", "--loss", "1.5"],
                        capture_output=True, text=True, timeout=120)
     assert p.returncode == 2 and "--loss: invalid value '1.5': must be a probability in [0, 1]" in p.stderr
+
+
+def test_set_reads_yaml_1_2_exponent_floats(capsys):
+    # PyYAML's YAML 1.1 reads '5e-3' as a string ("must be a number"); --set reads YAML 1.2 floats.
+    assert main(["run", "--set", "communication.tau_s=5e-3", *SHORT, "--json"]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    sc = load_scenario("paper", {"communication.tau_s": 0.005, "time.steps": 400, "perturbations": [
+        {"kind": "drive-away", "robot": 2, "start_step": 100, "stop_step": 150, "twist": [0.5, 0, 0]}]})
+    r = simulate(sc)
+    assert summary["tau_s"] == 0.005 and summary["p_form"] == p_form(r.q, r.q_ref)
+
+
+def _passwd_like(n):
+    lines, i = [], 0
+    while sum(len(x) + 1 for x in lines) < n:
+        lines.append(f"user{i}:x:{1000 + i}:{1000 + i}:User {i}:/home/user{i}:/bin/bash")
+        i += 1
+    return "\n".join(lines) + "\n"
+
+
+@pytest.mark.parametrize("content", [
+    _passwd_like(5000),                                    # one long plain scalar
+    "lorem ipsum dolor sit amet " * 190,                   # prose
+    "? " + "k" * 5000 + "\n: 1\nrobots: 4\n",              # a mapping with a 5000-character key
+    "robots: 4\nedges: [" + "[1, 2], " * 700 + "\n",       # malformed YAML
+], ids=["passwd", "prose", "long-key", "malformed"])
+def test_a_long_non_topology_file_gives_one_short_line(tmp_path, content):
+    f = tmp_path / "topo.txt"
+    f.write_text(content)
+    assert len(content) >= 5000
+    p = subprocess.run([sys.executable, "-m", "mixed_coord.cli", "run", "--topology", str(f)], capture_output=True,
+                       text=True, timeout=60)
+    assert p.returncode == 2 and p.stdout == ""
+    lines = p.stderr.splitlines()
+    assert len(lines) == 1 and len(lines[0].replace(str(f), "FILE")) < 300, p.stderr  # tmp paths vary in length
+    assert lines[0].startswith(f"mixed-coord: error: {f}: ") and "Traceback" not in p.stderr
+
+
+def test_a_shortened_paper_run_says_how_to_proceed_and_the_hint_works(capsys):
+    paper = str(config_dir() / "paper.yaml")
+    assert main(["run", paper, "--set", "time.steps=1000"]) == 2
+    err = capsys.readouterr().err
+    assert len(err.splitlines()) == 1 and "Traceback" not in err
+    assert "perturbations[0].start_step: invalid value [1500, 1700]" in err and "<= 1000" in err
+    suggested = re.findall(r"--set '([^']*)'", err)
+    assert suggested[0] == "perturbations=[]" and len(suggested) == 2
+    for value in suggested:  # every suggestion, as printed, gives a run that completes
+        assert main(["run", paper, "--set", "time.steps=1000", "--set", value, "--json"]) == 0, value
+        summary = json.loads(capsys.readouterr().out)
+        assert summary["status"] == "completed" and summary["samples"] == 1001
+    # The moved drive-away really is in the run: robot 2 goes off, so its error exceeds the unperturbed one.
+    sc = load_scenario(paper, {"time.steps": 1000, "perturbations": []})
+    moved = load_scenario(paper, {"time.steps": 1000, "perturbations": [
+        {"kind": "drive-away", "robot": 2, "start_step": 250, "stop_step": 450, "twist": [0.5, 0.0, 0.0]}]})
+    assert load_scenario(paper, {"time.steps": 1000, "perturbations": yaml_value(suggested[1])}) == moved
+    assert p_form(simulate(moved).q, moved.reference.q_ref) > p_form(simulate(sc).q, sc.reference.q_ref)
+
+
+def yaml_value(assignment):
+    from mixed_coord.core.io import load_yaml
+
+    return load_yaml(assignment.split("=", 1)[1])

@@ -137,3 +137,33 @@ def test_unreadable_and_malformed_files(tmp_path):
 def test_defaults_are_complete_sections():
     assert list(DEFAULTS) == ["schema_version", "name", "robots", "models", "time", "reference", "gains",
                               "coupling", "communication", "perturbations", "safety", "metrics"]
+
+
+def test_yaml_1_2_exponent_floats_load_like_their_decimals(tmp_path):
+    # PyYAML's YAML 1.1 reads '5e-3' as a string; the scenario loader reads YAML 1.2 floats.
+    f = tmp_path / "exp.yaml"
+    f.write_text("time: {ts_s: 1e-2, steps: 6e3}\ncommunication: {tau_s: 5e-3}\n"
+                 "gains:\n  unicycle: {k_y: 1E+2}\ncoupling: {k_x: 6e-2}\n")
+    g = tmp_path / "dec.yaml"
+    g.write_text("time: {ts_s: 0.01, steps: 6000}\ncommunication: {tau_s: 0.005}\n"
+                 "gains:\n  unicycle: {k_y: 100.0}\ncoupling: {k_x: 0.06}\n")
+    a, b = load_scenario(str(f)), load_scenario(str(g))
+    assert a == b and a.data == b.data
+    assert (a.ts_s, a.steps, a.tau_s, a.unicycle_gains[1]) == (0.01, 6000, 0.005, 100.0)
+    assert isinstance(a.steps, int) and a.link_delay_steps == (1,) * 12   # tau = 0.5 Ts rounds to 1 sample
+
+
+def test_a_window_outside_the_run_says_how_to_proceed():
+    with pytest.raises(ConfigError) as exc:
+        load_scenario("paper", {"time.steps": 1000})
+    text = str(exc.value)
+    assert exc.value.field == "perturbations[0].start_step" and "0 <= start < stop <= 1000" in text
+    assert "--set 'perturbations=[]'" in text
+    # The example moves this drive-away (robot 2, twist 0.5 m/s) inside the run: [250, 450).
+    assert ("--set 'perturbations=[{kind: drive-away, robot: 2, start_step: 250, stop_step: 450, "
+            "twist: [0.5, 0.0, 0.0]}]'") in text
+    with pytest.raises(ConfigError) as exc:
+        scenario_from_dict({"time": {"steps": 3}, "perturbations": [
+            {"kind": "push", "robot": 1, "start_step": 2, "stop_step": 9, "velocity_mps": [0.1, -0.2]}]})
+    assert ("start_step: 0, stop_step: 3, velocity_mps: [0.1, -0.2]" in str(exc.value)
+            and exc.value.field == "perturbations[0].stop_step")

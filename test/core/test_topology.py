@@ -75,3 +75,22 @@ def test_no_warning_for_symmetric_files():
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         generate("complete", 5, G)
+
+
+def test_topology_file_gains_in_exponent_form(tmp_path):
+    # '2e0' is a YAML 1.2 float (a string to PyYAML's YAML 1.1 loader).
+    f = tmp_path / "t.yaml"
+    f.write_text("robots: 3\nedges:\n  - {between: [1, 2], k_x: 2e0, k_y: 1.5e1}\n  - [2, 3]\n")
+    t = load_topology_file(f, G, 3)
+    ref = topology_from_dict({"robots": 3, "edges": [{"between": [1, 2], "k_x": 2.0, "k_y": 15.0}, [2, 3]]}, G, 3)
+    assert (t.links, t.gains) == (ref.links, ref.gains) and t.gains[0] == (2.0, 15.0)
+
+
+def test_a_topology_file_that_is_not_a_mapping(tmp_path):
+    f = tmp_path / "t.yaml"
+    f.write_text("just some words " * 300)
+    with pytest.raises(ConfigError) as exc:
+        load_topology_file(f, G, 4)
+    text = str(exc.value)
+    assert text.startswith(f"{f}: <top level>: invalid value 'just some words") and "(4799 characters)" in text
+    assert "must be a YAML mapping, e.g. {robots: 4, edges: [[1, 2]]}" in text and len(text) < 300

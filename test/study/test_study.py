@@ -116,6 +116,16 @@ def test_list_studies_and_bad_study_files(tmp_path, capsys):
     assert main(["study", "no-such-study"]) == 2
 
 
+def test_study_grid_values_in_exponent_form(tmp_path):
+    # '5e-3' is a YAML 1.2 float (a string to PyYAML's YAML 1.1 loader).
+    (tmp_path / "e.yaml").write_text("base: paper\naxes:\n  - field: communication.tau_s\n"
+                                     "    values: [0.0, 5e-3, 1E-2]\n  - field: time.steps\n    values: [4e3]\n")
+    st = load_study(str(tmp_path / "e.yaml"))
+    assert [r.overrides["communication.tau_s"] for r in st.runs] == [0.0, 0.005, 0.01]
+    assert [sc.tau_s for sc in st.scenarios] == [0.0, 0.005, 0.01]
+    assert [sc.link_delay_steps[0] for sc in st.scenarios] == [0, 1, 1] and st.scenarios[1].steps == 4000
+
+
 def _grid(pf):
     rows = []
     for (f, ty, to, tau), p in pf.items():
