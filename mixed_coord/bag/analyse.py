@@ -11,12 +11,11 @@ differences show whether the recorder and the offline metric agree.
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
 from ..core import topics as tp
-from ..core.metrics import coupling_power, lyapunov, p_form, pair_distance_errors, robot_table, summarize
+from ..core.metrics import (complete_samples, coupling_power, lyapunov, pair_distance_errors, robot_table,
+                            summarize)
 from ..core.scenario import Scenario, scenario_from_dict
 from .convert import bag_to_result
 from .reader import open_bag
@@ -46,10 +45,20 @@ def series_stats(t, x) -> dict | None:
             "max_abs": float(abs(xs[n])), "t_max_abs_s": float(ts[n]), "samples": int(ok.sum())}
 
 
-def running_p_form(q, q_ref) -> np.ndarray:
-    """(T,) P^form over samples 0..k for every k (what ``/formation/metrics`` carries), m."""
+def running_p_form(q, q_ref, complete=None) -> np.ndarray:
+    """(T,) P^form over samples 0..k for every k (what ``/formation/metrics`` carries), m.
+
+    ``complete`` (T,) bool: count only these samples (those where every robot is present), as the
+    supervisor does; NaN until the first.
+    """
     d = pair_distance_errors(q, q_ref)
-    mean2 = np.cumsum(d * d, axis=0) / np.arange(1, d.shape[0] + 1)[:, None]
+    if complete is None:
+        n = np.arange(1, d.shape[0] + 1)
+    else:
+        d = np.where(complete[:, None], d, 0.0)
+        n = np.cumsum(complete)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        mean2 = np.cumsum(d * d, axis=0) / n[:, None]
     return np.sum(np.sqrt(mean2), axis=-1)
 
 
@@ -89,8 +98,8 @@ def analyse_bag(path, scenario: Scenario | None = None) -> dict:
         ``tau_s``, ``engine``; every key of ``summarize`` (``p_form``,
         ``samples``, ``rms_position_error_m``, ``max_position_error_m``,
         ``status``, re-settling times); ``gaps``; ``p_form_complete_samples``
-        (over the samples where every robot is present; equals ``p_form``
-        without gaps); ``lyapunov`` and ``coupling_power``
+        (the same as ``p_form``, which is taken over the samples where every
+        robot is present, ``complete_samples`` of them); ``lyapunov`` and ``coupling_power``
         (:func:`series_stats`); ``recorded`` (last ``/formation/metrics``
         message: ``p_form``, ``sample_index``, ``samples``, ``lyapunov_v``,
         ``coupling_power``; None if the bag has none) and ``difference``
@@ -104,8 +113,7 @@ def analyse_bag(path, scenario: Scenario | None = None) -> dict:
            "formation": sc.formation.name, "tau_s": sc.tau_s, "engine": result.meta.get("engine")}
     out.update(summarize(result, sc.perturbations, sc.ts_s))
     out["gaps"] = result.meta.get("gaps", {})
-    full = np.all(np.isfinite(result.q[..., :2]) & np.isfinite(result.q_ref[..., :2]), axis=(1, 2))
-    out["p_form_complete_samples"] = p_form(result.q[full], result.q_ref[full]) if full.any() else math.nan
+    out["p_form_complete_samples"] = out["p_form"]
     V = lyapunov(result.e)
     phi = coupling_power(result.e[:T - 1], result.coupling)
     out["lyapunov"] = series_stats(result.t, V)
@@ -121,7 +129,8 @@ def analyse_bag(path, scenario: Scenario | None = None) -> dict:
                        "coupling_power": float(rec["coupling_power"][last])}
     k = rec["sample_index"]
     inside = k < T
-    running = running_p_form(result.q, result.q_ref)
+    complete = complete_samples(result)
+    running = running_p_form(result.q, result.q_ref, None if complete is Ellipsis else complete)
     phi_full = np.append(phi, np.nan)  # no command, hence no φ, at the last sample
     out["difference"] = {
         "p_form": out["p_form"] - out["recorded"]["p_form"],
@@ -141,15 +150,19 @@ def _fmt(v, spec=".6g") -> str:
     return format(v, spec) if isinstance(v, (int, float)) else str(v)
 
 
+def _over(a: dict) -> str:
+    """'6001 samples', or '5890 of 6001 samples (where every robot is present)'."""
+    n, c = a["samples"], a.get("complete_samples", a["samples"])
+    return f"{n} samples" if c == n else f"{c} of {n} samples (where every robot is present)"
+
+
 def format_analysis(a: dict) -> str:
     """``analyse_bag``'s report as the text ``mixed-coord bag analyse`` prints."""
     lines = [f"bag {a['bag']}: scenario {a['scenario']}, types {a['types']}, topology {a['topology']}, "
              f"formation {a['formation']}, tau {a['tau_s']:g} s, engine {a['engine']}",
-             f"P_T^form = {a['p_form']:.12g} m recomputed over {a['samples']} samples ({a['status']})"]
+             f"P_T^form = {a['p_form']:.12g} m recomputed over {_over(a)} ({a['status']})"]
     if a.get("message"):
         lines.append(f"  {a['message']}")
-    if a["gaps"]:
-        lines.append(f"  over the samples where every robot is present: {a['p_form_complete_samples']:.12g} m")
     rec, diff = a.get("recorded"), a.get("difference")
     if rec is not None:
         lines.append(f"P_T^form = {rec['p_form']:.12g} m recorded on /formation/metrics at sample "

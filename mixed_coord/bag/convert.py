@@ -9,7 +9,7 @@ t_k = k Ts in sim time):
 - ``/robot_<i>/odom``: nav_msgs/msg/Odometry, 0..N;
 - ``/robot_<i>/reference``: geometry_msgs/msg/PoseStamped, 0..N;
 - ``/robot_<i>/tracking_error``: mixed_coord_msgs/msg/TrackingError, 0..N;
-- ``/robot_<i>/cmd_vel``: geometry_msgs/msg/Twist, 0..N-1;
+- ``/robot_<i>/cmd_vel``: geometry_msgs/msg/TwistStamped (``robot_<i>/base_link``), 0..N-1;
 - ``/robot_<i>/coupling``: geometry_msgs/msg/Vector3Stamped, 0..N-1;
 - ``/robot_<i>/neighbour_errors``: mixed_coord_msgs/msg/NeighbourErrors, 0..N-1;
 - ``/formation/metrics``: mixed_coord_msgs/msg/FormationMetrics, 0..N (running P^form).
@@ -32,8 +32,9 @@ import yaml
 
 from ..core import topics as tp
 from ..core.errors import ConfigError
+from ..core.io import load_yaml
 from ..core.laws import received_in_own_frame, shared_error
-from ..core.metrics import MetricsAccumulator, pair_indices, settle_windows
+from ..core.metrics import MetricsAccumulator, gaps_text, pair_indices, settle_windows
 from ..core.scenario import Scenario, scenario_from_dict
 from ..sim.result import Result
 from .reader import SCENARIO_TOPIC, open_bag, resolve_bag, is_finished
@@ -115,6 +116,7 @@ def _write_result(w: BagWriter, result: Result, sc: Scenario, T: int, m: int, li
     Time, Header = ty["builtin_interfaces/msg/Time"], ty["std_msgs/msg/Header"]
     Vec3, Point, Quat = ty["geometry_msgs/msg/Vector3"], ty["geometry_msgs/msg/Point"], ty["geometry_msgs/msg/Quaternion"]
     Pose, Twist = ty["geometry_msgs/msg/Pose"], ty["geometry_msgs/msg/Twist"]
+    TwistSt = ty[tp.CMD_VEL_TYPE]
     PoseCov, TwistCov = ty["geometry_msgs/msg/PoseWithCovariance"], ty["geometry_msgs/msg/TwistWithCovariance"]
     Odom, PoseSt, Vec3St = ty[tp.ODOM_TYPE], ty[tp.REFERENCE_TYPE], ty[tp.COUPLING_TYPE]
     TE, NE, FM = ty[tp.TRACKING_ERROR_TYPE], ty[tp.NEIGHBOUR_ERRORS_TYPE], ty[tp.METRICS_TYPE]
@@ -168,7 +170,7 @@ def _write_result(w: BagWriter, result: Result, sc: Scenario, T: int, m: int, li
                 e_x=sent[k][i][0], e_y=sent[k][i][1], e_theta=e[k][i][2], frame=tfr), t_ns)
             if not has_cmd:
                 continue
-            w.write_msg(topic[i, "cmd_vel"], twist, t_ns)
+            w.write_msg(topic[i, "cmd_vel"], TwistSt(header=header(k, tp.body_frame(i + 1)), twist=twist), t_ns)
             w.write_msg(topic[i, "coupling"], Vec3St(header=header(k, fid), vector=Vec3(
                 x=cp[k][i][0], y=cp[k][i][1], z=0.0)), t_ns)
             entries = []
@@ -231,7 +233,7 @@ def scenario_of_bag(path) -> Scenario:
     """
     for msg in open_bag(path, topics=[SCENARIO_TOPIC]):
         try:
-            raw = yaml.safe_load(msg.message.data)
+            raw = load_yaml(msg.message.data)
         except yaml.YAMLError as exc:
             raise ConfigError("BAG", str(path), f"its {SCENARIO_TOPIC} message is not YAML ({exc})") from None
         return scenario_from_dict(raw, source=f"{path} ({SCENARIO_TOPIC})")
@@ -255,11 +257,14 @@ def bag_to_result(path, scenario: Scenario | None = None) -> Result:
         T = 1 + the last sample any robot's odom, reference or tracking error
         reaches. Poses from odometry (θ from the quaternion, unwrapped along time
         and anchored at the initial heading so it is continuous), references (θ in
-        (-π, π]), errors, twists from ``cmd_vel`` (sample = round(log time / Ts),
+        (-π, π]), errors, twists from ``cmd_vel`` (a plain Twist: sample = round(log time / Ts),
         after removing the robot's median log-time-minus-stamp offset of its
         odometry), inputs from the twists (``model.input_for_twist``, padded to 3),
         coupling, held neighbour errors (newest sender sample per link as of each
-        sample, NaN before the first). Missing samples are NaN; ``meta['gaps']`` maps
+        sample, NaN before the first). Every message is attributed to its sample by
+        its header stamp (tracking errors by their sample index), never by when the
+        recorder logged it; only a plain unstamped ``Twist`` on cmd_vel (a bag of
+        another recorder) falls back to its log time. Missing samples are NaN; ``meta['gaps']`` maps
         a robot (1-based) to its [(first, last)] missing sample ranges; status is
         'incomplete' when samples are missing, otherwise the recorded one.
     """
@@ -283,7 +288,13 @@ def bag_to_result(path, scenario: Scenario | None = None) -> Result:
         i, name = which
         o = msg.message
         if name == "cmd_vel":
-            cmds[i].append((msg.log_time_ns, o.linear.x, o.linear.y, o.angular.z))
+            if hasattr(o, "header"):  # TwistStamped: the sample is its stamp
+                tw = o.twist
+                k = _sample(o.header.stamp, ts_ns)
+                if 0 <= k <= N:
+                    twists[k, i] = (tw.linear.x, tw.linear.y, tw.angular.z)
+            else:  # a plain Twist (bags of other recorders): attributed by log time
+                cmds[i].append((msg.log_time_ns, o.linear.x, o.linear.y, o.angular.z))
             continue
         if name == "neighbour_errors":
             deliveries[i].append((int(o.sample_index), [(int(x.robot_id) - 1, int(x.sample_index), x.e_x, x.e_y)
@@ -409,14 +420,14 @@ def _gaps(q, qr, e, twists, coupling) -> dict:
 
 def _status(custom: dict, finished: bool, T: int, N: int, gaps: dict) -> tuple[str, str]:
     recorded = custom.get("mixed_coord.status") or ""
-    notes = [custom.get("mixed_coord.message") or ""]
+    # an incomplete run's recorded message names its gaps, which are recomputed here from what the bag holds
+    notes = [custom.get("mixed_coord.message") or ""] if recorded != "incomplete" else []
     if not finished:
         notes.append("recovered from a bag whose writer did not close it")
     if T < N + 1 and recorded != "diverged":
         notes.append(f"the bag ends at sample {T - 1} of {N}")
     if gaps:
-        notes.append("missing samples: " + "; ".join(
-            f"robot {r} " + ", ".join(f"{a}..{b}" for a, b in rs) for r, rs in sorted(gaps.items())))
+        notes.append("missing samples: " + gaps_text(gaps))
     message = "; ".join(x for x in notes if x)
     if recorded == "diverged":
         return "diverged", message

@@ -310,9 +310,9 @@ class BagWriter:
             ROS 2 CDR with its 4-byte encapsulation header, e.g. what an rclpy
             ``raw=True`` subscription gives or ``rclpy.serialization.serialize_message``.
         log_time_ns : int
-            Receive / record time (ns). mixed_coord records the sample time
-            t_k = k Ts here so that topics without a header (``cmd_vel``) map to
-            samples; any monotone clock works for replay.
+            Receive / record time (ns): the sample time t_k = k Ts in lock-step, the
+            wall-clock receive time in real time (readers attribute messages to
+            samples by their stamps, not by this); any monotone clock works for replay.
         publish_time_ns : int, optional
             Send time (ns); default ``log_time_ns``.
         """

@@ -15,8 +15,13 @@ recorded bag into a Result and writes, in ``--out DIR``:
   command line, pid and exit status of every node (a node can be restarted
   by hand with the same command); ``logs/<node>.log``: each node's output.
 
-Exit status: 0 the run completed, 1 it failed (a node stopped answering,
-divergence), 2 bad input, 130 interrupted.
+Exit status (:data:`EXIT_TEXT`): 0 the run completed with every sample of
+every robot; 3 a real-time run that ran to its end with samples missing
+(a robot that was not running, or whose messages were lost: P_T^form is
+taken over the samples where every robot is present, and the summary says
+how many those are and which are missing); 1 it failed (a node stopped
+answering in lock-step, divergence, no verdict); 2 bad input; 130
+interrupted.
 """
 
 from __future__ import annotations
@@ -34,6 +39,14 @@ from .common import add_scenario_arguments, number_type, scenario_from_args
 from .run import _jsonable, format_table, summary_for
 
 DISCOVERY_RANGES = ("LOCALHOST", "SUBNET", "OFF", "SYSTEM_DEFAULT")
+EXIT_OK, EXIT_FAILED, EXIT_INCOMPLETE, EXIT_INTERRUPTED = 0, 1, 3, 130
+#: what each exit status of ``launch`` means (the README's table)
+EXIT_TEXT = {EXIT_OK: "completed: every sample of every robot is in the bag and the metrics",
+             EXIT_FAILED: "failed: a node stopped answering (lock-step), the run diverged, or there is no verdict",
+             2: "bad input: nothing was started",
+             EXIT_INCOMPLETE: "incomplete (real time): the run ended with samples missing; P_T^form is taken over "
+                              "the samples where every robot is present",
+             EXIT_INTERRUPTED: "interrupted (Ctrl-C, SIGTERM): every node was stopped"}
 MODES = ("lockstep", "realtime")
 
 
@@ -50,8 +63,9 @@ def add_arguments(p) -> None:
     p.add_argument("--startup-timeout", type=_positive, default=None, metavar="S",
                    help="how long the nodes may take to start and discover each other (default 60 s, or "
                    "2 s per node for graphs of more than 28 robots: 64 robots start in ~60 s on 2 cores)")
-    p.add_argument("--start-delay", type=_positive, default=5.0, metavar="S",
-                   help="real-time: sample 0 starts S seconds after launch (default 5)")
+    p.add_argument("--start-delay", type=_nonneg, default=0.0, metavar="S",
+                   help="real-time: sample 0 starts no earlier than S seconds after launch (default 0); it starts "
+                   "once every node is ready, and the supervisor announces the instant on /realtime/start")
     p.add_argument("--stale-after", type=_nonneg, default=0.0, metavar="S",
                    help="real-time: robots drop held neighbour values older than S seconds (default 0: keep the last "
                    "one, as lock-step always does)")
@@ -217,7 +231,7 @@ def run(args) -> int:
     atomic_write_text(sc_path, sc.to_yaml())
     env = graph_env(args)
     add_discovery_profile(env, out, sc.m + 2)
-    start_ns = time.monotonic_ns() + int(args.start_delay * 1e9) if args.mode == "realtime" else 0
+    start_ns = time.monotonic_ns() + int(args.start_delay * 1e9) if args.mode == "realtime" and args.start_delay else 0
     cmds = node_commands(sc_path, bag, status_path, sc.m, args.mode, start_ns, args)
     nodes = [NodeProcess(name, argv, out / "logs" / f"{name}.log") for name, argv in cmds.items()]
     by_name = {n.name: n for n in nodes}
@@ -250,7 +264,7 @@ def run(args) -> int:
     if stop.signal is not None:
         print(f"mixed-coord launch: interrupted ({signal.Signals(stop.signal).name}); all nodes stopped",
               file=sys.stderr)
-        return 130
+        return EXIT_INTERRUPTED
     return _finish(sc, args, out, bag, status_path, nodes, wall, died)
 
 
@@ -283,10 +297,10 @@ def _finish(sc, args, out: Path, bag: Path, status_path: Path, nodes, wall: floa
                  f"see {sup.log_path}"}
     graph["launch_wall_s"] = wall
     graph["died"] = died
+    died_text = "; ".join(f"{name} (pid {next(n.pid for n in nodes if n.name == name)}) {_exit_text(rc)} before "
+                          "the end" for name, rc in died.items())
     if died:
-        graph["message"] = (graph.get("message") or "") + " [" + "; ".join(
-            f"{name} (pid {next(n.pid for n in nodes if n.name == name)}) {_exit_text(rc)} before the end"
-            for name, rc in died.items()) + "]"
+        graph["message"] = (graph.get("message") or "") + " [" + died_text + "]"
     graph["nodes"] = {n.name: {"pid": n.pid, "returncode": n.returncode, "stats": n.stats()} for n in nodes}
     result = None
     try:
@@ -298,6 +312,8 @@ def _finish(sc, args, out: Path, bag: Path, status_path: Path, nodes, wall: floa
         if graph.get("status") in ("failed", "diverged", "interrupted"):
             meta["status"] = graph["status"]
             meta["message"] = "; ".join(x for x in (graph.get("message"), meta.get("message")) if x)
+        elif died:  # why samples are missing
+            meta["message"] = "; ".join(x for x in (meta.get("message"), died_text) if x)
         result = type(result)(**{k: getattr(result, k) for k in ("t", "q", "q_ref", "e", "inputs", "twists",
                                                                 "coupling", "received", "links")}, meta=meta)
         result.save(out / "result.npz")
@@ -317,4 +333,13 @@ def _finish(sc, args, out: Path, bag: Path, status_path: Path, nodes, wall: floa
           + (f" at {rate:.0f} samples/s" if rate else "")
           + (f"; {graph['message']}" if graph.get("message") else ""), file=sys.stderr)
     print(f"wrote {out}/result.npz, summary.json, scenario.yaml, bag/", file=sys.stderr)
-    return 0 if graph.get("status") == "completed" and result is not None else 1
+    return exit_status(graph.get("status"), s.get("status") if result is not None else None)
+
+
+def exit_status(graph_status, result_status) -> int:
+    """launch's exit status (:data:`EXIT_TEXT`) from the supervisor's verdict and the bag's Result status."""
+    if result_status is None or graph_status not in ("completed", "incomplete"):
+        return EXIT_FAILED
+    if result_status in ("failed", "diverged"):
+        return EXIT_FAILED
+    return EXIT_OK if graph_status == "completed" and result_status == "completed" else EXIT_INCOMPLETE

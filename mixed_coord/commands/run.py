@@ -47,6 +47,8 @@ def format_table(sc, s: dict) -> str:
     lines = [f"scenario {s['scenario']}: types {s['types']}, topology {s['topology']}, formation {s['formation']}, "
              f"tau {s['tau_s']:g} s{law}{ch}, {sc.steps} steps of {sc.ts_s:g} s",
              f"P_T^form = {s['p_form']:.12g} m   ({s['status']})"]
+    if s.get("complete_samples", s.get("samples")) != s.get("samples"):
+        lines.append(f"  over the {s['complete_samples']} of {s['samples']} samples where every robot is present")
     if s.get("message"):
         lines.append(f"  {s['message']}")
     lines += robot_table(s, sc.types)

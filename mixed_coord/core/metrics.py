@@ -207,8 +207,28 @@ class MetricsAccumulator:
         return out
 
 
+def gaps_text(gaps: dict) -> str:
+    """'robot 2 150..260 (111 samples); robot 3 ...' of gaps {robot (1-based): [(first, last), ...]}."""
+    return "; ".join(f"robot {r} " + ", ".join(f"{a}..{b}" for a, b in rs)
+                     + f" ({sum(b - a + 1 for a, b in rs)} samples)" for r, rs in sorted(gaps.items(), key=lambda x: int(x[0])))
+
+
+def complete_samples(result):
+    """The samples P_T^form is taken over: ``...`` (all) unless ``result.meta['gaps']`` says samples are
+    missing (a recorded real-time run), then the (T,) mask of the samples where every robot's pose and
+    tracking error are there, the samples the supervisor's running metrics use."""
+    if not result.meta.get("gaps"):
+        return Ellipsis
+    return np.all(np.isfinite(result.q[..., 0]) & np.isfinite(result.e[..., 0]) & np.isfinite(result.q_ref[..., 0]),
+                  axis=1)
+
+
 def summarize(result, perturbations=None, ts_s: float | None = None, pairs=None) -> dict:
     """Summary of a Result: p_form, per-robot RMS and max error, re-settling times.
+
+    ``p_form`` and the per-robot RMS and maximum errors are taken over the samples where every robot is
+    present (:func:`complete_samples`: all of them unless the Result records gaps), ``complete_samples``
+    says how many those are.
 
     Parameters
     ----------
@@ -222,11 +242,16 @@ def summarize(result, perturbations=None, ts_s: float | None = None, pairs=None)
     """
     q, qr = result.q, result.q_ref
     ts = ts_s if ts_s is not None else (float(result.t[1] - result.t[0]) if len(result.t) > 1 else 0.0)
+    complete = complete_samples(result)
+    qc, qrc = (q, qr) if complete is Ellipsis else (q[complete], qr[complete])
+    some = qc.shape[0] > 0
+    nan_m = [math.nan] * q.shape[1]
     out = {
-        "p_form": p_form(q, qr, pairs),
+        "p_form": p_form(qc, qrc, pairs) if some else math.nan,
         "samples": int(q.shape[0]),
-        "rms_position_error_m": rms_position_error(q, qr).tolist(),
-        "max_position_error_m": max_position_error(q, qr).tolist(),
+        "complete_samples": int(qc.shape[0]),
+        "rms_position_error_m": rms_position_error(qc, qrc).tolist() if some else nan_m,
+        "max_position_error_m": max_position_error(qc, qrc).tolist() if some else nan_m,
         "status": result.meta.get("status", "completed"),
     }
     if result.meta.get("message"):

@@ -10,7 +10,7 @@ from __future__ import annotations
 WORLD_FRAME = "map"
 
 ODOM_TYPE = "nav_msgs/msg/Odometry"
-CMD_VEL_TYPE = "geometry_msgs/msg/Twist"
+CMD_VEL_TYPE = "geometry_msgs/msg/TwistStamped"
 REFERENCE_TYPE = "geometry_msgs/msg/PoseStamped"
 COUPLING_TYPE = "geometry_msgs/msg/Vector3Stamped"
 TRACKING_ERROR_TYPE = "mixed_coord_msgs/msg/TrackingError"

@@ -22,10 +22,14 @@ from ..core.errors import ConfigError
 from ..core.scenario import load_scenario
 from .loop import WaitLoop
 from .messages import StepDone, step_done_msg
-from .names import FINISHED_TOPIC, MODES, READY_TOPIC, STATS_PREFIX
+from .names import FINISHED_TOPIC, MODES, READY_TOPIC, START_MARGIN_S, START_TOPIC, STATS_PREFIX
 from .qos import LATCHED
 
 EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130
+#: a ticker before the start is announced: sample 0 lies this far ahead (no sample has begun)
+_NOT_STARTED_NS = 10**18
+#: a node that finds the run under way waits at most this long for its endpoints before it joins
+_JOIN_GRACE_NS = 1_000_000_000
 
 
 class BadParameter(ConfigError):
@@ -36,8 +40,9 @@ class Ticker:
     """Real-time sample clock: sample k starts at ``start_ns + k Ts`` on CLOCK_MONOTONIC.
 
     Every process on the machine reads the same CLOCK_MONOTONIC, so nodes
-    started with the same ``start_time_ns`` agree on k without exchanging a
-    message (``time.monotonic_ns()`` in Python).
+    given the same start instant (the supervisor's announcement on
+    ``/realtime/start``) agree on k without exchanging a message
+    (``time.monotonic_ns()`` in Python).
     """
 
     def __init__(self, start_ns: int, ts_s: float):
@@ -74,8 +79,18 @@ class GraphNode(Node):
 
     Parameters (ROS parameters, read-only, declared with descriptions):
     ``scenario`` (path to a scenario YAML), ``mode`` (lockstep | realtime),
-    ``start_time_ns`` (real-time mode: CLOCK_MONOTONIC time of sample 0, ns),
+    ``start_time_ns`` (real-time mode: the earliest CLOCK_MONOTONIC time of sample 0, ns),
     ``timeout_s`` (how long to wait for the graph before giving up).
+
+    Real time starts like lock-step: each node announces on ``/lockstep/ready``
+    once its endpoints are matched; the supervisor, once every node is ready (or
+    its start-up timeout has passed), announces the start instant on
+    ``/realtime/start`` (no earlier than ``start_time_ns``, and
+    :data:`~mixed_coord.nodes.names.START_MARGIN_S` after the announcement), and
+    every node ticks from that instant (:meth:`begin_realtime`). A node that
+    starts when the run is under way gets the announcement (transient local)
+    and joins at the current sample. So a slow start-up (a loaded machine)
+    postpones the run instead of losing its first samples.
     """
 
     def __init__(self, name: str, default_timeout_s: float = 30.0):
@@ -85,8 +100,10 @@ class GraphNode(Node):
         self.mode = self.param("mode", "lockstep", "time mode: 'lockstep' (simulated time on /clock, one "
                                "barrier per sample, results identical to 'mixed-coord run') or 'realtime' (each "
                                "node ticks at Ts on CLOCK_MONOTONIC from start_time_ns)")
-        self.start_time_ns = self.param("start_time_ns", 0, "real-time mode: CLOCK_MONOTONIC time of sample 0 "
-                                        "in ns (time.monotonic_ns()); 0: two seconds after this node starts")
+        self.start_time_ns = self.param("start_time_ns", 0, "real-time mode: the earliest CLOCK_MONOTONIC time "
+                                        "of sample 0 in ns (time.monotonic_ns()); the supervisor starts the run "
+                                        "there, or once every node is ready if that is later; 0: once every node "
+                                        "is ready")
         self.timeout_s = self.param("timeout_s", float(default_timeout_s), "seconds without progress after "
                                     "which this node gives up and exits with status 1")
         if self.mode not in MODES:
@@ -100,13 +117,17 @@ class GraphNode(Node):
         self.N = self.sc.steps
         self.m = self.sc.m
         self.realtime = self.mode == "realtime"
-        if self.realtime and self.start_time_ns <= 0:
-            self.start_time_ns = time.monotonic_ns() + 2_000_000_000
-        self.ticker = Ticker(self.start_time_ns, self.ts)
+        # real time: no sample has begun until the start is announced (begin_realtime)
+        self.ticker = Ticker(time.monotonic_ns() + _NOT_STARTED_NS, self.ts)
+        self.start_ns = None
+        self.first_k = None
         self.loop = WaitLoop(self)
         self.finished = False
         self._ready_pub = self.create_publisher(StepDone, READY_TOPIC, LATCHED)
         self.loop.subscribe(StepDone, FINISHED_TOPIC, self._on_finished, LATCHED)
+        if self.realtime:
+            self._start_pub = None
+            self.loop.subscribe(StepDone, START_TOPIC, self._on_start, LATCHED)
 
     def param(self, name: str, default, description: str):
         desc = ParameterDescriptor(description=description, read_only=True)
@@ -114,6 +135,51 @@ class GraphNode(Node):
 
     def _on_finished(self, msg) -> None:
         self.finished = True
+
+    def _on_start(self, msg) -> None:
+        self._set_start(msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec)
+
+    def _set_start(self, start_ns: int) -> None:
+        if self.start_ns is not None:
+            return
+        self.start_ns = int(start_ns)
+        self.ticker = Ticker(self.start_ns, self.ts)
+        # told before sample 0 began: this node runs from sample 0 even if it wakes late for it (the ticks
+        # it missed are caught up); told later (started when the run was under way): it joins where it is
+        self.first_k = 0 if time.monotonic_ns() < self.start_ns else None
+
+    def begin_realtime(self, node_id: int, checks) -> bool:
+        """Real time, before the first tick: wait for ``checks`` (endpoints matched; bounded by timeout_s,
+        and only briefly once the run is under way), announce readiness, wait for the start instant.
+
+        False if no start was announced within timeout_s (or on shutdown).
+        """
+        def under_way():
+            return self.start_ns is not None and time.monotonic_ns() > self.start_ns + _JOIN_GRACE_NS
+
+        def failing():
+            return [what for what, fn in checks if not fn()]
+
+        self.loop.spin_until(lambda: not failing() or under_way(), self.timeout_s)
+        if failing() and not under_way():
+            self.get_logger().warning(f"starting without: {'; '.join(failing())}")
+        self.announce_ready(node_id)
+        if not self.loop.spin_until(lambda: self.start_ns is not None, self.timeout_s):
+            if self.loop.ok():
+                self.get_logger().error(f"no start announced on {START_TOPIC} within {self.timeout_s:g} s")
+            return False
+        return True
+
+    def announce_start(self, earliest_ns: int) -> int:
+        """The supervisor: announce sample 0 at max(earliest_ns, now + START_MARGIN_S) and use it; returns it."""
+        start = max(int(earliest_ns), time.monotonic_ns() + int(START_MARGIN_S * 1e9))
+        if self._start_pub is None:
+            self._start_pub = self.create_publisher(StepDone, START_TOPIC, LATCHED)
+        msg = step_done_msg(0xFFFFFFFF, self.get_name(), 0, self.ts)
+        msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(start, 1_000_000_000)
+        self._start_pub.publish(msg)
+        self._set_start(start)
+        return start
 
     def wait_finished(self) -> int:
         """After its last sample: wait (bounded by timeout_s) for the supervisor's end of run; the exit status."""

@@ -139,12 +139,16 @@ class OdomEncoder:
                                     u, s, 0.0, 0.0, 0.0, r, *_ZEROS36)
 
 
-_TWIST = cdr_struct(["d"] * 6)
+class TwistStampedEncoder:
+    """geometry_msgs/TwistStamped with a fixed frame id: ``encode(t_ns, u, s, r)``, linear (u, s, 0), angular
+    (0, 0, r)."""
 
+    def __init__(self, frame_id: str):
+        self.frame = _string_field(frame_id)
+        self.s = cdr_struct(["i", "I", ("str", self.frame[0])] + ["d"] * 6)
 
-def twist_cdr(u: float, s: float, r: float) -> bytes:
-    """geometry_msgs/Twist: linear (u, s, 0), angular (0, 0, r)."""
-    return CDR_LE + _TWIST.pack(u, s, 0.0, 0.0, 0.0, r)
+    def encode(self, t_ns: int, u: float, s: float, r: float) -> bytes:
+        return CDR_LE + self.s.pack(*_sec_nsec(t_ns), *self.frame, u, s, 0.0, 0.0, 0.0, r)
 
 
 class Vector3StampedEncoder:

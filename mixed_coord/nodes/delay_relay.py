@@ -21,8 +21,8 @@ pop the arrivals at k and publish exactly one NeighbourErrors per receiver
 for sample k, empty or not (the receiver's "deliveries complete" marker).
 Nothing is published for k = N (robots only measure then).
 
-Real-time: the relay keeps its own sample clock (CLOCK_MONOTONIC from
-``start_time_ns``, like every node). A sample sampled at t_k is released at
+Real-time: the relay keeps its own sample clock (CLOCK_MONOTONIC from the
+announced start, like every node). A sample sampled at t_k is released at
 the first moment both it has been received and the relay's clock has
 reached sample k + d: at once on receipt if that sample has passed (τ = 0:
 immediately; the errors that are ready together are taken first and released
@@ -177,13 +177,19 @@ class DelayRelay(GraphNode):
             self.print_stats(self.stats())
         return status
 
-    def _run_lockstep(self) -> int:
-        log = self.get_logger()
+    def _matched(self):
         checks = [(f"robot_{j + 1}'s tracking_error", (lambda s: lambda: s.get_publisher_count() >= 1)(s))
                   for j, s in enumerate(self.subs)]
         checks += [(f"robot_{i + 1} on neighbour_errors",
                     (lambda p: lambda: p.get_subscription_count() >= 1)(p)) for i, p in enumerate(self.pubs)]
-        checks.append(("the supervisor on " + RELAY_DONE_TOPIC, lambda: self.pub_done.get_subscription_count() >= 1))
+        if not self.realtime:
+            checks.append(("the supervisor on " + RELAY_DONE_TOPIC,
+                           lambda: self.pub_done.get_subscription_count() >= 1))
+        return checks
+
+    def _run_lockstep(self) -> int:
+        log = self.get_logger()
+        checks = self._matched()
         missing = self.wait_matched(checks, self.timeout_s)
         if missing:
             log.error(f"gave up after {self.timeout_s:g} s waiting for: {'; '.join(missing)}")
@@ -217,6 +223,8 @@ class DelayRelay(GraphNode):
         return ok
 
     def _run_realtime(self) -> int:
+        if not self.begin_realtime(RELAY_ID, self._matched()):
+            return EXIT_FAILED if self.loop.ok() else EXIT_INTERRUPTED
         t = self.ticker
         stats_every = max(1, int(round(1.0 / self.ts)))
         next_k = None
@@ -228,7 +236,7 @@ class DelayRelay(GraphNode):
                     if not self._spin(t.deadline_ns(0) - now):
                         return EXIT_INTERRUPTED
                     continue
-                next_k = kn
+                next_k = kn if self.first_k is None else self.first_k
             deadline = t.deadline_ns(next_k)
             if now < deadline:
                 if not self._spin(deadline - now):

@@ -10,7 +10,7 @@ from __future__ import annotations
 import math
 
 from builtin_interfaces.msg import Time
-from geometry_msgs.msg import PoseStamped, Twist, Vector3Stamped
+from geometry_msgs.msg import PoseStamped, TwistStamped, Vector3Stamped
 from mixed_coord_msgs.msg import FormationMetrics, LinkStats, NeighbourErrors, StepDone, TrackingError
 from nav_msgs.msg import Odometry
 from rosgraph_msgs.msg import Clock
@@ -20,7 +20,7 @@ from ..core.topics import WORLD_FRAME, body_frame, sample_time_ns
 
 __all__ = ["Clock", "FormationMetrics", "LinkStats", "NeighbourErrors", "Odometry", "PoseStamped", "SampleRecord",
            "StepDone",
-           "TrackingError", "Twist", "Vector3Stamped", "clock_msg", "coupling_msg", "cmd_vel_msg", "link_stats_msg",
+           "TrackingError", "TwistStamped", "Vector3Stamped", "clock_msg", "coupling_msg", "cmd_vel_msg", "link_stats_msg",
            "odom_msg", "pose_msg", "stamp", "stamp_ns", "step_done_msg", "tracking_error_msg", "yaw_of"]
 
 
@@ -70,12 +70,15 @@ def pose_msg(k: int, ts_s: float, q) -> PoseStamped:
     return msg
 
 
-def cmd_vel_msg(twist) -> Twist:
-    """Body twist (u, s, r): linear.x = u, linear.y = s, angular.z = r."""
-    msg = Twist()
-    msg.linear.x = float(twist[0])
-    msg.linear.y = float(twist[1])
-    msg.angular.z = float(twist[2])
+def cmd_vel_msg(robot: int, k: int, ts_s: float, twist) -> TwistStamped:
+    """Body twist (u, s, r) applied from t_k, in ``robot_<i>/base_link``: linear.x = u, linear.y = s,
+    angular.z = r."""
+    msg = TwistStamped()
+    msg.header.stamp = stamp(sample_time_ns(k, ts_s))
+    msg.header.frame_id = body_frame(robot)
+    msg.twist.linear.x = float(twist[0])
+    msg.twist.linear.y = float(twist[1])
+    msg.twist.angular.z = float(twist[2])
     return msg
 
 

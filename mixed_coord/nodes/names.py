@@ -33,6 +33,11 @@ RELAY_DONE_TOPIC = "/lockstep/relay_done"
 #: changes no number; it takes the supervisor (recording, metrics) off the robots' critical path
 #: while bounding how far it trails them. 0 is a strict barrier per sample.
 LOCKSTEP_WINDOW = 4
+#: real time: the supervisor announces the start instant, once every node is ready (StepDone whose
+#: header stamp is sample 0's time on CLOCK_MONOTONIC; transient local, so a node restarted mid-run gets it)
+START_TOPIC = "/realtime/start"
+#: real time: how long after the start announcement sample 0 begins, so every node has it in time
+START_MARGIN_S = 0.5
 #: the supervisor announces the end of the run (StepDone, transient local);
 #: robots and relay exit cleanly when they see it
 FINISHED_TOPIC = "/lockstep/finished"

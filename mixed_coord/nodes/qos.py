@@ -8,6 +8,10 @@
   subscriber from blocking the whole graph (it loses old samples instead).
   Best-effort subscribers (rviz, plotjuggler) are compatible with these
   reliable writers.
+- ``HISTORY``: what the supervisor records of every robot at every sample (tracking_error, the sample
+  records): as ``DATA`` but transient local, so a recorder that matches a robot late (a loaded machine,
+  a robot restarted mid-run) still gets the samples published before (up to the depth). Volatile
+  readers (the relay, outside tools) match it too and get no history.
 - ``LATCHED``: announcements that late joiners must still see (ready,
   finished, link statistics): reliable, transient local, keep-last.
 """
@@ -20,6 +24,15 @@ DATA_DEPTH = 1000
 
 DATA = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=DATA_DEPTH,
                   reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
+
+def history(depth: int = DATA_DEPTH) -> QoSProfile:
+    """Reliable, transient-local, keep-last ``depth``: ``HISTORY``, or a reader of several writers (keep-last
+    counts the reader's whole history: ``history(DATA_DEPTH * writers)`` keeps DATA_DEPTH of each)."""
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth,
+                      reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
+HISTORY = history()
 
 
 def latched(depth: int = 1) -> QoSProfile:

@@ -15,7 +15,7 @@ arithmetic. Robot i (1-based, parameter ``robot_id``) publishes
 - ``/robot_<i>/reference`` (geometry_msgs/PoseStamped, ``map``): the reference pose at t_k;
 - ``/robot_<i>/odom`` (nav_msgs/Odometry, ``map`` -> ``robot_<i>/base_link``): the pose
   at t_k, twist = the body twist (u, s, r) held from t_k (zero at k = N);
-- ``/robot_<i>/cmd_vel`` (geometry_msgs/Twist): that body twist;
+- ``/robot_<i>/cmd_vel`` (geometry_msgs/TwistStamped, ``robot_<i>/base_link``, stamped t_k): that body twist;
 - ``/robot_<i>/coupling`` (geometry_msgs/Vector3Stamped): (c_x, c_y) in the frame of its own law;
 - ``/mixed_coord/sample_records`` (std_msgs/UInt8MultiArray, see :mod:`mixed_coord.nodes.cdr`): sample
   k's reference, odom, cmd_vel and coupling and the deliveries received since the last record, for the
@@ -43,8 +43,9 @@ Real-time sample k (every Ts on CLOCK_MONOTONIC from ``start_time_ns``):
 take the deliveries that have arrived (the node sleeps to the tick rather
 than waking for each), measure, publish, command with whatever neighbour
 values are held (none: no term), advance. A tick that starts more than Ts/2 late is an overrun; ticks
-that were missed altogether are overruns too, and the previous command is
-held through them (zero-order hold). A node that starts after sample 0
+that were missed altogether are overruns too: the previous command is
+held through them (zero-order hold) and each of their samples is still measured and published
+(late, with the held command), so a robot that runs produces every sample. A node that starts after sample 0
 (restarted, or started late) joins at the current sample from its reference
 pose, i.e. with zero error. ``stale_after_s`` > 0 drops held neighbour values
 older than that in real time (default 0: keep the last value, as the spec
@@ -63,10 +64,10 @@ from ..core.delay import Inbox
 from ..core.topics import CLOCK_TOPIC, WORLD_FRAME, body_frame, robot_topic, sample_time_ns
 from . import cdr
 from .base import EXIT_FAILED, EXIT_INTERRUPTED, EXIT_OK, BadParameter, GraphNode, run_node
-from .messages import (Clock, LinkStats, NeighbourErrors, Odometry, PoseStamped, SampleRecord, TrackingError, Twist,
-                       Vector3Stamped, link_stats_msg)
+from .messages import (Clock, LinkStats, NeighbourErrors, Odometry, PoseStamped, SampleRecord, TrackingError,
+                       TwistStamped, Vector3Stamped, link_stats_msg)
 from .names import LOCKSTEP_WINDOW, SAMPLE_RECORD_TOPIC, robot_link_stats_topic, sample_of_ns
-from .qos import DATA, STATS
+from .qos import DATA, HISTORY, STATS
 from .validation import EntryChecker, own_frame, sent_frame
 
 ZERO_TWIST = (0.0, 0.0, 0.0)
@@ -106,17 +107,18 @@ class RobotNode(GraphNode):
         self.enc_pose = cdr.PoseEncoder(WORLD_FRAME)
         self.enc_odom = cdr.OdomEncoder(WORLD_FRAME, body_frame(self.robot_id))
         self.enc_coupling = cdr.Vector3StampedEncoder(self.law_frame_id)
+        self.enc_cmd = cdr.TwistStampedEncoder(body_frame(self.robot_id))
         self.ref_cdr = None      # reference of the sample being worked on (it goes into the record)
         self.received = []       # neighbour_errors messages (raw) not yet forwarded in a record
 
         r = self.robot_id
-        self.pub_te = self.create_publisher(TrackingError, robot_topic(r, "tracking_error"), DATA)
+        self.pub_te = self.create_publisher(TrackingError, robot_topic(r, "tracking_error"), HISTORY)
         self.pub_ref = self.create_publisher(PoseStamped, robot_topic(r, "reference"), DATA)
         self.pub_odom = self.create_publisher(Odometry, robot_topic(r, "odom"), DATA)
-        self.pub_cmd = self.create_publisher(Twist, robot_topic(r, "cmd_vel"), DATA)
+        self.pub_cmd = self.create_publisher(TwistStamped, robot_topic(r, "cmd_vel"), DATA)
         self.pub_coupling = self.create_publisher(Vector3Stamped, robot_topic(r, "coupling"), DATA)
         self.pub_stats = self.create_publisher(LinkStats, robot_link_stats_topic(r), STATS)
-        self.pub_record = self.create_publisher(SampleRecord, SAMPLE_RECORD_TOPIC, DATA)
+        self.pub_record = self.create_publisher(SampleRecord, SAMPLE_RECORD_TOPIC, HISTORY)
         self.sub_ne = self.loop.subscribe(NeighbourErrors, robot_topic(r, "neighbour_errors"), self.on_neighbours,
                                           DATA, raw=True)
         if not self.realtime:
@@ -261,13 +263,15 @@ class RobotNode(GraphNode):
                     if not (k - self.inbox.latest(j)[0]) * self.ts > self.stale_after_s}
         return held
 
-    def _command(self) -> None:
+    def _command(self, held=None) -> None:
+        """Command the pending sample by the law, or (``held``, a real-time tick that was missed) hold that
+        command through it: the plant moves on under it, and the sample is published all the same."""
         k, e = self.pending
         a = self.agent
-        cmd = a.command(k, e, self._held(k))
+        cmd = a.command(k, e, self._held(k)) if held is None else held
         t_ns = sample_time_ns(k, self.ts)
         u, sv, w = cmd.twist  # floats (RobotAgent works on Python floats)
-        twist = cdr.twist_cdr(u, sv, w)
+        twist = self.enc_cmd.encode(t_ns, u, sv, w)
         coupling = self.enc_coupling.encode(t_ns, cmd.coupling[0], cmd.coupling[1], 0.0)
         odom = self.enc_odom.encode(t_ns, *self._pose(a.q), u, sv, w)
         if self._viz(k):
@@ -320,13 +324,15 @@ class RobotNode(GraphNode):
         return status
 
     def _matched(self):
-        return [
+        checks = [
             ("the relay and the supervisor on tracking_error",
              lambda: self.pub_te.get_subscription_count() >= 2),
             ("the supervisor on the sample records", lambda: self.pub_record.get_subscription_count() >= 1),
             ("the relay's neighbour_errors", lambda: self.sub_ne.get_publisher_count() >= 1),
-            ("the supervisor's /clock", lambda: self.sub_clock.get_publisher_count() >= 1),
         ]
+        if not self.realtime:
+            checks.append(("the supervisor's /clock", lambda: self.sub_clock.get_publisher_count() >= 1))
+        return checks
 
     def _run_lockstep(self) -> int:
         log = self.get_logger()
@@ -362,6 +368,8 @@ class RobotNode(GraphNode):
 
     def _run_realtime(self) -> int:
         log = self.get_logger()
+        if not self.begin_realtime(self.robot_id, self._matched()):
+            return EXIT_FAILED if self.loop.ok() else EXIT_INTERRUPTED
         t = self.ticker
         next_k = None
         stats_every = max(1, int(round(1.0 / self.ts)))
@@ -376,10 +384,10 @@ class RobotNode(GraphNode):
                 if kn > self.N:
                     log.warning("started after the end of the run; nothing to do")
                     return EXIT_OK
-                next_k = self.joined_at = kn
-                if kn > 0:
-                    self.agent.q = self.agent.reference_pose(kn)
-                    log.info(f"joined at sample {kn}: starting from the reference pose (zero error)")
+                next_k = self.joined_at = kn if self.first_k is None else self.first_k
+                if next_k > 0:
+                    self.agent.q = self.agent.reference_pose(next_k)
+                    log.info(f"joined at sample {next_k}: starting from the reference pose (zero error)")
             deadline = t.deadline_ns(next_k)
             if now < deadline:
                 # sleep to the tick and take whatever has arrived then: the neighbours' values are only
@@ -390,9 +398,12 @@ class RobotNode(GraphNode):
             kn = min(t.k_now(now), self.N)
             k_due = next_k
             next_k = t.catch_up(next_k, kn, now)
-            for _ in range(k_due, next_k):
-                if self.last_cmd is not None:
-                    self.agent.advance(self.last_cmd)  # zero-order hold through the missed ticks
+            for k in range(k_due, next_k):
+                # Ticks missed (this process did not run in time): the plant went on under the previous
+                # command (zero-order hold), so each of those samples is measured and published late with
+                # that command, and the record stays complete.
+                if self._measure(k) is not None:
+                    self._command(held=self.last_cmd)
             if self._measure(next_k) is not None:
                 self._command()
             if next_k % stats_every == 0 and next_k < self.N:

@@ -25,12 +25,21 @@ wall-clock log times (receive time: it wakes on the sample records, and a
 robot's tracking error, published just before its record, is taken with it;
 the MCAP publish time is the nominal wall
 time of the message's sample, start + k Ts, the sample a record names for
-its parts), finalises sample k ``collect_lag_s`` after its tick
-(metrics only over samples where every robot reported) and notes gaps (per
-robot, the sample ranges whose odom or tracking error never came). The run
-completes after sample N whatever is missing.
+its parts; every message is attributed to its sample by its stamp, never by
+when it was handled here). Sample k is finalised (metrics, divergence check)
+once every robot has reported it or has gone on to a later sample: a robot
+publishes its samples in order (reliable, transient local: a late-matched
+recorder still gets them), so a robot that reported k + 1 will never report k.
+A robot that reports nothing more counts as missing at k once other robots have
+reported samples ``collect_lag_s`` later than k (or the last one), or, if no robot reports,
+5 ``collect_lag_s`` after k's tick; whatever of a sample arrives after it was
+finalised is not recorded but counted (``late_messages``), so the bag and the
+metrics hold the same samples. Gaps are noted per robot (the sample ranges
+whose odom or tracking error never came); the metrics are taken over the
+samples where every robot reported. The run ends once sample N is finalised:
+``completed`` if nothing is missing, else ``incomplete`` with the gaps.
 
-Exit status: 0 completed, 1 failed or diverged, 130 interrupted.
+Exit status: 0 completed or incomplete, 1 failed or diverged, 130 interrupted.
 """
 
 from __future__ import annotations
@@ -49,7 +58,7 @@ from ..bag.reader import SCENARIO_TOPIC
 from ..core import topics as tp
 from ..core.errors import SimulationDiverged
 from ..core.io import atomic_write_text
-from ..core.metrics import MetricsAccumulator, settle_windows
+from ..core.metrics import MetricsAccumulator, gaps_text, settle_windows
 from ..sim.engine import check_error
 from . import cdr
 from .base import EXIT_FAILED, EXIT_INTERRUPTED, EXIT_OK, BadParameter, GraphNode, run_node
@@ -57,7 +66,7 @@ from .messages import Clock, FormationMetrics, LinkStats, SampleRecord, StepDone
 from .names import (FINISHED_TOPIC, LOCKSTEP_WINDOW, READY_TOPIC, RELAY_DONE_TOPIC, RELAY_ID, RELAY_LINK_STATS_TOPIC, RELAY_NODE,
                     SAMPLE_RECORD_TOPIC,
                     SUPERVISOR_ID, SUPERVISOR_NODE, robot_link_stats_topic, robot_node_name, sample_of_ns)
-from .qos import DATA, DATA_DEPTH, LATCHED, LATCHED_READER, STATS
+from .qos import DATA, DATA_DEPTH, HISTORY, LATCHED, LATCHED_READER, STATS, history
 from .recorder import open_recorder, qos_yaml
 
 SCENARIO_TYPE = "std_msgs/msg/String"
@@ -107,15 +116,17 @@ class Supervisor(GraphNode):
                                          "long ends the run as failed, naming the node that stopped answering")
         self.startup_timeout_s = self.param("startup_timeout_s", 60.0, "lock-step: how long to wait for every "
                                             "node to become ready")
-        self.collect_lag_s = self.param("collect_lag_s", 0.1, "real-time: how long after its tick a sample is "
-                                        "finalised (later messages are recorded but not in the metrics)")
+        self.collect_lag_s = self.param("collect_lag_s", 1.0, "real-time: a robot that has not reported sample k "
+                                        "counts as missing there once other robots have reported samples this "
+                                        "much later (s; or, if none reports, 5 times this long after k's tick); "
+                                        "what arrives of a sample after that is counted as late, not recorded")
         if not self.bag_path:
             raise BadParameter("bag_path", "", "a bag folder is required (-p bag_path:=DIR)", "node supervisor")
         for name in ("step_timeout_s", "startup_timeout_s"):
             if not getattr(self, name) > 0:
                 raise BadParameter(name, getattr(self, name), "must be > 0 s", "node supervisor")
-        if not self.collect_lag_s >= 0:
-            raise BadParameter("collect_lag_s", self.collect_lag_s, "must be >= 0 s", "node supervisor")
+        if not self.collect_lag_s > 0:
+            raise BadParameter("collect_lag_s", self.collect_lag_s, "must be > 0 s", "node supervisor")
         if not self.status_path:
             self.status_path = str(Path(self.bag_path).parent / "graph_status.json")
         sc, m = self.sc, self.m
@@ -141,7 +152,7 @@ class Supervisor(GraphNode):
                 self.handles[(i, name)] = self.bag.add_topic(tp.robot_topic(r, name), tp.ROBOT_TOPICS[name], data_qos)
             for name, cls in _MSG.items():
                 self.subs[(i, name)] = self.loop.subscribe(cls, tp.robot_topic(r, name),
-                                                           self._raw_cb(i, name, self.handles[(i, name)]), DATA,
+                                                           self._raw_cb(i, name, self.handles[(i, name)]), HISTORY,
                                                            raw=True)
             topic = robot_link_stats_topic(r)
             h = self.bag.add_topic(topic, tp.LINK_STATS_TYPE, qos_yaml("transient_local", 100))
@@ -150,14 +161,15 @@ class Supervisor(GraphNode):
         self.part_handles = [[self.handles[(i, name)] for name in cdr.RECORD_PARTS] for i in range(m)]
         h = self.bag.add_topic(RELAY_LINK_STATS_TOPIC, tp.LINK_STATS_TYPE, qos_yaml("transient_local", 100))
         self.loop.subscribe(LinkStats, RELAY_LINK_STATS_TOPIC, self._stats_cb(h), STATS, raw=True)
-        self.sub_record = self.loop.subscribe(SampleRecord, SAMPLE_RECORD_TOPIC, self.on_record, DATA, raw=True)
+        self.sub_record = self.loop.subscribe(SampleRecord, SAMPLE_RECORD_TOPIC, self.on_record,
+                                             history(DATA_DEPTH * m), raw=True)  # one topic, m writers
         self.wake_on = [self.sub_record]
         self.pub_clock = self.create_publisher(Clock, tp.CLOCK_TOPIC, DATA)
         self.pub_metrics = self.create_publisher(FormationMetrics, tp.METRICS_TOPIC, DATA)
         self.pub_finished = self.create_publisher(StepDone, FINISHED_TOPIC, LATCHED)
+        self.ready = set()
+        self.loop.subscribe(StepDone, READY_TOPIC, self.on_ready, LATCHED_READER)
         if not self.realtime:
-            self.ready = set()
-            self.loop.subscribe(StepDone, READY_TOPIC, self.on_ready, LATCHED_READER)
             self.sub_relay_done = self.loop.subscribe(StepDone, RELAY_DONE_TOPIC, self.on_relay_done, DATA, raw=True)
 
         self.k = 0
@@ -165,10 +177,15 @@ class Supervisor(GraphNode):
         self.bad_records = 0
         self.record_limit = None   # after a divergence at k: nothing later is recorded
         # real time: wall-clock (time.time_ns) instant of sample 0, the bag's publish times are k Ts after it
-        self.wall_start_ns = time.time_ns() - (time.monotonic_ns() - self.start_time_ns)
+        self.wall_start_ns = 0
         self.samples = {}          # k -> Sample (lock-step: the current one; real-time: not yet finalised)
         self.finalised = -1
         self.off_sample = 0        # lock-step: messages of another sample than the current one
+        self.newest_record = [-1] * m   # real time: the newest sample of each robot's records
+        self.newest_te = [-1] * m       # real time: ... and of its tracking errors (another topic)
+        self.late = 0              # real time: messages of a sample already finalised (not recorded)
+        self.lag_ns = int(self.collect_lag_s * 1e9)
+        self.lag_samples = max(1, math.ceil(self.collect_lag_s / self.ts - 1e-9))
         self.stats_seen = 0
         self.gaps = {}             # robot (1-based) -> [[first, last], ...]
         self.status, self.message, self.missing_nodes = "running", "", []
@@ -224,6 +241,12 @@ class Supervisor(GraphNode):
     def on_data(self, i: int, name: str, handle, raw) -> None:
         """A robot's tracking_error or the relay's neighbour_errors for it."""
         k = sample_of_ns(cdr.stamp_ns(raw), self.ts)
+        if self.realtime:
+            if k <= self.finalised:
+                self.late += 1
+                return
+            if k > self.newest_te[i]:
+                self.newest_te[i] = k
         self.record(handle, raw, k)
         s = self.sample(k)
         if s is None:
@@ -244,6 +267,12 @@ class Supervisor(GraphNode):
         if not 0 <= i < self.m:
             self.bad_records += 1
             return
+        if self.realtime:
+            if k > self.newest_record[i]:
+                self.newest_record[i] = k
+            if k <= self.finalised:  # its deliveries are still recorded (at their own samples)
+                self.late += 1
+                parts = [p for p in parts if p[0] == 4]
         handles = self.part_handles[i]
         ne = []
         for idx, data in parts:
@@ -425,9 +454,28 @@ class Supervisor(GraphNode):
 
     # --- real-time ---------------------------------------------------------
 
+    def _start_realtime(self) -> bool:
+        """Wait (bounded by startup_timeout_s) for every node to be ready, then announce the start."""
+        names = {r: robot_node_name(r) for r in range(1, self.m + 1)}
+        names[RELAY_ID] = RELAY_NODE
+        self.loop.spin_until(lambda: set(names) <= self.ready, self.startup_timeout_s)
+        if not self.loop.ok():
+            return False
+        absent = [names[n] for n in names if n not in self.ready]
+        start = self.announce_start(self.start_time_ns)
+        self.wall_start_ns = time.time_ns() - (time.monotonic_ns() - start)
+        atomic_write_text(Path(self.status_path).with_name("graph_start.json"), json.dumps(
+            {"start_time_ns": start, "not_ready": absent}) + "\n")
+        log = self.get_logger()
+        if absent:
+            log.warning(f"starting after {self.startup_timeout_s:g} s without {', '.join(absent)} (not ready)")
+        log.info(f"real-time run starts at {start} ns (CLOCK_MONOTONIC)")
+        return True
+
     def _run_realtime(self) -> int:
+        if not self._start_realtime():
+            return self._end("interrupted", "stopped before the start")
         t = self.ticker
-        lag = int(np.ceil(self.collect_lag_s / self.ts))
         next_k = None
         self.t_start = time.monotonic()
         while True:
@@ -439,7 +487,6 @@ class Supervisor(GraphNode):
                         return self._end("interrupted", "stopped before the start")
                     continue
                 next_k = kn
-                self.finalised = max(-1, min(kn, self.N + 1) - lag - 1)
             deadline = t.deadline_ns(next_k)
             if now < deadline:
                 # woken by the robots' records only (each robot's tracking error comes just before its
@@ -455,21 +502,37 @@ class Supervisor(GraphNode):
             # take what has queued up before judging samples complete (matters after a stall)
             if not self.loop.spin_once(0.0):
                 return self._end("interrupted", f"interrupted at sample {next_k}")
-            for k in range(self.finalised + 1, min(next_k - lag, self.N) + 1):
-                self.sample(k)
+            now = time.monotonic_ns()
+            for k in range(self.finalised + 1, self.N + 1):
+                if not self._settled(k, now):
+                    break
                 if not self.finalise(k):
                     return self._end()
             if self.finalised >= self.N:
-                self.status = "completed"
+                self.status = "incomplete" if self.gaps else "completed"
                 if self.gaps:
-                    self.message = "missing samples: " + "; ".join(
-                        f"robot {r} " + ", ".join(f"{a}..{b}" for a, b in rs) for r, rs in sorted(self.gaps.items()))
+                    self.message = "missing samples: " + gaps_text(self.gaps)
                 return self._end()
             next_k += 1
             self.write_pending()
             self.bag.maybe_flush()
             if not self.loop.spin_once(0.0):
                 return self._end("interrupted", f"interrupted at sample {next_k}")
+
+    def _settled(self, k: int, now_ns: int) -> bool:
+        """Real time: whether sample k can be finalised at ``now_ns`` (see the module's docstring)."""
+        s = self.sample(k)
+        if s.missing == 0:
+            return True
+        # each robot's records and tracking errors come in order, each on its own topic: a robot that has
+        # sent later samples on both will send nothing more of k
+        te, rec, newest, newest_te = s.have["tracking_error"], s.have["record"], self.newest_record, self.newest_te
+        if all((te[i] or newest_te[i] > k) and (rec[i] or newest[i] > k) for i in range(self.m)):
+            return True
+        age = now_ns - self.ticker.deadline_ns(k)
+        if age <= self.lag_ns:
+            return False
+        return max(newest) >= min(k + self.lag_samples, self.N) or age > 5 * self.lag_ns
 
     # --- the end -----------------------------------------------------------
 
@@ -500,7 +563,7 @@ class Supervisor(GraphNode):
             except Exception:
                 pass
         log = self.get_logger()
-        (log.info if self.status == "completed" else log.error)(
+        {"completed": log.info, "incomplete": log.warning}.get(self.status, log.error)(
             f"run {self.status}" + (f": {self.message}" if self.message else ""))
         status = self.status_dict()
         if not self.bag.closed:
@@ -510,7 +573,7 @@ class Supervisor(GraphNode):
             self.bag.close()
         atomic_write_text(Path(self.status_path), json.dumps(status, indent=2) + "\n")
         self.print_stats(status)
-        if self.status == "completed":
+        if self.status in ("completed", "incomplete"):
             return EXIT_OK
         return EXIT_INTERRUPTED if self.status == "interrupted" else EXIT_FAILED
 
@@ -521,8 +584,11 @@ class Supervisor(GraphNode):
                "samples": done, "steps": self.N, "robots": self.m, "wall_s": wall,
                "samples_per_s": (done / wall) if wall and not self.realtime else None, "p_form": self.metrics.p_form(),
                "missing_nodes": self.missing_nodes, "bag": str(self.bag_path)}
+        out["complete_samples"] = int(self.metrics.samples)
         if self.realtime:
-            out.update(gaps={str(r): rs for r, rs in sorted(self.gaps.items())}, overruns=self.ticker.overruns,
+            out.update(gaps={str(r): rs for r, rs in sorted(self.gaps.items())},
+                       missing_samples={str(r): sum(b - a + 1 for a, b in rs) for r, rs in sorted(self.gaps.items())},
+                       late_messages=self.late, overruns=self.ticker.overruns,
                        late_ticks=self.ticker.late, skipped_ticks=self.ticker.skipped)
         else:
             out["off_sample_messages"] = self.off_sample

@@ -152,7 +152,7 @@ def test_relay_delays_by_exactly_d_samples(lockstep_runs):
 def test_external_subscriber_receives_documented_types(graph_env, tmp_path):
     """A separate plain rclpy process, subscribed best-effort like rviz, gets the graph's topics and types."""
     topics = {
-        "/robot_1/odom": "nav_msgs/msg/Odometry", "/robot_1/cmd_vel": "geometry_msgs/msg/Twist",
+        "/robot_1/odom": "nav_msgs/msg/Odometry", "/robot_1/cmd_vel": "geometry_msgs/msg/TwistStamped",
         "/robot_1/reference": "geometry_msgs/msg/PoseStamped",
         "/robot_1/coupling": "geometry_msgs/msg/Vector3Stamped",
         "/robot_2/tracking_error": "mixed_coord_msgs/msg/TrackingError",

@@ -1,26 +1,30 @@
-"""Real-time mode: the run completes through a killed robot or relay, records the gap, and the node rejoins.
+"""Real-time mode: the run completes through a killed robot or relay, records the gap, and the node rejoins;
+under a competing CPU hog the robots keep ticking and the run has one truth.
 
-Sample k starts at ``start_time_ns + k Ts`` on CLOCK_MONOTONIC, which this
-test process shares with the nodes, so it kills and restarts nodes at chosen
-samples. The restarted node is started here, with the orchestrator's own
-command line from graph.json, and stopped here by its pid.
+Sample k starts at the instant the supervisor announces (``graph_start.json`` in the output folder) + k Ts
+on CLOCK_MONOTONIC, which this test process shares with the nodes, so it kills and restarts nodes at
+chosen samples. The restarted node is started here, with the orchestrator's own command line from
+graph.json, and stopped here by its pid.
 """
 
 import json
 import os
 import signal
+import subprocess
+import sys
 import time
 
+import numpy as np
 import pytest
 
-from graph_util import (assert_no_node_left, graph_nodes, read_json, start_launch, write_scenario)
+from graph_util import (assert_no_node_left, graph_nodes, read_json, run_launch, start_launch, write_scenario)
 from rosutil import ChildProcess, wait_until
 
 pytestmark = pytest.mark.ros
 
-STEPS = 700
+STEPS = 1200
 KILL_AT, RESTART_AT = 150, 250
-START_DELAY_S = 4.0
+EXIT_INCOMPLETE = 3
 
 
 def _wait_sample(start_ns: int, k: int, ts_s: float = 0.01) -> None:
@@ -29,22 +33,27 @@ def _wait_sample(start_ns: int, k: int, ts_s: float = 0.01) -> None:
         time.sleep(delay)
 
 
-def _kill_and_restart(graph_env, tmp_path, victim, *launch_args):
+def _start_ns(out, child) -> int:
+    """The start instant the supervisor announced (it waits for every node to be ready first)."""
+    path = out / "graph_start.json"
+    assert wait_until(path.exists, 120), child.describe()
+    return read_json(path)["start_time_ns"]
+
+
+def _kill_and_restart(graph_env, tmp_path, victim, want_rc, *launch_args):
     scenario = write_scenario(tmp_path / "input.yaml", {"time.steps": STEPS, "perturbations": []})
     out = tmp_path / "run"
-    child = start_launch(out, graph_env, scenario, "--mode", "realtime", "--start-delay", START_DELAY_S,
-                         *launch_args)
+    child = start_launch(out, graph_env, scenario, "--mode", "realtime", *launch_args)
     restarted = None
     try:
-        assert wait_until(lambda: victim in graph_nodes(out), 20), child.describe()
-        doc = read_json(out / "graph.json")
-        start_ns, node = doc["start_time_ns"], graph_nodes(out)[victim]
+        start_ns = _start_ns(out, child)
+        node = graph_nodes(out)[victim]
         _wait_sample(start_ns, KILL_AT)
         os.kill(node["pid"], signal.SIGKILL)  # the hard way: no chance to say goodbye
         _wait_sample(start_ns, RESTART_AT)
         restarted = ChildProcess(node["argv"], env=graph_env, name=f"restarted {victim}")
-        rc = child.wait(START_DELAY_S + STEPS * 0.01 + 60)
-        assert rc == 0, child.describe()
+        rc = child.wait(STEPS * 0.01 + 120)
+        assert rc == want_rc, child.describe()
         # the restarted node leaves by itself once the supervisor announces the end
         assert restarted.wait(40) == 0, restarted.describe()
         stats = next(json.loads(line.split(" ", 1)[1]) for line in restarted.stdout().splitlines()
@@ -55,46 +64,80 @@ def _kill_and_restart(graph_env, tmp_path, victim, *launch_args):
         child.close()
     assert_no_node_left(out)
     s = read_json(out / "summary.json")
-    assert s["graph"]["status"] == "completed", s["graph"]
     assert s["graph"]["died"] == {victim: -signal.SIGKILL}
     return out, s, stats
 
 
-def _present_share(ranges, a: int, b: int) -> float:
-    """The share of samples a..b that are not inside one of the gap ranges."""
-    missing = sum(max(0, min(b, hi) - max(a, lo) + 1) for lo, hi in ranges)
-    return 1.0 - missing / (b - a + 1)
-
-
 def test_killed_robot_leaves_a_gap_and_rejoins(graph_env, tmp_path):
-    out, s, stats = _kill_and_restart(graph_env, tmp_path, "robot_2", "--stale-after", "0.2")
+    out, s, stats = _kill_and_restart(graph_env, tmp_path, "robot_2", EXIT_INCOMPLETE, "--stale-after", "0.2")
     gaps = s["graph"]["gaps"]
-    assert "2" in gaps, gaps
-    a, b = max(gaps["2"], key=lambda r: r[1] - r[0])
-    # robot 2 is missing from about the kill to a while after the restart (a Python start-up, then
-    # discovery: what it publishes before the supervisor has matched it is lost)
-    assert KILL_AT - 5 <= a <= KILL_AT + 15 and RESTART_AT <= b <= RESTART_AT + 300, gaps["2"]
-    for other in ("1", "3", "4"):  # the others went on (a loaded machine may drop a few samples)
-        assert _present_share(gaps.get(other, []), KILL_AT, STEPS) > 0.8, gaps
-    # it rejoined at the sample it found when it came up, from its reference pose, and ran to the end;
-    # what it published before discovery had matched it with the supervisor is lost (volatile QoS)
-    assert RESTART_AT < stats["joined_at"] <= b + 1 and stats["samples"] == STEPS + 1, (stats, gaps["2"])
-    assert s["status"] == "incomplete"  # the Result has the gap as NaN
+    assert list(gaps) == ["2"], gaps  # the others kept ticking: not one of their samples is missing
+    ((a, b),) = gaps["2"]
+    # robot 2 is missing from the kill until the restarted process (a Python start-up) joins the run
+    assert KILL_AT - 5 <= a <= KILL_AT + 15 and RESTART_AT <= b < STEPS - 100, gaps["2"]
+    # it rejoined at the sample it found when it came up, from its reference pose, and ran to the end; what
+    # it published from then on reached the recorder (transient local), so the gap ends where it joined
+    assert stats["joined_at"] == b + 1 and stats["samples"] == STEPS + 1, (stats, gaps["2"])
+    assert s["status"] == "incomplete" and s["graph"]["status"] == "incomplete"
+    # one truth: the summary's P_T^form over the samples where every robot is present is the
+    # supervisor's, and it says how many those are and why the others are missing
+    assert s["complete_samples"] == STEPS + 1 - (b - a + 1) == s["graph"]["complete_samples"]
+    assert s["p_form"] == pytest.approx(s["graph"]["p_form"], rel=1e-12, abs=0)
+    assert f"robot 2 {a}..{b} ({b - a + 1} samples)" in s["message"] and "robot_2 (pid" in s["message"]
 
 
 def test_killed_relay_cuts_deliveries_until_it_returns(graph_env, tmp_path):
     from mixed_coord.bag.reader import open_bag
 
-    out, s, stats = _kill_and_restart(graph_env, tmp_path, "delay_relay")
-    gaps = s["graph"]["gaps"]
-    for robot in ("1", "2", "3", "4"):  # the robots kept running without deliveries
-        assert _present_share(gaps.get(robot, []), KILL_AT, STEPS) > 0.8, gaps
+    out, s, stats = _kill_and_restart(graph_env, tmp_path, "delay_relay", 0)
+    # the robots kept ticking and holding their last values: no robot misses a sample
+    assert s["graph"]["gaps"] == {} and s["status"] == "completed" and s["graph"]["status"] == "completed", s
     assert stats["published"] > 0, json.dumps(stats)
     ks = sorted({int(b.message.sample_index) for b in open_bag(out / "bag", topics=["/robot_1/neighbour_errors"])})
     during = [k for k in ks if KILL_AT + 15 < k < RESTART_AT]
     assert not during, f"deliveries while the relay was dead: {during}"
     assert any(k < KILL_AT for k in ks), f"no deliveries before the kill: {ks[:5]}..{ks[-5:]}"
     assert any(k > RESTART_AT + 60 for k in ks), f"no deliveries after the restart (last {ks[-5:]}); {stats}"
+
+
+def test_realtime_under_a_cpu_hog_loses_nothing_and_has_one_truth(graph_env, tmp_path):
+    """A busy-looping process competes for the CPU throughout: every robot produces every sample once,
+    and the launch summary, summary.json, the last /formation/metrics and `bag analyse` agree."""
+    from mixed_coord.bag.analyse import analyse_bag, recorded_metrics
+    from mixed_coord.bag.reader import open_bag
+
+    steps = 1000
+    scenario = write_scenario(tmp_path / "input.yaml", {"time.steps": steps, "perturbations": []})
+    hog = subprocess.Popen([sys.executable, "-c", "while True: pass"])
+    try:
+        rc, s, child = run_launch(tmp_path / "run", graph_env, scenario, "--mode", "realtime", "--json",
+                                  timeout_s=240)
+    finally:
+        hog.kill()
+        hog.wait()
+    out = tmp_path / "run"
+    assert rc == 0, child.describe()
+    assert_no_node_left(out)
+    g = s["graph"]
+    assert g["status"] == "completed" and g["gaps"] == {} and g["late_messages"] == 0, g
+    for i in range(1, 5):  # one odom, reference, tracking error per sample; one cmd_vel, coupling per command
+        for topic, n in (("odom", steps + 1), ("reference", steps + 1), ("tracking_error", steps + 1),
+                         ("cmd_vel", steps), ("coupling", steps)):
+            ks = [int(round((b.message.header.stamp.sec * 1e9 + b.message.header.stamp.nanosec) / 1e7))
+                  for b in open_bag(out / "bag", topics=[f"/robot_{i}/{topic}"])]
+            assert sorted(ks) == list(range(n)), (i, topic, len(ks))
+    a = analyse_bag(out / "bag")
+    rec = recorded_metrics(out / "bag")
+    assert s["status"] == a["status"] == "completed" and s["complete_samples"] == a["samples"] == steps + 1
+    assert rec["samples"][-1] == steps + 1 == g["complete_samples"]
+    for value in (a["p_form"], rec["p_form"][-1], g["p_form"]):
+        assert value == pytest.approx(s["p_form"], rel=1e-12, abs=0)
+    assert np.isfinite(s["p_form"])
+    # the printed form says the same (the CLI's bag analyse)
+    p = subprocess.run([sys.executable, "-m", "mixed_coord.cli", "bag", "analyse", str(out / "bag")],
+                       capture_output=True, text=True, timeout=120)
+    assert p.returncode == 0, p.stderr
+    assert f"P_T^form = {s['p_form']:.12g} m recomputed over {steps + 1} samples (completed)" in p.stdout
 
 
 def test_realtime_delays_saved_as_a_trace_and_replayed(graph_env, tmp_path):
@@ -112,7 +155,7 @@ def test_realtime_delays_saved_as_a_trace_and_replayed(graph_env, tmp_path):
     scenario = write_scenario(tmp_path / "input.yaml", {"time.steps": 300, "perturbations": [],
                                                         "communication.tau_s": 0.03})
     out = tmp_path / "run"
-    child = start_launch(out, graph_env, scenario, "--mode", "realtime", "--start-delay", 3.0)
+    child = start_launch(out, graph_env, scenario, "--mode", "realtime")
     try:
         assert child.wait(60) == 0, child.describe()
     finally:

@@ -147,7 +147,7 @@ def test_cdr_writers_give_the_messages_rclpy_reads():
 
     from mixed_coord.nodes import cdr
     from mixed_coord.nodes.messages import (Clock, NeighbourErrors, Odometry, PoseStamped, StepDone, TrackingError,
-                                            Twist, Vector3Stamped, clock_msg, cmd_vel_msg, coupling_msg, odom_msg,
+                                            TwistStamped, Vector3Stamped, clock_msg, cmd_vel_msg, coupling_msg, odom_msg,
                                             pose_msg, stamp, step_done_msg, tracking_error_msg)
 
     k, ts = 12345, 0.01
@@ -159,7 +159,8 @@ def test_cdr_writers_give_the_messages_rclpy_reads():
                               Odometry)
     assert got == odom_msg(3, k, ts, q, [0.1, 0.0, -0.4])
     assert deserialize_message(cdr.PoseEncoder("map").encode(t_ns, *pose), PoseStamped) == pose_msg(k, ts, q)
-    assert deserialize_message(cdr.twist_cdr(0.1, 0.2, -0.3), Twist) == cmd_vel_msg([0.1, 0.2, -0.3])
+    assert deserialize_message(cdr.TwistStampedEncoder("robot_3/base_link").encode(t_ns, 0.1, 0.2, -0.3),
+                               TwistStamped) == cmd_vel_msg(3, k, ts, [0.1, 0.2, -0.3])
     assert deserialize_message(cdr.Vector3StampedEncoder("robot_1/base_link").encode(t_ns, 0.5, -0.25, 0.0),
                                Vector3Stamped) == coupling_msg(k, ts, "robot_1/base_link", [0.5, -0.25])
     te = cdr.TrackingErrorEncoder("map").encode(t_ns, 2, 2**40 + 3, k, 0.125, -7e-3, -2.5, FRAME_WORLD)
@@ -198,7 +199,7 @@ def test_cdr_writers_give_the_messages_rclpy_reads():
         got = enc.encode(t_ns, k, 0.125, [0.5 * n - 0.3 for n in range(len(pairs))], 1e-3, -2.5, k + 1)
         assert deserialize_message(got, FormationMetrics) == fm and len(got) == len(serialize_message(fm))
     # a sample record is a std_msgs/UInt8MultiArray whose parts come back byte for byte
-    parts = [(0, cdr.PoseEncoder("map").encode(t_ns, *pose)), (2, cdr.twist_cdr(1.0, 2.0, 3.0)), (4, b"\x00\x01\x00\x00")]
+    parts = [(0, cdr.PoseEncoder("map").encode(t_ns, *pose)), (2, cdr.TwistStampedEncoder("robot_7/base_link").encode(t_ns, 1.0, 2.0, 3.0)), (4, b"\x00\x01\x00\x00")]
     rec = cdr.record_cdr(7, k, parts)
     assert len(deserialize_message(rec, UInt8MultiArray).data) == len(rec) - 16
     robot, kk, back = cdr.read_record(rec)
