@@ -74,6 +74,10 @@ def add_arguments(p) -> None:
                    "every sample; 0: never); the bag records every sample whatever N is")
     p.add_argument("--discovery-range", choices=DISCOVERY_RANGES, default=None,
                    help="ROS_AUTOMATIC_DISCOVERY_RANGE of the nodes (default LOCALHOST, or the environment's)")
+    p.add_argument("--transport", choices=TRANSPORTS, default="udp",
+                   help="under localhost discovery: udp (default) loopback UDP only; shm: rmw_fastrtps's localhost "
+                   "transports, Fast DDS shared memory included (its /dev/shm port locks time out when many nodes "
+                   "start on a loaded machine)")
     p.add_argument("--domain-id", type=int, default=None,
                    help="ROS_DOMAIN_ID of the graph (default: $ROS_DOMAIN_ID, else a free one from 10..99)")
     p.add_argument("--json", action="store_true", help="print the summary as JSON instead of a table")
@@ -120,37 +124,79 @@ def graph_env(args, base=None) -> dict:
     return env
 
 
+#: how many nodes start at once (processes.start_in_waves), and how long one may take to be built
+START_WAVE, NODE_UP_TIMEOUT_S = 6, 30.0
 #: RTPS well-known ports (RTPS 2.2, 9.6.1.1): PB + DG d + d1 + PG p is participant p's unicast discovery port
 _PB, _DG, _PG, _D1 = 7400, 250, 2, 10
 #: participant ids one domain's ports leave room for (PG p must stay below DG)
 MAX_PARTICIPANT_IDS = 120
+#: participant lease (s) of the generated profile (see discovery_profile_xml)
+LEASE_S = 120
+#: the transport of the generated profile
+UDP_TRANSPORT_ID = "mixed_coord_udp_loopback"
+TRANSPORTS = ("udp", "shm")
 #: discovery ports beyond the graph's own participants, for outside tools (listeners, rviz, bag replay)
 EXTRA_PARTICIPANTS = 16
 
 
-def discovery_profile_xml(domain: int, participants: int) -> str:
-    """A Fast DDS profile whose initial peers are 127.0.0.1 at the discovery port of every participant id
-    0..participants-1 of ``domain``.
+def discovery_profile_xml(domain: int, participants: int, shared_memory: bool = False) -> str:
+    """A Fast DDS profile for a graph on this host: initial peers 127.0.0.1 at the discovery port of
+    every participant id 0..participants-1 of ``domain``; unless ``shared_memory``, one UDPv4
+    transport on 127.0.0.1 and nothing else (every socket bound to the loopback address).
 
-    Why: with ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST, rmw_fastrtps turns multicast off and gives each
-    participant 127.0.0.1 as its only initial peer, without a port, on a UDP transport with
+    Peers: with ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST, rmw_fastrtps turns multicast off and gives
+    each participant 127.0.0.1 as its only initial peer, without a port, on a UDP transport with
     ``maxInitialPeersRange = 32``: a participant announces itself only to the discovery ports of
     participant ids 0..31. Two participants whose ids are both 32 or more never announce to each
-    other (SPDP does not relay), so a graph of more than 32 processes does not connect (robots 33-64
-    and the relay of a 64-robot launch). Peers with explicit ports are not subject to that range and
-    rmw_fastrtps keeps them (it appends 127.0.0.1 to the profile's list), so discovery stays on this
-    host, unicast only, and reaches every participant id the launch can produce.
+    other (SPDP does not relay), so a graph of more than 32 processes does not connect. Peers with
+    explicit ports are not subject to that range, so discovery stays on this host, unicast only, and
+    reaches every participant id the launch can produce.
+
+    Transport: under LOCALHOST, rmw_fastrtps (Jazzy) sets its own transports, UDP on 127.0.0.1 *and*
+    Fast DDS's shared-memory transport. Each participant of the latter takes a port lock in /dev/shm
+    with a 2 s timeout; when dozens of processes start at once on a loaded machine the lock times out
+    and is broken: participants then hang in their creation or listen on a port the others no longer
+    write to (seen: 64 robots on 2 cores, "Failed init_port ...: open_and_lock_file failed", then a
+    third of the robots invisible to the supervisor), and killed nodes leave files in /dev/shm. This
+    profile is therefore used with ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET, under which rmw_fastrtps
+    applies the profile as it is: the unicast locators, the one transport and its interface whitelist
+    are 127.0.0.1, no multicast locator is set, so nothing is sent to or heard from another host
+    (:func:`add_discovery_profile`). ``shared_memory``: the peers only, for LOCALHOST's transports.
+
+    Lease: :data:`LEASE_S` instead of Fast DDS's 20 s. While dozens of processes start on a few cores, a
+    participant's announcements (every 3 s) can come more than 20 s apart, and the others then drop it
+    with all its endpoints (a live node "no longer in the ROS graph", seen with 64 robots on 2 cores).
+    The graph's nodes detect a dead peer by their own timeouts, not by the lease.
     """
     n = max(1, min(int(participants), MAX_PARTICIPANT_IDS))
     peers = "\n".join(f"            <locator><udpv4><address>127.0.0.1</address>"
                       f"<port>{_PB + _DG * domain + _D1 + _PG * p}</port></udpv4></locator>" for p in range(n))
+    loopback = "<locator><udpv4><address>127.0.0.1</address></udpv4></locator>"
+    transports = "" if shared_memory else f"""
+    <transport_descriptors>
+      <transport_descriptor>
+        <transport_id>{UDP_TRANSPORT_ID}</transport_id>
+        <type>UDPv4</type>
+        <interfaceWhiteList><address>127.0.0.1</address></interfaceWhiteList>
+      </transport_descriptor>
+    </transport_descriptors>"""
+    use = "" if shared_memory else f"""
+        <userTransports><transport_id>{UDP_TRANSPORT_ID}</transport_id></userTransports>
+        <useBuiltinTransports>false</useBuiltinTransports>
+        <defaultUnicastLocatorList>{loopback}</defaultUnicastLocatorList>"""
+    meta = "" if shared_memory else f"""
+          <metatrafficUnicastLocatorList>{loopback}</metatrafficUnicastLocatorList>"""
+    kind = "shared memory and UDP" if shared_memory else "UDP on 127.0.0.1 only"
     return f"""<?xml version="1.0" encoding="UTF-8" ?>
-<!-- written by mixed-coord launch: localhost-only discovery reaching participant ids 0..{n - 1} of domain {domain} -->
+<!-- written by mixed-coord launch: this host only ({kind}), discovery reaching participant ids 0..{n - 1} of domain {domain} -->
 <dds xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
-  <profiles>
+  <profiles>{transports}
     <participant profile_name="mixed_coord_localhost_discovery" is_default_profile="true">
-      <rtps>
+      <rtps>{use}
         <builtin>
+          <discovery_config>
+            <leaseDuration><sec>{LEASE_S}</sec></leaseDuration>
+          </discovery_config>{meta}
           <initialPeersList>
 {peers}
           </initialPeersList>
@@ -162,17 +208,22 @@ def discovery_profile_xml(domain: int, participants: int) -> str:
 """
 
 
-def add_discovery_profile(env: dict, out: Path, nodes: int) -> Path | None:
+def add_discovery_profile(env: dict, out: Path, nodes: int, transport: str = "udp") -> Path | None:
     """Under localhost-only discovery (and unless the caller brought a Fast DDS profile of their own) write
     ``out/fastdds_discovery.xml`` (:func:`discovery_profile_xml`, covering the graph's ``nodes`` participants
     plus :data:`EXTRA_PARTICIPANTS`) and point FASTRTPS_DEFAULT_PROFILES_FILE at it (the name Fast DDS 2.x,
-    Jazzy's, reads); returns its path."""
+    Jazzy's, reads); returns its path. ``transport`` "udp" (default): loopback UDP only, and the nodes'
+    ROS_AUTOMATIC_DISCOVERY_RANGE becomes SUBNET so that rmw_fastrtps applies the profile's transport (it
+    stays on 127.0.0.1 all the same); "shm": LOCALHOST's own transports, shared memory included."""
     if env.get("ROS_AUTOMATIC_DISCOVERY_RANGE") != "LOCALHOST" or env.get("FASTRTPS_DEFAULT_PROFILES_FILE") \
             or env.get("RMW_IMPLEMENTATION") != "rmw_fastrtps_cpp":
         return None
     path = out / "fastdds_discovery.xml"
-    atomic_write_text(path, discovery_profile_xml(int(env["ROS_DOMAIN_ID"]), max(32, nodes + EXTRA_PARTICIPANTS)))
+    atomic_write_text(path, discovery_profile_xml(int(env["ROS_DOMAIN_ID"]), max(32, nodes + EXTRA_PARTICIPANTS),
+                                                  shared_memory=transport == "shm"))
     env["FASTRTPS_DEFAULT_PROFILES_FILE"] = str(path)
+    if transport != "shm":
+        env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "SUBNET"  # the profile's own transport: see discovery_profile_xml
     return path
 
 
@@ -213,12 +264,15 @@ class _Interrupted:
 
 
 def run(args) -> int:
-    from ..nodes.processes import NodeProcess, stop_all
+    from ..nodes.processes import NodeProcess, start_in_waves, stop_all
 
     sc = scenario_from_args(args)
     if args.startup_timeout is None:
         args.startup_timeout = max(60.0, 2.0 * (sc.m + 2))
     out = Path(args.out) if args.out else Path("runs") / f"{sc.name}-{args.mode}"
+    from ..core.memory import check_launch
+
+    check_launch(sc, out)  # the nodes' memory and the bag's disk space, before anything is written or started
     bag = out / "bag"
     if bag.exists() and (not bag.is_dir() or any(bag.iterdir())):
         raise ConfigError("--out", str(out), "already holds a recorded bag (bag/); choose a new folder or remove it",
@@ -230,18 +284,19 @@ def run(args) -> int:
     sc_path = out / "scenario.yaml"
     atomic_write_text(sc_path, sc.to_yaml())
     env = graph_env(args)
-    add_discovery_profile(env, out, sc.m + 2)
+    add_discovery_profile(env, out, sc.m + 2, args.transport)
     start_ns = time.monotonic_ns() + int(args.start_delay * 1e9) if args.mode == "realtime" and args.start_delay else 0
     cmds = node_commands(sc_path, bag, status_path, sc.m, args.mode, start_ns, args)
-    nodes = [NodeProcess(name, argv, out / "logs" / f"{name}.log") for name, argv in cmds.items()]
+    # the supervisor and the relay first (every robot waits for them), then the robots, a few at a time
+    order = ["supervisor", "delay_relay"] + [n for n in cmds if n not in ("supervisor", "delay_relay")]
+    nodes = [NodeProcess(name, cmds[name], out / "logs" / f"{name}.log") for name in order]
     by_name = {n.name: n for n in nodes}
 
     stop = _Interrupted()
     old = {s: signal.signal(s, stop) for s in (signal.SIGINT, signal.SIGTERM)}
     t0 = time.monotonic()
     try:
-        for n in nodes:
-            n.start(env)
+        start_in_waves(nodes, env, START_WAVE, NODE_UP_TIMEOUT_S, stop=lambda: stop.signal is not None)
         _write_graph(out, nodes, env, args.mode, start_ns)
         print(f"launched {len(nodes)} nodes ({args.mode}, ROS_DOMAIN_ID={env['ROS_DOMAIN_ID']}, "
               f"discovery {env['ROS_AUTOMATIC_DISCOVERY_RANGE']}); logs in {out / 'logs'}", file=sys.stderr, flush=True)

@@ -22,7 +22,7 @@ from ..core.errors import ConfigError
 from ..core.scenario import load_scenario
 from .loop import WaitLoop
 from .messages import StepDone, step_done_msg
-from .names import FINISHED_TOPIC, MODES, READY_TOPIC, START_MARGIN_S, START_TOPIC, STATS_PREFIX
+from .names import FINISHED_TOPIC, MODES, READY_TOPIC, START_MARGIN_S, START_TOPIC, STATS_PREFIX, UP_LINE
 from .qos import LATCHED
 
 EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130
@@ -236,6 +236,7 @@ def _run_node(factory, args=None, holder=None) -> int:
     try:
         try:
             node = factory()
+            print(UP_LINE, flush=True)  # the orchestrator starts the next nodes once this one is built
             if holder is not None:
                 holder.append(node.get_name())
         except ConfigError as exc:

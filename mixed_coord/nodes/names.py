@@ -46,6 +46,8 @@ RELAY_LINK_STATS_TOPIC = "/delay_relay/link_stats"
 
 #: the line prefix under which every node prints its final counters as JSON
 STATS_PREFIX = "MIXED_COORD_STATS "
+#: the line every node prints once it is built (its DDS participant and endpoints exist)
+UP_LINE = "MIXED_COORD_UP"
 
 MODES = ("lockstep", "realtime")
 

@@ -20,7 +20,7 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from .names import STATS_PREFIX
+from .names import STATS_PREFIX, UP_LINE
 
 #: (signal, seconds to wait for the exit after sending it)
 STOP_SEQUENCE = ((signal.SIGINT, 3.0), (signal.SIGTERM, 2.0), (signal.SIGKILL, 2.0))
@@ -43,6 +43,9 @@ class NodeProcess:
     log_path: Path
     proc: subprocess.Popen | None = field(default=None, repr=False)
     signals_sent: list = field(default_factory=list)
+    _up: bool = field(default=False, repr=False)
+    _up_scanned: int = field(default=0, repr=False)
+    _up_tail: bytes = field(default=b"", repr=False)
 
     def start(self, env: dict) -> "NodeProcess":
         self.log_path.parent.mkdir(parents=True, exist_ok=True)
@@ -89,6 +92,22 @@ class NodeProcess:
             self.proc.wait(timeout=5.0)
         return self.proc.returncode
 
+    def is_up(self) -> bool:
+        """Whether the node has printed :data:`UP_LINE` (it is built: participant and endpoints exist)."""
+        if self._up:
+            return True
+        try:
+            with open(self.log_path, "rb") as f:
+                f.seek(self._up_scanned)
+                chunk = f.read()
+        except OSError:
+            return False
+        text = self._up_tail + chunk
+        self._up = (UP_LINE + "\n").encode() in text
+        self._up_scanned += len(chunk)
+        self._up_tail = text[-len(UP_LINE) - 1:]
+        return self._up
+
     def stats(self) -> dict | None:
         """The node's final counters (the last ``MIXED_COORD_STATS`` line of its log), or None."""
         import json
@@ -104,6 +123,30 @@ class NodeProcess:
                 except ValueError:
                     return None
         return None
+
+
+def start_in_waves(nodes, env: dict, width: int, up_timeout_s: float, stop=lambda: False) -> None:
+    """Start ``nodes`` in order with at most ``width`` of them starting at once: a node counts as starting
+    until it prints :data:`UP_LINE`, exits, or ``up_timeout_s`` passes.
+
+    Why: every node's start is CPU-bound (Python imports, the scenario, a DDS participant); dozens at
+    once on a few cores make each take tens of seconds, and Fast DDS's shared-memory transport takes
+    a port lock in /dev/shm with a 2 s timeout at participant creation, which under that load times out
+    and leaves the participant hung ("Failed init_port ...: open_and_lock_file failed"). Bounding how
+    many start together keeps each start short. ``stop()`` true stops starting more.
+    """
+    starting = []
+    for n in nodes:
+        while not stop():
+            now = time.monotonic()
+            starting = [(m, t) for m, t in starting if m.running() and not m.is_up() and now - t < up_timeout_s]
+            if len(starting) < width:
+                break
+            time.sleep(0.02)
+        if stop():
+            return
+        n.start(env)
+        starting.append((n, time.monotonic()))
 
 
 def wait_all(nodes, timeout_s: float) -> bool:

@@ -230,3 +230,52 @@ def test_decimated_visualisation_topics_leave_the_bag_complete(graph_env, tmp_pa
     for i in range(1, 5):
         assert summary["graph"]["nodes"][f"robot_{i}"]["stats"]["viz_samples"] == STEPS // 7 + 1
     assert_no_node_left(tmp_path / "run")
+
+
+def _sockets(pid: int) -> tuple[set, set]:
+    """(local UDP (address, port) of every socket process ``pid`` holds, the /dev/shm files it maps)."""
+    inodes = set()
+    for fd in os.listdir(f"/proc/{pid}/fd"):
+        try:
+            target = os.readlink(f"/proc/{pid}/fd/{fd}")
+        except OSError:
+            continue
+        if target.startswith("socket:["):
+            inodes.add(target[8:-1])
+    udp = set()
+    for table in ("udp", "udp6"):
+        with open(f"/proc/{pid}/net/{table}") as fh:
+            for line in fh.readlines()[1:]:
+                cols = line.split()
+                if cols[9] in inodes:
+                    addr, port = cols[1].split(":")
+                    if table == "udp":  # little-endian hex IPv4
+                        addr = ".".join(str(int(addr[i:i + 2], 16)) for i in (6, 4, 2, 0))
+                    udp.add((addr, int(port, 16)))
+    with open(f"/proc/{pid}/maps") as fh:
+        shm = {line.split()[-1] for line in fh if "/dev/shm/fastrtps" in line}
+    return udp, shm
+
+
+def test_graph_traffic_stays_on_loopback_udp(graph_env, tmp_path):
+    """Every node's DDS sockets are UDP bound to 127.0.0.1 (nothing can be sent to or received from another
+    host), none maps Fast DDS shared memory, and the run still equals the in-process engine."""
+    from graph_util import start_launch, wait_for_sample
+
+    scenario = write_scenario(tmp_path / "input.yaml", {"time.steps": 1000, "perturbations": []})
+    out = tmp_path / "run"
+    child = start_launch(out, graph_env, scenario)
+    try:
+        assert wait_for_sample(out, 10, 120), child.describe()
+        seen = {}
+        for name, node in graph_nodes(out).items():
+            udp, shm = _sockets(node["pid"])
+            seen[name] = udp
+            assert udp and {a for a, _ in udp} == {"127.0.0.1"}, (name, udp)
+            assert not shm, (name, shm)
+        assert len(seen) == 6
+        assert child.wait(180) == 0, child.describe()
+    finally:
+        child.close()
+    assert_no_node_left(out)
+    assert_equals_simulate(out)

@@ -215,22 +215,46 @@ def test_discovery_profile_reaches_every_participant_port():
 
     from mixed_coord.commands.launch import discovery_profile_xml
 
-    root = ET.fromstring(discovery_profile_xml(17, 70))
     ns = {"d": "http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles"}
-    part = root.find("d:profiles/d:participant", ns)
-    assert part.get("is_default_profile") == "true"
-    locs = part.findall("d:rtps/d:builtin/d:initialPeersList/d:locator/d:udpv4", ns)
-    assert [loc.find("d:address", ns).text for loc in locs] == ["127.0.0.1"] * 70
-    assert [int(loc.find("d:port", ns).text) for loc in locs] == [7410 + 250 * 17 + 2 * p for p in range(70)]
+    for shm in (False, True):
+        root = ET.fromstring(discovery_profile_xml(17, 70, shared_memory=shm))
+        part = root.find("d:profiles/d:participant", ns)
+        assert part.get("is_default_profile") == "true"
+        locs = part.findall("d:rtps/d:builtin/d:initialPeersList/d:locator/d:udpv4", ns)
+        assert [loc.find("d:address", ns).text for loc in locs] == ["127.0.0.1"] * 70
+        assert [int(loc.find("d:port", ns).text) for loc in locs] == [7410 + 250 * 17 + 2 * p for p in range(70)]
+        # every address the profile names is the loopback address; without shared memory it brings its one
+        # transport (UDPv4, whitelist 127.0.0.1) and the builtin ones (shared memory) are off
+        assert {a.text for a in root.iter("{%s}address" % ns["d"])} == {"127.0.0.1"}
+        rtps = part.find("d:rtps", ns)
+        if shm:
+            assert rtps.find("d:useBuiltinTransports", ns) is None and root.find("d:profiles/d:transport_descriptors",
+                                                                                 ns) is None
+            continue
+        assert rtps.find("d:useBuiltinTransports", ns).text == "false"
+        (desc,) = root.findall("d:profiles/d:transport_descriptors/d:transport_descriptor", ns)
+        assert desc.find("d:type", ns).text == "UDPv4"
+        assert [t.text for t in rtps.findall("d:userTransports/d:transport_id", ns)] == \
+            [desc.find("d:transport_id", ns).text]
+        for where in ("d:defaultUnicastLocatorList", "d:builtin/d:metatrafficUnicastLocatorList"):
+            assert [a.text for a in rtps.findall(where + "/d:locator/d:udpv4/d:address", ns)] == ["127.0.0.1"]
+        assert rtps.find("d:builtin/d:metatrafficMulticastLocatorList", ns) is None
 
 
 def test_discovery_profile_only_under_localhost_fastdds(tmp_path):
     from mixed_coord.commands.launch import EXTRA_PARTICIPANTS, add_discovery_profile
 
     env = {"ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST", "ROS_DOMAIN_ID": "42", "RMW_IMPLEMENTATION": "rmw_fastrtps_cpp"}
+    shm_env = dict(env)
+    path = add_discovery_profile(shm_env, tmp_path / "shm", 66, transport="shm")
+    assert shm_env["FASTRTPS_DEFAULT_PROFILES_FILE"] == str(path)
+    assert shm_env["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "LOCALHOST"  # rmw_fastrtps's own localhost transports
+    assert path.read_text().count("<locator>") == 66 + EXTRA_PARTICIPANTS
     path = add_discovery_profile(env, tmp_path, 66)
     assert env["FASTRTPS_DEFAULT_PROFILES_FILE"] == str(path)
-    assert path.read_text().count("<locator>") == 66 + EXTRA_PARTICIPANTS
+    assert env["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "SUBNET"  # so that rmw_fastrtps applies the profile's transport
+    assert path.read_text().count("<locator>") == 66 + EXTRA_PARTICIPANTS + 2  # + the two unicast locators
+    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     for other in ({"ROS_AUTOMATIC_DISCOVERY_RANGE": "SUBNET"}, {"FASTRTPS_DEFAULT_PROFILES_FILE": "mine.xml"},
                   {"RMW_IMPLEMENTATION": "rmw_cyclonedds_cpp"}):
         e = {**env, **other}
