@@ -74,6 +74,9 @@ def add_arguments(p) -> None:
                    "every sample; 0: never); the bag records every sample whatever N is")
     p.add_argument("--discovery-range", choices=DISCOVERY_RANGES, default=None,
                    help="ROS_AUTOMATIC_DISCOVERY_RANGE of the nodes (default LOCALHOST, or the environment's)")
+    p.add_argument("--max-robots", type=_robots, default=None, metavar="N",
+                   help=f"refuse graphs of more than N robots (default {ROBOTS_PER_CORE} per CPU core: larger graphs "
+                   "of one process per robot do not reliably finish starting)")
     p.add_argument("--transport", choices=TRANSPORTS, default="udp",
                    help="under localhost discovery: udp (default) loopback UDP only; shm: rmw_fastrtps's localhost "
                    "transports, Fast DDS shared memory included (its /dev/shm port locks time out when many nodes "
@@ -81,6 +84,18 @@ def add_arguments(p) -> None:
     p.add_argument("--domain-id", type=int, default=None,
                    help="ROS_DOMAIN_ID of the graph (default: $ROS_DOMAIN_ID, else a free one from 10..99)")
     p.add_argument("--json", action="store_true", help="print the summary as JSON instead of a table")
+
+
+def _robots(text: str) -> int:
+    import argparse
+
+    try:
+        n = int(text)
+    except ValueError:
+        n = 0
+    if n < 1:
+        raise argparse.ArgumentTypeError(f"must be a whole number >= 1, got {text!r}")
+    return n
 
 
 def _viz_every(text: str) -> int:
@@ -124,6 +139,8 @@ def graph_env(args, base=None) -> dict:
     return env
 
 
+#: the default graph-size limit of launch (robots per CPU core; measured on a 2-core machine, see README)
+ROBOTS_PER_CORE = 16
 #: how many nodes start at once (processes.start_in_waves), and how long one may take to be built
 START_WAVE, NODE_UP_TIMEOUT_S = 6, 30.0
 #: RTPS well-known ports (RTPS 2.2, 9.6.1.1): PB + DG d + d1 + PG p is participant p's unicast discovery port
@@ -263,10 +280,32 @@ class _Interrupted:
         self.signal = signum
 
 
+def max_robots(cores: int | None = None) -> int:
+    """The largest graph ``launch`` starts by default: :data:`ROBOTS_PER_CORE` robots per core."""
+    return ROBOTS_PER_CORE * max(1, cores if cores is not None else (os.cpu_count() or 1))
+
+
+def check_graph_size(m: int, limit: int | None = None) -> None:
+    """Refuse (ConfigError) a graph of more than ``limit`` (default :func:`max_robots`) robots."""
+    cores = os.cpu_count() or 1
+    if limit is not None:
+        if m > limit:
+            raise ConfigError("robots.types", f"{m} robots", f"--max-robots allows at most {limit}", "launch")
+        return
+    limit = max_robots(cores)
+    if m > limit:
+        raise ConfigError("robots.types", f"{m} robots", f"launch runs one process per robot, and graphs of more "
+                          f"than {ROBOTS_PER_CORE} robots per core ({limit} on this machine's {cores}) do not "
+                          "reliably finish starting (the nodes' start-up and DDS discovery of every endpoint "
+                          "outgrow the cores); run at most that many robots, or raise the limit with "
+                          "--max-robots N at your own risk", "launch")
+
+
 def run(args) -> int:
     from ..nodes.processes import NodeProcess, start_in_waves, stop_all
 
     sc = scenario_from_args(args)
+    check_graph_size(sc.m, args.max_robots)
     if args.startup_timeout is None:
         args.startup_timeout = max(60.0, 2.0 * (sc.m + 2))
     out = Path(args.out) if args.out else Path("runs") / f"{sc.name}-{args.mode}"

@@ -62,9 +62,13 @@ def overrun_rate(graph: dict) -> float:
 
 
 def ros_benchmarks(quick: bool, reps: int, log=print) -> list[dict]:
-    """Lock-step samples/s for 4, 16 and 64 robots; real-time overrun rates at Ts = 0.01 s for 4 and 16."""
+    """Lock-step samples/s for 4, 16 and 64 robots (or the largest graph launch starts on this machine, if
+    smaller: 32 on 2 cores); real-time overrun rates at Ts = 0.01 s for 4 and 16."""
+    from ..commands.launch import max_robots
+
     out = []
-    plan = [(4, 600 if quick else 6000, 1 if quick else max(1, reps)), (16, 300, 1 if quick else 3), (64, 100, 1)]
+    plan = [(4, 600 if quick else 6000, 1 if quick else max(1, reps)), (16, 300, 1 if quick else 3),
+            (min(64, max_robots()), 100, 1)]
     if quick:
         plan = plan[:2]
     for m, steps, n in plan:

@@ -224,6 +224,31 @@ def test_a_gap_is_nan_filled_and_recorded(short_run, short_bag, tmp_path):
     assert np.max(np.abs(back.q[keep, 1, 2] - orig.q[keep, 1, 2])) < 1e-12
 
 
+def test_samples_are_attributed_by_stamp_whatever_the_log_times(short_run, short_bag, tmp_path):
+    """A real-time recorder logs messages when it handles them: a stalled one logs a burst of samples at
+    one instant, and every log time is off by its own latency. The Result must not change."""
+    from mixed_coord.bag.reader import bag_info
+
+    sc, orig = short_run
+    ns = round(sc.ts_s * 1e9)
+    rng = np.random.default_rng(7)
+    info = bag_info(short_bag)
+    dst = tmp_path / "late"
+    with BagWriter(dst, custom_data=info["custom_data"]) as w:
+        for t in info["topics"]:
+            w.add_topic(t["name"], t["type"], t["offered_qos_profiles"])
+        for m in open_bag(short_bag, raw=True):
+            log = m.log_time_ns
+            if 100 * ns <= log <= 130 * ns:
+                log = 131 * ns + 3 * ns // 10  # a 0.3 s stall: samples 100..130 handled at once
+            else:
+                log += int(rng.integers(0, 4 * ns))  # up to four samples of latency, different per message
+            w.write(m.topic, m.message, log)
+    back = bag_to_result(dst)
+    assert back.meta["gaps"] == {} and back.meta["status"] == "completed", back.meta
+    assert_same_result(back, orig)
+
+
 def test_a_truncated_bag_still_converts(short_run, short_bag, tmp_path):
     sc, orig = short_run
     bag = tmp_path / "cut"

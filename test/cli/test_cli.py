@@ -205,3 +205,24 @@ def yaml_value(assignment):
     from mixed_coord.core.io import load_yaml
 
     return load_yaml(assignment.split("=", 1)[1])
+
+
+def test_launch_refuses_a_graph_larger_than_the_limit_before_starting_anything(tmp_path):
+    from mixed_coord.commands.launch import ROBOTS_PER_CORE, max_robots
+
+    assert max_robots(2) == 2 * ROBOTS_PER_CORE == 32 and max_robots(0) == ROBOTS_PER_CORE
+    out = tmp_path / "run"
+    for extra, want in ((["--max-robots", "3"], "robots.types: invalid value '4 robots'; --max-robots allows at "
+                                                "most 3"),):
+        p = subprocess.run([sys.executable, "-m", "mixed_coord.cli", "launch", "paper", "--out", str(out), *extra],
+                           capture_output=True, text=True, timeout=120)
+        assert p.returncode == 2 and p.stderr.strip().splitlines() == [f"mixed-coord: error: launch: {want}"], p.stderr
+        assert not out.exists()  # refused up front: no folder, no node
+    m = max_robots() + 1
+    offs = "[" + ", ".join("[0.0, 0.0]" for _ in range(m)) + "]"
+    p = subprocess.run([sys.executable, "-m", "mixed_coord.cli", "launch", "paper", "--types",
+                        "-".join("u" for _ in range(m)), "--topology", "ring", "--set",
+                        f"robots.initial_offsets_m={offs}", "--set", "reference.formation={kind: grid, spacing_m: 0.5}",
+                        "--set", "perturbations=[]", "--out", str(out)], capture_output=True, text=True, timeout=120)
+    assert p.returncode == 2 and f"invalid value '{m} robots'; launch runs one process per robot" in p.stderr, p.stderr
+    assert len(p.stderr.strip().splitlines()) == 1 and not out.exists()
