@@ -149,6 +149,8 @@ _PB, _DG, _PG, _D1 = 7400, 250, 2, 10
 MAX_PARTICIPANT_IDS = 120
 #: participant lease (s) of the generated profile (see discovery_profile_xml)
 LEASE_S = 120
+#: reliable writers' heartbeat period (s) in the generated profile (see discovery_profile_xml)
+HEARTBEAT_S = 0.05
 #: the transport of the generated profile
 UDP_TRANSPORT_ID = "mixed_coord_udp_loopback"
 TRANSPORTS = ("udp", "shm")
@@ -180,6 +182,18 @@ def discovery_profile_xml(domain: int, participants: int, shared_memory: bool = 
     are 127.0.0.1, no multicast locator is set, so nothing is sent to or heard from another host
     (:func:`add_discovery_profile`). ``shared_memory``: the peers only, for LOCALHOST's transports.
 
+    Sending does not block (``non_blocking_send``): a UDP datagram sent over loopback stays charged to
+    the sending socket until the receiver reads it, so a receiver that does not read for a while (a
+    node that is starting, or stalled) fills the sender's buffer and a blocking send would stall the
+    sender, whichever node it was writing to (seen: a robot stalled for seconds while a restarted
+    relay came up). A datagram that cannot be sent now is dropped and, on reliable topics, resent.
+
+    Writers: heartbeat every :data:`HEARTBEAT_S` instead of Fast DDS's 3 s. Over UDP a datagram that a
+    busy receiver's socket buffer drops is resent once the writer's heartbeat makes the reader ask for
+    it; the reader delivers a writer's samples in order, so with 3 s heartbeats one lost datagram
+    holds that robot's later samples back by up to 3 s (seen: a robot's samples reaching the
+    supervisor 2 s late on a loaded machine).
+
     Lease: :data:`LEASE_S` instead of Fast DDS's 20 s. While dozens of processes start on a few cores, a
     participant's announcements (every 3 s) can come more than 20 s apart, and the others then drop it
     with all its endpoints (a live node "no longer in the ROS graph", seen with 64 robots on 2 cores).
@@ -195,6 +209,7 @@ def discovery_profile_xml(domain: int, participants: int, shared_memory: bool = 
         <transport_id>{UDP_TRANSPORT_ID}</transport_id>
         <type>UDPv4</type>
         <interfaceWhiteList><address>127.0.0.1</address></interfaceWhiteList>
+        <non_blocking_send>true</non_blocking_send>
       </transport_descriptor>
     </transport_descriptors>"""
     use = "" if shared_memory else f"""
@@ -204,6 +219,13 @@ def discovery_profile_xml(domain: int, participants: int, shared_memory: bool = 
     meta = "" if shared_memory else f"""
           <metatrafficUnicastLocatorList>{loopback}</metatrafficUnicastLocatorList>"""
     kind = "shared memory and UDP" if shared_memory else "UDP on 127.0.0.1 only"
+    ms = int(HEARTBEAT_S * 1e9)
+    writer = "" if shared_memory else f"""
+    <data_writer profile_name="mixed_coord_writer" is_default_profile="true">
+      <times>
+        <heartbeatPeriod><sec>0</sec><nanosec>{ms}</nanosec></heartbeatPeriod>
+      </times>
+    </data_writer>"""
     return f"""<?xml version="1.0" encoding="UTF-8" ?>
 <!-- written by mixed-coord launch: this host only ({kind}), discovery reaching participant ids 0..{n - 1} of domain {domain} -->
 <dds xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
@@ -219,7 +241,7 @@ def discovery_profile_xml(domain: int, participants: int, shared_memory: bool = 
           </initialPeersList>
         </builtin>
       </rtps>
-    </participant>
+    </participant>{writer}
   </profiles>
 </dds>
 """

@@ -29,7 +29,7 @@ EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130
 #: a ticker before the start is announced: sample 0 lies this far ahead (no sample has begun)
 _NOT_STARTED_NS = 10**18
 #: a node that finds the run under way waits at most this long for its endpoints before it joins
-_JOIN_GRACE_NS = 1_000_000_000
+_JOIN_GRACE_NS = 10_000_000_000
 
 
 class BadParameter(ConfigError):

@@ -116,7 +116,7 @@ class Supervisor(GraphNode):
                                          "long ends the run as failed, naming the node that stopped answering")
         self.startup_timeout_s = self.param("startup_timeout_s", 60.0, "lock-step: how long to wait for every "
                                             "node to become ready")
-        self.collect_lag_s = self.param("collect_lag_s", 1.0, "real-time: a robot that has not reported sample k "
+        self.collect_lag_s = self.param("collect_lag_s", 2.0, "real-time: a robot that has not reported sample k "
                                         "counts as missing there once other robots have reported samples this "
                                         "much later (s; or, if none reports, 5 times this long after k's tick); "
                                         "what arrives of a sample after that is counted as late, not recorded")

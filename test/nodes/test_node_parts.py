@@ -233,7 +233,10 @@ def test_discovery_profile_reaches_every_participant_port():
             continue
         assert rtps.find("d:useBuiltinTransports", ns).text == "false"
         (desc,) = root.findall("d:profiles/d:transport_descriptors/d:transport_descriptor", ns)
-        assert desc.find("d:type", ns).text == "UDPv4"
+        assert desc.find("d:type", ns).text == "UDPv4" and desc.find("d:non_blocking_send", ns).text == "true"
+        (writer,) = root.findall("d:profiles/d:data_writer", ns)
+        hb = writer.find("d:times/d:heartbeatPeriod", ns)
+        assert writer.get("is_default_profile") == "true" and int(hb.find("d:nanosec", ns).text) == 50_000_000
         assert [t.text for t in rtps.findall("d:userTransports/d:transport_id", ns)] == \
             [desc.find("d:transport_id", ns).text]
         for where in ("d:defaultUnicastLocatorList", "d:builtin/d:metatrafficUnicastLocatorList"):
