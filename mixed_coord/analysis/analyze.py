@@ -7,20 +7,69 @@ import time
 
 import numpy as np
 
+from ..core import memory
 from ..core.laws import COUPLINGS
 from ..core.scenario import Scenario
 from .energy import theorem_runs, theorem_statement
-from .floquet import PeriodicLoop, single_thread_blas
-from .margin import CHECK_MAX_STEPS, FrozenLoop, delay_margin
+from .floquet import MAX_PERIOD_SAMPLES, PeriodicLoop, path_period_s, single_thread_blas
+from .margin import CHECK_MAX_STEPS, MAX_STATES, SCAN_BATCH, FrozenLoop, delay_margin
 from .sensitivity import sensitivity
+from .variants import drive_away_cases, push_cases
 
 SECTIONS = ("theorems", "linear", "margin", "check", "sensitivity")
 LAWS = ("paper", "consensus", "consensus-saturated")
 
 
+def horizon_samples(sc: Scenario) -> int:
+    """The monodromy horizon :func:`~mixed_coord.analysis.floquet.horizon` will choose, without building
+    anything: the reference period in samples where it is a whole number up to MAX_PERIOD_SAMPLES, else N."""
+    period = path_period_s(sc.path)
+    if period is None:
+        return int(sc.steps)
+    h = period / sc.ts_s
+    H = int(round(h))
+    return H if 1 <= H <= MAX_PERIOD_SAMPLES and abs(h - H) <= 1e-6 * max(1.0, h) else int(sc.steps)
+
+
+def memory_estimate(sc: Scenario, skip=(), check_steps=None, grid: int = 60) -> "memory.Estimate":
+    """What :func:`analyze` will allocate (:func:`mixed_coord.core.memory.analysis_estimate`)."""
+    m, N, L = sc.m, sc.steps, len(sc.topology.links)
+    random = sc.channels.random
+    members = 2 * (len(drive_away_cases(sc)) + len(push_cases(sc)))
+    G = memory.max_neighbours(sc)
+    sens = memory.batched_estimate(members, N, m, G, L, max(memory.link_delays(sc) + [0]), channels=random,
+                                   pending_realisations=members if random else 0, pairs=len(sc.metric_pairs),
+                                   predict=sc.channels.stale_policy == "predict")
+    sens = sens.plus("scenario variants", members * (memory.SCENARIO_OBJECT_BASE + memory.SCENARIO_OBJECT_PER_ROBOT
+                                                     * m + memory.SCENARIO_OBJECT_PER_LINK * L))
+    n_check = 0 if "check" in skip else int(check_steps or CHECK_MAX_STEPS)
+    return memory.analysis_estimate(N, m, L, horizon_samples(sc), tuple(x for x in SECTIONS if x not in skip),
+                                    sc.link_delay_steps, random, sc.channels.stale_policy == "predict", n_check,
+                                    sens, 3 * memory.F * SCAN_BATCH * MAX_STATES ** 2, grid)
+
+
+def check_memory(sc: Scenario, skip=(), check_steps=None, grid: int = 60, limit=None) -> "memory.Estimate":
+    """Refuse an analysis that would not fit in memory, before it starts (exit 2 on the command line)."""
+    est = memory_estimate(sc, skip, check_steps, grid)
+    big = max(est.parts, key=lambda p: p[1])[0] if est.parts else ""
+    if big == "margin check runs" and check_steps:
+        return memory.check(est, limit, "--check-steps", int(check_steps), hint="use fewer check steps")
+    if big.endswith("frozen-time blocks"):
+        return memory.check(est, limit, "--grid", int(grid), hint="use fewer grid samples")
+    return memory.check(est, limit, "time.steps", sc.steps,
+                        hint="use fewer steps or robots, or --skip the parts that need them")
+
+
 def analyze(sc: Scenario, max_delay: int = 200, grid: int = 60, laws=LAWS, skip=(), check_steps=None,
             progress=None) -> dict:
-    """Run the analyses not in ``skip`` (names in :data:`SECTIONS`); returns a JSON-ready mapping."""
+    """Run the analyses not in ``skip`` (names in :data:`SECTIONS`); returns a JSON-ready mapping.
+
+    Raises
+    ------
+    ConfigError
+        If it would need more memory than is available (:func:`check_memory`), before anything runs.
+    """
+    check_memory(sc, skip, check_steps, grid)
     say = progress or (lambda msg: None)
     out: dict = {"scenario": sc.name, "types": sc.type_string, "topology": sc.topology.name,
                  "law": sc.coupling_law, "sharing": sc.sharing, "omni_injection": sc.omni_injection,

@@ -20,7 +20,11 @@ class Batch:
     note: str = ""
 
 
-def run_metrics(scenarios, engine: str = "batched", chunk: int = 4096) -> Batch:
+#: Members per call of the batched engine.
+RUN_CHUNK = 4096
+
+
+def run_metrics(scenarios, engine: str = "batched", chunk: int = RUN_CHUNK) -> Batch:
     """P_T^form of each scenario (same m and N), metrics only.
 
     ``engine='batched'`` (or ``'auto'``) uses :func:`~mixed_coord.sim.batched.simulate_batch`, every

@@ -11,9 +11,10 @@ import math
 
 import numpy as np
 
+from ..core import memory
 from ..core.errors import ConfigError
 from ..core.scenario import Scenario
-from .runs import run_metrics
+from .runs import RUN_CHUNK, run_metrics
 from .variants import drive_away_cases, perturbation_dicts, push_cases, topology_with_gains, variant
 
 CASE_KINDS = ("own", "push")
@@ -83,6 +84,21 @@ def _mean_pform(sc, gains, cases, law, engine):
     return np.mean(pf, axis=1), res
 
 
+def tune_memory_estimate(sc: Scenario, members: int, engine: str = "auto") -> "memory.Estimate":
+    """What :func:`tune` allocates for its largest grid of ``members`` runs
+    (:func:`mixed_coord.core.memory.tune_estimate`): the variants, and one chunk of the batched engine."""
+    m, N, L = sc.m, sc.steps, len(sc.topology.links)
+    random = sc.channels.random
+    if engine == "reference":
+        batch = memory.reference_run_estimate(N, m, L, memory.link_delays(sc))
+    else:
+        G = memory.max_neighbours(sc)
+        batch = memory.batched_estimate(min(members, RUN_CHUNK), N, m, G, L, max(memory.link_delays(sc) + [0]),
+                                        channels=random, pairs=len(sc.metric_pairs),
+                                        predict=sc.channels.stale_policy == "predict")
+    return memory.tune_estimate(members, batch, m, L, N, random)
+
+
 def tune(sc: Scenario, law: str | None = None, kinds=CASE_KINDS, engine: str = "auto",
          kx_range=(1e-3, 1e2), ky_range=(1e-3, 1e2), points: int = 6, rounds: int = 2, progress=None) -> dict:
     """Choose uniform coupling gains (k_x, k_y) minimising the mean P_T^form over the cases.
@@ -98,9 +114,21 @@ def tune(sc: Scenario, law: str | None = None, kinds=CASE_KINDS, engine: str = "
         ``law``, ``cases`` (labels), ``best`` {k_x, k_y, mean_p_form}, ``uncoupled`` {mean_p_form},
         ``own`` {k_x, k_y, mean_p_form} (the scenario's gains), ``gain_ratio`` (best / uncoupled),
         ``improvement_pct``, ``evaluations``, ``engine``, ``note``, ``history`` (every grid point).
+
+    Raises
+    ------
+    ConfigError
+        If its largest grid would need more memory than is available, before anything runs.
     """
     law = law or sc.coupling_law
     cases = cases_for(sc, kinds)
+    members = max(points * points + 2, 25 if rounds else 0) * len(cases)
+    est = tune_memory_estimate(sc, members, engine)
+    big = max(est.parts, key=lambda p: p[1])[0] if est.parts else ""
+    if big in ("scenario variants", "channel realisations"):
+        memory.check(est, None, "--points", points, hint="use fewer grid points or cases")
+    else:
+        memory.check(est, None, "time.steps", sc.steps, hint="use fewer steps or robots")
     say = progress or (lambda msg: None)
     lx, ly = np.log10(kx_range), np.log10(ky_range)
     gx, gy = np.linspace(lx[0], lx[1], points), np.linspace(ly[0], ly[1], points)

@@ -25,6 +25,7 @@ from .fleet_reference import FleetReference, fleet_reference
 from .formations import Formation, formation_from_config
 from .io import read_yaml
 from .laws import COUPLINGS, OMNI_INJECTIONS, SHARING_MODES
+from .memory import check_scenario_tables
 from .models import MODELS, TYPE_LETTERS, OmniWheel3, Unicycle
 from .references import Path, path_from_config
 from .resources import builtin_scenarios, config_dir
@@ -471,6 +472,8 @@ def _build(raw, base_dir) -> Scenario:
     d["communication"]["link_tau_s"] = com.get("link_tau_s") or []
     d = to_plain(d)
 
+    # Refuse tables that would not fit before building them (the reference below, the realisation later).
+    check_scenario_tables(steps, m, len(topo.links), channels.random, formation.frame == "path")
     sc = Scenario(name, types, models, ts, steps, path, formation, omni_heading, ug, og, law, sharing, injection,
                   kxy, topo, tau, link_tau, delays, perturbations, offsets, heading, max_err, formation_pairs, sat,
                   channels, d)

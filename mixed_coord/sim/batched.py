@@ -46,6 +46,7 @@ import numpy as np
 
 from ..core.geometry import wrap_angle
 from ..core.laws import COUPLINGS, paper_coupling
+from ..core.memory import check_batch
 from ..core.metrics import SETTLE_TOLERANCE_M, settle_windows
 from ..core.models import saturation_scale
 from .result import Result
@@ -262,8 +263,15 @@ def simulate_batch(scenarios, histories: bool = False, kernel: str = "numpy"):
     Returns
     -------
     list of Result or BatchMetrics
+
+    Raises
+    ------
+    ConfigError
+        If the batch would need more memory than is available (:mod:`mixed_coord.core.memory`).
     """
-    plan = _Plan(list(scenarios))
+    scenarios = list(scenarios)
+    check_batch(scenarios, histories, kernel)
+    plan = _Plan(scenarios)
     if kernel == "numba" and not histories:
         from .kernel import run_numba
 

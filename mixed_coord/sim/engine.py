@@ -15,6 +15,7 @@ import numpy as np
 from ..core.agent import RobotAgent
 from ..core.delay import DelayLine, Inbox
 from ..core.errors import SimulationDiverged
+from ..core.memory import check_reference_run
 from ..core.scenario import Scenario
 from .result import Result
 
@@ -45,7 +46,13 @@ def simulate(sc: Scenario) -> Result:
     Returns
     -------
     Result
+
+    Raises
+    ------
+    ConfigError
+        If the run would need more memory than is available (:mod:`mixed_coord.core.memory`).
     """
+    check_reference_run(sc)
     m, N = sc.m, sc.steps
     agents = [RobotAgent(sc, i) for i in range(m)]
     links = sc.topology.links

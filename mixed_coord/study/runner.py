@@ -25,6 +25,7 @@ from pathlib import Path
 
 from ..core.errors import ConfigError, quote
 from ..core.io import atomic_write_text
+from ..core.memory import check_study
 from .spec import Study
 
 DEFAULT_BATCH = 49
@@ -196,19 +197,27 @@ def prepare_dir(study: Study, out: Path) -> Journal:
     return Journal(out / "runs.jsonl")
 
 
+def _batches(study: Study, runs, size: int) -> list[list]:
+    """Runs grouped by (m, steps, pairs), the batched engine's constraint, in batches of at most ``size``."""
+    groups: dict[tuple, list] = {}
+    for r in runs:
+        sc = study.scenarios[r.index]
+        groups.setdefault((sc.m, sc.steps, sc.metric_pairs.tobytes()), []).append(r)
+    return [g[i:i + size] for g in groups.values() for i in range(0, len(g), size)]
+
+
 def run_study(study: Study, out: Path, jobs: int = 1, batch_size: int | None = None, engine: str = "batched",
               progress: bool = True) -> list[dict]:
     """Run every pending grid point of ``study`` into ``out``; returns the journal rows (sorted)."""
     out = Path(out)
+    size = batch_size or DEFAULT_BATCH
+    # Refuse a study that would not fit in memory before writing anything (every run counted, done or not).
+    check_study([[study.scenarios[r.index] for r in b] for b in _batches(study, study.runs, size)], jobs, engine,
+                study.source)
     journal = prepare_dir(study, out)
     pending = [r for r in study.runs if r.run_id not in journal.rows]
     bar = Progress(f"study {study.name}", len(study.runs), len(study.runs) - len(pending), progress)
-    groups: dict[tuple, list] = {}
-    for r in pending:
-        sc = study.scenarios[r.index]
-        groups.setdefault((sc.m, sc.steps, sc.metric_pairs.tobytes()), []).append(r)
-    size = batch_size or DEFAULT_BATCH
-    batches = [g[i:i + size] for g in groups.values() for i in range(0, len(g), size)]
+    batches = _batches(study, pending, size)
 
     def record(batch, metrics):
         recs = [{"run_id": r.run_id, "index": r.index, "columns": r.columns, "overrides": r.overrides,

@@ -32,6 +32,7 @@ from pathlib import Path
 
 from ..core.errors import ConfigError
 from ..core.io import read_yaml
+from ..core.memory import Estimate, check, memory_limit, reference_tables_bytes
 from ..core.resources import config_dir
 from ..core.scenario import Scenario, resolve_source, scenario_from_dict, set_dotted
 from ..core.schema import check_keys, choice, join
@@ -178,6 +179,14 @@ def _build(raw, path: Path) -> Study:
     fp_src = json.dumps({"study": study_data, "base": base_raw}, sort_keys=True, default=str)
     study = Study(str(study_data["name"]), str(path), base_raw, base_dir, tuple(specs), tuple(columns), report,
                   hashlib.sha256(fp_src.encode()).hexdigest(), study_data)
-    # Validate every grid point before anything runs.
-    scenarios = tuple(study.scenario(s) for s in specs)
-    return dataclasses.replace(study, scenarios=scenarios)
+    # Validate every grid point before anything runs; the references they hold must fit together too.
+    limit, held, scenarios = memory_limit(), {}, []
+    for s in specs:
+        sc = study.scenario(s)
+        held.setdefault(id(sc.reference.q_ref), reference_tables_bytes(sc.steps + 1, sc.m))
+        refs = Estimate("holding every grid point's reference").plus(f"{len(held)} distinct references",
+                                                                    sum(held.values()))
+        check(refs, limit, "runs" if mode == "list" else "axes", f"{len(specs)} grid points",
+              hint="use fewer grid points or steps")
+        scenarios.append(sc)
+    return dataclasses.replace(study, scenarios=tuple(scenarios))

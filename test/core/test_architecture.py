@@ -9,8 +9,8 @@ from mixed_coord.core.models import MODELS
 from mixed_coord.core.references import PATHS
 from mixed_coord.core.topology import TOPOLOGIES
 
-CORE = ["agent", "channels", "delay", "errors", "fleet_reference", "formations", "geometry", "io", "laws", "metrics", "models",
-        "references", "registry", "resources", "scenario", "schema", "topics", "topology"]
+CORE = ["agent", "channels", "delay", "errors", "fleet_reference", "formations", "geometry", "io", "laws", "memory",
+        "metrics", "models", "references", "registry", "resources", "scenario", "schema", "topics", "topology"]
 
 
 def test_core_and_engine_import_no_ros_plotting_or_cli():
