@@ -39,7 +39,7 @@ cmd_vel, coupling and odom, advance, publish the sample record, and go on with k
 measures and publishes. Messages are written as CDR bytes (:mod:`mixed_coord.nodes.cdr`), and
 deliveries read from them, without building rclpy message objects.
 
-Real-time sample k (every Ts on CLOCK_MONOTONIC from ``start_time_ns``):
+Real-time sample k (every Ts on CLOCK_MONOTONIC from the start the supervisor announces):
 take the deliveries that have arrived (the node sleeps to the tick rather
 than waking for each), measure, publish, command with whatever neighbour
 values are held (none: no term), advance. A tick that starts more than Ts/2 late is an overrun; ticks
