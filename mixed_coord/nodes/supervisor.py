@@ -20,7 +20,9 @@ the run ends as failed, naming what is missing: a robot without its tracking err
 all errors in but no ``/lockstep/relay_done`` for k: the relay; otherwise the robots without a record. At the end (any
 status) it publishes ``/lockstep/finished``.
 
-Real-time: it ticks at Ts like every node, publishes /clock, records with
+Real-time: once every node is ready (bounded by ``startup_timeout_s``) it announces the start instant on
+``/realtime/start`` and in ``graph_start.json`` next to the status file (GraphNode.announce_start); then it
+ticks at Ts like every node, publishes /clock, records with
 wall-clock log times (receive time: it wakes on the sample records, and a
 robot's tracking error, published just before its record, is taken with it;
 the MCAP publish time is the nominal wall
