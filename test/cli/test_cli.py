@@ -212,12 +212,11 @@ def test_launch_refuses_a_graph_larger_than_the_limit_before_starting_anything(t
 
     assert max_robots(2) == 2 * ROBOTS_PER_CORE == 32 and max_robots(0) == ROBOTS_PER_CORE
     out = tmp_path / "run"
-    for extra, want in ((["--max-robots", "3"], "robots.types: invalid value '4 robots'; --max-robots allows at "
-                                                "most 3"),):
-        p = subprocess.run([sys.executable, "-m", "mixed_coord.cli", "launch", "paper", "--out", str(out), *extra],
-                           capture_output=True, text=True, timeout=120)
-        assert p.returncode == 2 and p.stderr.strip().splitlines() == [f"mixed-coord: error: launch: {want}"], p.stderr
-        assert not out.exists()  # refused up front: no folder, no node
+    want = "robots.types: invalid value '4 robots'; --max-robots allows at most 3"
+    p = subprocess.run([sys.executable, "-m", "mixed_coord.cli", "launch", "paper", "--out", str(out),
+                        "--max-robots", "3"], capture_output=True, text=True, timeout=120)
+    assert p.returncode == 2 and p.stderr.strip().splitlines() == [f"mixed-coord: error: launch: {want}"], p.stderr
+    assert not out.exists()  # refused up front: no folder, no node
     m = max_robots() + 1
     offs = "[" + ", ".join("[0.0, 0.0]" for _ in range(m)) + "]"
     p = subprocess.run([sys.executable, "-m", "mixed_coord.cli", "launch", "paper", "--types",
