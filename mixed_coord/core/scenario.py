@@ -10,7 +10,7 @@ preset, which ``mixed-coord run FILE`` accepts unchanged.
 from __future__ import annotations
 
 import copy
-import math
+import dataclasses
 from dataclasses import dataclass, field
 from functools import cached_property, lru_cache
 from pathlib import Path as FsPath
@@ -26,7 +26,7 @@ from .formations import Formation, formation_from_config
 from .io import read_yaml
 from .laws import COUPLINGS, OMNI_INJECTIONS, SHARING_MODES
 from .memory import check_scenario_tables
-from .models import MODELS, TYPE_LETTERS, OmniWheel3, Unicycle
+from .models import MODELS, type_letters
 from .references import Path, path_from_config
 from .resources import builtin_scenarios, config_dir
 from .schema import build_dataclass, check_keys, choice, join, number, to_plain, vector
@@ -42,10 +42,9 @@ DEFAULTS: dict[str, Any] = {
     "name": "paper",
     "robots": {"types": "o-u-u-o", "initial_offsets_m": [list(o) for o in PAPER_OFFSETS_M],
                "initial_heading": "reference"},
-    "models": {"unicycle": {"wheel_radius_m": 0.05, "track_width_m": 0.3, "v_max_mps": None,
-                            "omega_max_radps": None, "wheel_speed_max_radps": None},
-               "omni3": {"alpha_rad": math.pi / 3.0, "L_m": 0.2, "wheel_radius_m": 0.03,
-                         "wheel_speed_max_mps": None}},
+    # every registered model's parameters, defaults from its dataclass
+    "models": {name: {f.name: f.default for f in dataclasses.fields(MODELS.get(name)) if f.init}
+               for name in MODELS},
     "time": {"ts_s": 0.01, "steps": 6000},
     "reference": {"path": {"kind": "figure_eight", "a_m": 2.0, "b_m": 1.0, "period_s": 60.0,
                            "center_m": [0.0, 0.0]},
@@ -95,13 +94,15 @@ class Scenario:
     Attributes
     ----------
     types : tuple of str, length m
-        Registered model names per robot ('unicycle', 'omni3').
+        Registered model names per robot ('unicycle', 'omni3', ...).
     models : tuple of RobotModel, length m
     ts_s, steps : float, int
         Sampling time Ts (s) and number of steps N (states at t_0..t_N).
     path, formation, omni_heading
         The reference.
     unicycle_gains, omni_gains : (k_x, k_y, k_θ)
+        The gains of the unicycle-family law (non-holonomic models) and of the
+        task-space law (holonomic models); :meth:`law_gains` picks a robot's.
     coupling_law, sharing, omni_injection : str
     coupling_saturation_m : float
         s of ``consensus-saturated`` (each link's term is bounded by k·s).
@@ -158,8 +159,12 @@ class Scenario:
 
     @property
     def body_frame(self) -> np.ndarray:
-        """(m,) bool: robots whose errors are in their body frame (unicycles)."""
-        return np.array([t == "unicycle" for t in self.types])
+        """(m,) bool: robots whose errors are in their body frame (non-holonomic models)."""
+        return np.array([not mo.holonomic for mo in self.models])
+
+    def law_gains(self, i: int) -> tuple:
+        """(k_x, k_y, k_θ) of robot i's tracking law (by its model's ``gains_section``)."""
+        return self.omni_gains if self.models[i].holonomic else self.unicycle_gains
 
     @property
     def type_string(self) -> str:
@@ -232,9 +237,10 @@ def parse_types(value, field: str = "robots.types") -> tuple:
         raise ConfigError(field, value, "must name at least one robot")
     out = []
     for n, it in enumerate(items):
-        name = TYPE_LETTERS.get(it, it) if isinstance(it, str) else it
+        letters = type_letters()
+        name = letters.get(it, it) if isinstance(it, str) else it
         if name not in MODELS:
-            allowed = sorted(set(TYPE_LETTERS) | set(MODELS.names()))
+            allowed = sorted(set(letters) | set(MODELS.names()))
             from .errors import suggest
 
             if isinstance(value, str):
@@ -246,7 +252,7 @@ def parse_types(value, field: str = "robots.types") -> tuple:
     return tuple(out)
 
 
-def _perturbation(p, n: int, m: int, steps: int, types) -> Perturbation:
+def _perturbation(p, n: int, m: int, steps: int, models) -> Perturbation:
     f = join("perturbations", n)
     kind = p.get("kind") if isinstance(p, dict) else None
     choice(kind, join(f, "kind"), ("drive-away", "push"))
@@ -259,9 +265,11 @@ def _perturbation(p, n: int, m: int, steps: int, types) -> Perturbation:
     stop = number(p["stop_step"], join(f, "stop_step"), integer=True)
     if kind == "drive-away":
         key, motion = "twist", vector(p["twist"], join(f, "twist"), 3)
-        if types[robot - 1] == "unicycle" and motion[1] != 0.0:
-            raise ConfigError(join(f, "twist"), list(motion),
-                              f"robot {robot} is a unicycle: the lateral speed s must be 0")
+        model = models[robot - 1]
+        try:
+            model.check_twist(motion, join(f, "twist"))
+        except ConfigError as exc:
+            raise ConfigError(exc.field, list(motion), f"robot {robot} is a {model.name}: {exc.allowed}") from None
     else:
         key, motion = "velocity_mps", vector(p["velocity_mps"], join(f, "velocity_mps"), 2)
     if not (0 <= start < stop <= steps):
@@ -413,8 +421,7 @@ def _build(raw, base_dir) -> Scenario:
     ts = number(time["ts_s"], "time.ts_s", positive=True)
     steps = number(time["steps"], "time.steps", integer=True, positive=True)
 
-    proto = {"unicycle": build_dataclass(Unicycle, d["models"]["unicycle"], "models.unicycle"),
-             "omni3": build_dataclass(OmniWheel3, d["models"]["omni3"], "models.omni3")}
+    proto = {t: build_dataclass(MODELS.get(t), d["models"][t], join("models", t)) for t in sorted(set(types))}
     models = tuple(proto[t] for t in types)
 
     offs = d["robots"]["initial_offsets_m"]
@@ -445,6 +452,10 @@ def _build(raw, base_dir) -> Scenario:
     COUPLINGS.get(law, "coupling.law")
     sharing = choice(cp["sharing"], "coupling.sharing", SHARING_MODES)
     injection = choice(cp["omni_injection"], "coupling.omni_injection", OMNI_INJECTIONS)
+    for i, mo in enumerate(models):
+        if mo.holonomic and injection not in mo.injections:
+            raise ConfigError("coupling.omni_injection", injection,
+                              f"robot {i + 1} is a {mo.name}, whose law takes: {', '.join(mo.injections)}")
     kxy = (number(cp["k_x"], "coupling.k_x", nonneg=True), number(cp["k_y"], "coupling.k_y", nonneg=True))
     sat = number(cp["saturation_m"], "coupling.saturation_m", positive=True)
 
@@ -458,7 +469,7 @@ def _build(raw, base_dir) -> Scenario:
     perts = d["perturbations"] or []
     if not isinstance(perts, list):
         raise ConfigError("perturbations", perts, "must be a list of perturbations")
-    perturbations = tuple(_perturbation(p, n, m, steps, types) for n, p in enumerate(perts))
+    perturbations = tuple(_perturbation(p, n, m, steps, models) for n, p in enumerate(perts))
 
     safety = d["safety"]
     max_err = number(safety["max_error_m"], "safety.max_error_m", positive=True)
@@ -477,7 +488,9 @@ def _build(raw, base_dir) -> Scenario:
     sc = Scenario(name, types, models, ts, steps, path, formation, omni_heading, ug, og, law, sharing, injection,
                   kxy, topo, tau, link_tau, delays, perturbations, offsets, heading, max_err, formation_pairs, sat,
                   channels, d)
-    _ = sc.reference  # validates the references (a unicycle's reference speed must stay > 0)
+    ref = sc.reference  # validates the references (a non-holonomic robot's reference speed must stay > 0)
+    for i, mo in enumerate(models):
+        mo.check_reference(i, ref.t, ref.v_ref[:, i], ref.omega_ref[:, i])
     return sc
 
 

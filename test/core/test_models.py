@@ -10,7 +10,7 @@ from mixed_coord.core.models import MODELS, OmniWheel3, Unicycle
 
 
 def test_registry_has_both_models_and_refuses_duplicates():
-    assert MODELS.names() == ["omni3", "unicycle"]
+    assert MODELS.names() == ["carlike", "mecanum", "omni3", "unicycle"]
     assert MODELS.get("unicycle") is Unicycle and MODELS.get("omni3") is OmniWheel3
     with pytest.raises(ValueError, match="already registered"):
         MODELS.register("unicycle")(Unicycle)
