@@ -247,6 +247,9 @@ def animate(result, out, fps: int = 25, speed: float = 4.0, progress=None, dpi: 
     frames = list(range(0, result.q.shape[0], stride))
     q, qr = result.q, result.q_ref
     types = _types(result)
+    from .core.models import MODELS
+
+    holonomic = [MODELS.get(t).holonomic if t in MODELS else True for t in types]
     links = sorted({(min(int(a), int(b)), max(int(a), int(b))) for a, b in np.asarray(result.links).reshape(-1, 2)})
     fig, ax = plt.subplots(figsize=(7, 5))
     allxy = np.concatenate([q[..., :2].reshape(-1, 2), qr[..., :2].reshape(-1, 2)])
@@ -267,7 +270,7 @@ def animate(result, out, fps: int = 25, speed: float = 4.0, progress=None, dpi: 
     glyphs = []
     for i in range(result.m):
         c = COLORS[i % len(COLORS)]
-        if types[i] == "unicycle":
+        if not holonomic[i]:
             g = Polygon(np.zeros((3, 2)), closed=True, color=c, zorder=3)
         else:
             g = Circle((0, 0), size * 0.8, color=c, zorder=3)
@@ -275,7 +278,8 @@ def animate(result, out, fps: int = 25, speed: float = 4.0, progress=None, dpi: 
         glyphs.append(g)
     heads = [ax.plot([], [], "-", color="k", lw=1.2, zorder=4)[0] for _ in range(result.m)]
     clock = ax.text(0.02, 0.96, "", transform=ax.transAxes, va="top")
-    ax.set_title("mixed fleet: ▲ unicycle, ● omni; x reference; grey: links")
+    ax.set_title("mixed fleet: ▲ non-holonomic (unicycle, car-like), ● holonomic (omni, mecanum); "
+                 "x reference; grey: links")
 
     def draw(n):
         k = frames[n]
@@ -287,7 +291,7 @@ def animate(result, out, fps: int = 25, speed: float = 4.0, progress=None, dpi: 
             trails[i].set_data(q[k0:k + 1, i, 0], q[k0:k + 1, i, 1])
             refs[i].set_data([qr[k, i, 0]], [qr[k, i, 1]])
             c, s = np.cos(th), np.sin(th)
-            if types[i] == "unicycle":
+            if not holonomic[i]:
                 pts = np.array([[1.4 * size, 0], [-size, 0.7 * size], [-size, -0.7 * size]])
                 glyphs[i].set_xy(pts @ np.array([[c, s], [-s, c]]) + [x, y])
             else:

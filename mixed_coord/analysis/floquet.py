@@ -143,7 +143,7 @@ def predict_rotations_all(sc: Scenario, ks, delays):
     th = sc.reference.q_ref[:, :, 2]
     for l, ((_, j), d) in enumerate(zip(sc.topology.links, delays)):
         d = int(d)
-        if d <= 0 or sc.types[j] != "unicycle":
+        if d <= 0 or sc.models[j].holonomic:
             continue
         ok = ks - d >= 0
         a = np.where(ok, th[ks, j] - th[np.maximum(ks - d, 0), j], 0.0)

@@ -2,10 +2,9 @@
 
 One step of the loop at sample k, for deviations δq_i = q_i − q_r,i(t_k) (world frame, 3 per robot)
 and the neighbour values ê_l each link l = (receiver i, sender j) holds, is built from the core
-functions only (:func:`step_map`): errors (:func:`~mixed_coord.core.laws.body_error` /
-:func:`~mixed_coord.core.laws.world_error`), shared values (``shared_error``, ``received_in_own_frame``),
-the registered coupling law, the tracking laws (``unicycle_inputs``, ``omni_task_components`` +
-``wheels_from_world``), the models' saturation and the exact ZOH step (``zoh_components``). Its
+functions only (:class:`StepMap`): the core's sample step (:mod:`mixed_coord.core.step`: errors,
+shared and received values, the registered coupling law, each robot model's tracking law and limits,
+the exact ZOH step) on arrays of perturbation columns. Its
 Jacobians at δq = 0, ê = 0 (:func:`frozen_blocks`, central differences batched over perturbation
 columns) are
 
@@ -23,7 +22,7 @@ det(μI − A' − Σ_{d≥1} μ^{−d} M_d) = 0 (A' = A + the undelayed terms, 
 which :func:`count_outside` counts by the argument principle for long buffers where a dense
 eigenvalue solve would be slow.
 
-Frozen time: the loop is time varying (a unicycle's v_r(t), ω_r(t); world-frame rotations), so
+Frozen time: the loop is time varying (a non-holonomic robot's v_r(t), ω_r(t); world-frame rotations), so
 each A_k, E_k, S_k is evaluated at one sample and the spectral radius is that of the one-step
 map held constant. A frozen-time radius below 1 at every sample neither proves nor disproves
 stability of the time-varying loop; it is the local rate the loop would have if it stopped varying.
@@ -35,9 +34,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..core.geometry import wrap_angle, zoh_components
-from ..core.laws import (COUPLINGS, body_error, mat3_apply, omni_task_components, received_in_own_frame,
-                         shared_error, unicycle_inputs, wheels_from_world, world_error)
+from ..core import step
+from ..core.geometry import wrap_angle
+from ..core.laws import COUPLINGS
 from ..core.scenario import Scenario
 
 #: Above this many states the dense eigenvalue solve gives way to the argument-principle count.
@@ -89,6 +88,8 @@ class StepMap:
         self.fn = COUPLINGS.get(law or sc.coupling_law, "coupling.law")
         self.present = np.ones(self.L, bool) if present is None else np.asarray(present, bool)
         self.uni = sc.body_frame
+        # body-frame robots under world-frame sharing send R(θ) e and turn what they receive
+        self.turn = self.uni & (sc.sharing == "world-frame")
         ref = sc.reference
         self.q_ref, self.qdot_ref, self.v_ref, self.w_ref = ref.q_ref, ref.qdot_ref, ref.v_ref, ref.omega_ref
 
@@ -118,42 +119,37 @@ class StepMap:
         qr = at(self.q_ref)
         xr, yr, thr = qr[..., 0], qr[..., 1], qr[..., 2]
         x, y, th = xr + dq[..., 0], yr + dq[..., 1], thr + dq[..., 2]
-        exb, eyb, eth = body_error(x, y, th, xr, yr, thr)
-        exw, eyw, _ = world_error(x, y, th, xr, yr, thr)
-        ex, ey = np.where(self.uni, exb, exw), np.where(self.uni, eyb, eyw)
-        e = np.stack([ex, ey, eth], -1)
-        shared = shared_error(e, th, self.uni, sc.sharing)
+        ex, ey, eth = step.measure(self.uni, x, y, th, xr, yr, thr)
+        sx, sy = step.shared(self.turn, ex, ey, th)
+        shared = np.stack([sx, sy], -1)
         c = np.zeros(dq.shape[:-2] + (m, 2))
         if self.L:
             r = self.recv
-            nb = received_in_own_frame(np.asarray(e_nb, float), th[..., r], self.uni[r], sc.sharing)
-            terms = self.fn(e[..., r, :2], nb, self.gains, sc.coupling_saturation_m)
-            terms = np.where(self.present[:, None], terms, 0.0)
+            e_nb = np.asarray(e_nb, float)
+            nx_, ny_ = step.received(self.turn[r], e_nb[..., 0], e_nb[..., 1], th[..., r])
             for l in range(self.L):
-                c[..., r[l], :] += terms[..., l, :]
+                if not self.present[l]:
+                    continue
+                i = r[l]
+                cx, cy = step.coupling(self.fn, ex[..., i], ey[..., i],
+                                       [(nx_[..., l], ny_[..., l], self.gains[l, 0], self.gains[l, 1])],
+                                       sc.coupling_saturation_m)
+                c[..., i, 0] += cx
+                c[..., i, 1] += cy
         out = np.empty_like(np.asarray(dq, float))
         qn = at(self.q_ref[1:])
         v_ref, w_ref, qdot_ref = at(self.v_ref), at(self.w_ref), at(self.qdot_ref)
+        wheel = sc.omni_injection == "wheel"
         for i, model in enumerate(sc.models):
-            cx, cy = c[..., i, 0], c[..., i, 1]
-            if self.uni[i]:
-                kx, ky, kt = sc.unicycle_gains
-                v, w = unicycle_inputs(ex[..., i], ey[..., i], eth[..., i], v_ref[..., i], w_ref[..., i],
-                                       kx, ky, kt, cx, cy)
-                inp = model.saturate(np.stack([v, w], -1))
-                u, s, rr = inp[..., 0], np.zeros_like(inp[..., 0]), inp[..., 1]
-            else:
-                kx, ky, kt = sc.omni_gains
-                qd = np.moveaxis(qdot_ref[..., i, :], -1, 0)
-                wheel = sc.omni_injection == "wheel"
-                vx, vy, vt = omni_task_components(ex[..., i], ey[..., i], eth[..., i], qd[0], qd[1], qd[2],
-                                                  kx, ky, kt, 0.0 * cx if wheel else cx, 0.0 * cy if wheel else cy)
-                w1, w2, w3 = wheels_from_world(model.B_inv, th[..., i], vx, vy, vt)
-                if wheel:
-                    w1, w2 = w1 + cx, w2 + cy
-                inp = model.saturate(np.stack([w1, w2, w3], -1))
-                u, s, rr = mat3_apply(model.B, inp[..., 0], inp[..., 1], inp[..., 2])
-            nx, ny, nth = zoh_components(x[..., i], y[..., i], th[..., i], u, s, rr, sc.ts_s)
+            ref = (v_ref[..., i], w_ref[..., i], qdot_ref[..., i, 0], qdot_ref[..., i, 1], qdot_ref[..., i, 2])
+            e = (ex[..., i], ey[..., i], eth[..., i])
+            # the previous input of a stateful model (a steering-rate limit): the reference's own input at t_k,
+            # so the limit does not bind for small deviations
+            prev = model.input_of(ref[0], 0.0 * ref[0], ref[1]) if model.stateful else model.initial_input()
+            inp = step.command(model, e, ref, sc.law_gains(i), (c[..., i, 0], c[..., i, 1]), th[..., i], wheel,
+                               prev, sc.ts_s, model.has_limits)
+            twist = model.twist_of(inp)
+            nx, ny, nth = step.advance(x[..., i], y[..., i], th[..., i], twist, sc.ts_s)
             out[..., i, 0] = nx - qn[..., i, 0]
             out[..., i, 1] = ny - qn[..., i, 1]
             out[..., i, 2] = wrap_angle(nth - qn[..., i, 2])
@@ -194,7 +190,7 @@ def predict_rotations(sc: Scenario, k: int, delays) -> list:
     out = []
     th = sc.reference.q_ref[:, :, 2]
     for (r, j), d in zip(sc.topology.links, delays):
-        turn = (sc.channels.stale_policy == "predict" and d > 0 and sc.types[j] == "unicycle"
+        turn = (sc.channels.stale_policy == "predict" and d > 0 and not sc.models[j].holonomic
                 and sc.sharing == "as-measured" and k - d >= 0)
         if not turn:
             out.append(np.eye(2))

@@ -119,7 +119,7 @@ def drive_away_cases(sc: Scenario, speed_mps: float | None = None, window: tuple
     out = []
     for i in range(sc.m):
         for label, (u, s_) in dirs:
-            if s_ != 0.0 and sc.types[i] == "unicycle":
+            if s_ != 0.0 and not sc.models[i].holonomic:
                 continue
             out.append((i + 1, label, {"kind": "drive-away", "robot": i + 1, "start_step": int(a),
                                        "stop_step": int(z), "twist": [u, s_, 0.0]}))

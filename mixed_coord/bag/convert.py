@@ -33,14 +33,13 @@ import yaml
 from ..core import topics as tp
 from ..core.errors import ConfigError
 from ..core.io import load_yaml
-from ..core.laws import received_in_own_frame, shared_error
+from ..core.step import received_values, shared_errors
 from ..core.metrics import MetricsAccumulator, gaps_text, pair_indices, settle_windows
 from ..core.scenario import Scenario, scenario_from_dict
 from ..sim.result import Result
-from .reader import SCENARIO_TOPIC, open_bag, resolve_bag, is_finished
+from .reader import is_finished, open_bag, resolve_bag
 from .writer import BagWriter, qos_profiles_yaml
 
-SCENARIO_TYPE = "std_msgs/msg/String"
 CUSTOM_KEYS = ("engine", "status", "message")
 FRAME_BODY, FRAME_WORLD = 0, 1
 
@@ -52,7 +51,7 @@ def recorded_topics(m: int) -> dict:
     subscriber of a replay still gets it; all others reliable, volatile, keep last 10.
     """
     reliable = qos_profiles_yaml()
-    out = {SCENARIO_TOPIC: (SCENARIO_TYPE, qos_profiles_yaml(durability="transient_local", depth=1)),
+    out = {tp.SCENARIO_TOPIC: (tp.SCENARIO_TYPE, qos_profiles_yaml(durability="transient_local", depth=1)),
            tp.CLOCK_TOPIC: (tp.CLOCK_TYPE, reliable)}
     for i in range(1, m + 1):
         for name in ("odom", "reference", "tracking_error", "cmd_vel", "coupling", "neighbour_errors"):
@@ -102,7 +101,7 @@ def result_to_bag(result: Result, scenario: Scenario, path, **writer_options):
     links = [tuple(int(v) for v in lk) for lk in np.asarray(result.links).reshape(-1, 2)]
     if links != [tuple(lk) for lk in sc.topology.links]:
         raise ConfigError("scenario", sc.name, "its topology links differ from the Result's")
-    uni = [t == "unicycle" for t in sc.types]
+    uni = [not mo.holonomic for mo in sc.models]
     custom = {"mixed_coord." + k: str(result.meta.get(k, "") or "") for k in CUSTOM_KEYS}
     writer_options.setdefault("custom_data", custom)
     w = BagWriter(path, **writer_options)
@@ -120,7 +119,7 @@ def _write_result(w: BagWriter, result: Result, sc: Scenario, T: int, m: int, li
     PoseCov, TwistCov = ty["geometry_msgs/msg/PoseWithCovariance"], ty["geometry_msgs/msg/TwistWithCovariance"]
     Odom, PoseSt, Vec3St = ty[tp.ODOM_TYPE], ty[tp.REFERENCE_TYPE], ty[tp.COUPLING_TYPE]
     TE, NE, FM = ty[tp.TRACKING_ERROR_TYPE], ty[tp.NEIGHBOUR_ERRORS_TYPE], ty[tp.METRICS_TYPE]
-    Clock, String = ty[tp.CLOCK_TYPE], ty[SCENARIO_TYPE]
+    Clock, String = ty[tp.CLOCK_TYPE], ty[tp.SCENARIO_TYPE]
 
     h = {name: w.add_topic(name, typ, qos) for name, (typ, qos) in recorded_topics(m).items()}
     ts_ns = [tp.sample_time_ns(k, sc.ts_s) for k in range(T)]
@@ -130,7 +129,7 @@ def _write_result(w: BagWriter, result: Result, sc: Scenario, T: int, m: int, li
     def header(k, frame):
         return Header(stamp=stamps[k], frame_id=frame)
 
-    w.write_msg(h[SCENARIO_TOPIC], String(data=sc.to_yaml()), 0)
+    w.write_msg(h[tp.SCENARIO_TOPIC], String(data=sc.to_yaml()), 0)
     q, qr, e = result.q.tolist(), result.q_ref.tolist(), result.e.tolist()
     tw, cp, rc = result.twists.tolist(), result.coupling.tolist(), result.received.tolist()
     delays = [int(d) for d in sc.link_delay_steps]
@@ -138,7 +137,7 @@ def _write_result(w: BagWriter, result: Result, sc: Scenario, T: int, m: int, li
     frames = [_error_frame(uni[i], i + 1) for i in range(m)]
     shared_frame = frames if sc.sharing == "as-measured" else [(FRAME_WORLD, tp.WORLD_FRAME)] * m
     # /robot_<i>/tracking_error carries what robot i shares (RobotAgent.shared), as the robot nodes publish it.
-    sent = shared_error(result.e, result.q[..., 2], sc.body_frame[None, :], sc.sharing).tolist()
+    sent = shared_errors(result.e, result.q[..., 2], sc.body_frame[None, :], sc.sharing).tolist()
     by_receiver = [[(n, s) for n, (r, s) in enumerate(links) if r == i] for i in range(m)]
     pairs = pair_indices(m)
     pair_i = (pairs[:, 0] + 1).astype(np.uint32)
@@ -209,14 +208,11 @@ def _yaw(z: float, w: float) -> float:
 
 def _robot_of(topic: str, m: int):
     """(robot index 0-based, leaf name) of ``/robot_<i>/<name>``, or None."""
-    parts = topic.split("/")
-    if len(parts) != 3 or parts[0] or not parts[1].startswith("robot_"):
+    parsed = tp.parse_robot_topic(topic)
+    if parsed is None:
         return None
-    try:
-        i = int(parts[1][6:])
-    except ValueError:
-        return None
-    return (i - 1, parts[2]) if 1 <= i <= m and parts[2] in tp.ROBOT_TOPICS else None
+    i, name = parsed
+    return (i - 1, name) if 1 <= i <= m and name in tp.ROBOT_TOPICS else None
 
 
 def _sample(stamp, ts_ns: float) -> int:
@@ -231,13 +227,13 @@ def scenario_of_bag(path) -> Scenario:
     ConfigError
         The bag records no scenario, or the recorded one does not validate.
     """
-    for msg in open_bag(path, topics=[SCENARIO_TOPIC]):
+    for msg in open_bag(path, topics=[tp.SCENARIO_TOPIC]):
         try:
             raw = load_yaml(msg.message.data)
         except yaml.YAMLError as exc:
-            raise ConfigError("BAG", str(path), f"its {SCENARIO_TOPIC} message is not YAML ({exc})") from None
-        return scenario_from_dict(raw, source=f"{path} ({SCENARIO_TOPIC})")
-    raise ConfigError("BAG", str(path), f"the bag records no {SCENARIO_TOPIC}; give the scenario explicitly")
+            raise ConfigError("BAG", str(path), f"its {tp.SCENARIO_TOPIC} message is not YAML ({exc})") from None
+        return scenario_from_dict(raw, source=f"{path} ({tp.SCENARIO_TOPIC})")
+    raise ConfigError("BAG", str(path), f"the bag records no {tp.SCENARIO_TOPIC}; give the scenario explicitly")
 
 
 def bag_to_result(path, scenario: Scenario | None = None) -> Result:
@@ -331,7 +327,7 @@ def bag_to_result(path, scenario: Scenario | None = None) -> Result:
     twists, coupling = twists[:T - 1], coupling[:T - 1]
     _unwrap_headings(q, sc)
     if sc.sharing != "as-measured":  # recorded: R(θ) e of unicycles; the Result holds the errors the laws used
-        e[..., :2] = received_in_own_frame(e[..., :2], q[..., 2], sc.body_frame[None, :], sc.sharing)
+        e[..., :2] = received_values(e[..., :2], q[..., 2], sc.body_frame[None, :], sc.sharing)
     try:
         inputs = _inputs(sc, twists)
     except ConfigError as exc:
@@ -383,13 +379,15 @@ def _unwrap_headings(q: np.ndarray, sc: Scenario) -> None:
 
 
 def _inputs(sc: Scenario, twists: np.ndarray) -> np.ndarray:
-    """(T - 1, m, 3) model inputs of the twists, NaN where the twist is missing."""
-    out = np.full(twists.shape, np.nan)
+    """(T - 1, m, n) model inputs of the twists (n = the largest input size, at least 3), NaN where the twist
+    is missing."""
+    width = max([3] + [mo.input_size for mo in sc.models])
+    out = np.full(twists.shape[:2] + (width,), np.nan)
     for i, model in enumerate(sc.models):
         ok = np.all(np.isfinite(twists[:, i]), axis=-1)
         if ok.any():
             inp = np.asarray(model.input_for_twist(twists[ok, i]))
-            vals = np.zeros((inp.shape[0], 3))
+            vals = np.zeros((inp.shape[0], width))
             vals[:, :inp.shape[-1]] = inp
             out[ok, i] = vals
     return out

@@ -133,3 +133,22 @@ def diverged(ex, ey, et, x, y, th, max_error_m: float):
     if dist > max_error_m:
         return f"its position error {dist:.4g} m exceeds safety.max_error_m = {max_error_m} m"
     return None
+
+
+# --- the same steps on stacked vectors (histories: (..., 3) errors, (..., 2) values) -------------------------
+
+
+def shared_errors(e, th, body, sharing: str):
+    """:func:`shared` on error vectors e (..., 3) with headings th (...) -> (..., 2)."""
+    e = np.asarray(e, dtype=float)
+    turn = np.asarray(body, bool) & (sharing == "world-frame")
+    sx, sy = shared(turn if turn.any() else False, e[..., 0], e[..., 1], th)
+    return np.stack(np.broadcast_arrays(sx, sy), -1)
+
+
+def received_values(v, th, body, sharing: str):
+    """:func:`received` on held values v (..., 2) of receivers with headings th (...) -> (..., 2)."""
+    v = np.asarray(v, dtype=float)
+    turn = np.asarray(body, bool) & (sharing == "world-frame")
+    rx, ry = received(turn if turn.any() else False, v[..., 0], v[..., 1], th)
+    return np.stack(np.broadcast_arrays(rx, ry), -1)

@@ -8,7 +8,7 @@ arithmetic. Robot i (1-based, parameter ``robot_id``) publishes
   *shared* error ``RobotAgent.shared(e_k)`` in the frame the scenario's
   sharing mode implies (as-measured, the default: e_x, e_y exactly as its own
   law uses them, body frame ``robot_<i>/base_link`` / FRAME_BODY for a
-  unicycle, world frame ``map`` / FRAME_WORLD for an omni robot; world-frame
+  non-holonomic model, world frame ``map`` / FRAME_WORLD for a holonomic one; world-frame
   sharing: always ``map``), e_theta as measured. The relay forwards these
   numbers unchanged, so receivers get exactly what the in-process engine
   passes through its delay line;
@@ -61,12 +61,12 @@ import time
 
 from ..core.agent import RobotAgent
 from ..core.delay import Inbox
-from ..core.topics import CLOCK_TOPIC, WORLD_FRAME, body_frame, robot_topic, sample_time_ns
+from ..core.topics import (CLOCK_TOPIC, LOCKSTEP_WINDOW, ROBOT_NODE, SAMPLE_RECORD_TOPIC, SUPERVISOR_NODE, WORLD_FRAME,
+                           body_frame, robot_link_stats_topic, robot_topic, sample_of_ns, sample_time_ns)
 from . import cdr
 from .base import EXIT_FAILED, EXIT_INTERRUPTED, EXIT_OK, BadParameter, GraphNode, run_node
 from .messages import (Clock, LinkStats, NeighbourErrors, Odometry, PoseStamped, SampleRecord, TrackingError,
                        TwistStamped, Vector3Stamped, link_stats_msg)
-from .names import LOCKSTEP_WINDOW, SAMPLE_RECORD_TOPIC, robot_link_stats_topic, sample_of_ns
 from .qos import DATA, HISTORY, STATS
 from .validation import EntryChecker, own_frame, sent_frame
 
@@ -76,7 +76,7 @@ _REF, _ODOM, _CMD, _COUPLING, _NE = range(5)  # cdr.RECORD_PARTS
 
 class RobotNode(GraphNode):
     def __init__(self):
-        super().__init__("robot_node")
+        super().__init__(ROBOT_NODE)
         self.robot_id = self.param("robot_id", 0, "this robot's number, 1..m (robot_<i> in topic names)")
         self.stale_after_s = self.param("stale_after_s", 0.0, "real-time mode: drop held neighbour values older "
                                         "than this (s); 0 keeps the last value for ever (the spec's semantics; "
@@ -190,7 +190,7 @@ class RobotNode(GraphNode):
         if k <= self.clock_k:
             return  # a repeated tick
         if k > self.k_next:  # the supervisor has every robot's record of k - 1: not this robot's
-            self.error = f"/clock jumped to sample {k} while sample {self.k_next} was the next to measure"
+            self.error = f"{CLOCK_TOPIC} jumped to sample {k} while sample {self.k_next} was the next to measure"
             return
         self.clock_k = k
         self._step()
@@ -331,7 +331,7 @@ class RobotNode(GraphNode):
             ("the relay's neighbour_errors", lambda: self.sub_ne.get_publisher_count() >= 1),
         ]
         if not self.realtime:
-            checks.append(("the supervisor's /clock", lambda: self.sub_clock.get_publisher_count() >= 1))
+            checks.append((f"the {SUPERVISOR_NODE}'s {CLOCK_TOPIC}", lambda: self.sub_clock.get_publisher_count() >= 1))
         return checks
 
     def _run_lockstep(self) -> int:
@@ -359,7 +359,7 @@ class RobotNode(GraphNode):
             if state != progress:
                 last, progress = now, state
             elif now - last > self.timeout_s:
-                what = (f"/clock for sample {self.k_next}" if self.pending is None
+                what = (f"{CLOCK_TOPIC} for sample {self.k_next}" if self.pending is None
                         else f"the relay's deliveries for sample {self.pending[0]}")
                 log.error(f"no progress for {self.timeout_s:g} s: waiting for {what}")
                 return EXIT_FAILED

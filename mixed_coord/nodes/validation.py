@@ -41,14 +41,14 @@ REASONS = ("non-finite", "foreign", "frame", "future", "malformed")
 
 def sent_frame(sc, sender: int) -> tuple[int, str]:
     """(frame code, frame_id) in which robot ``sender`` (0-based) sends its (e_x, e_y)."""
-    if sc.sharing == "as-measured" and sc.types[sender] == "unicycle":
+    if sc.sharing == "as-measured" and not sc.models[sender].holonomic:
         return FRAME_BODY, body_frame(sender + 1)
     return FRAME_WORLD, WORLD_FRAME
 
 
 def own_frame(sc, robot: int) -> tuple[int, str]:
     """(frame code, frame_id) of robot ``robot``'s (0-based) own error and coupling term."""
-    if sc.types[robot] == "unicycle":
+    if not sc.models[robot].holonomic:
         return FRAME_BODY, body_frame(robot + 1)
     return FRAME_WORLD, WORLD_FRAME
 

@@ -291,7 +291,7 @@ def test_world_frame_sharing_round_trip(tmp_path):
 
     from mixed_coord.bag.convert import bag_to_result, result_to_bag
     from mixed_coord.bag.reader import open_bag
-    from mixed_coord.core.laws import shared_error
+    from mixed_coord.core.step import shared_errors
     from mixed_coord.core.scenario import load_scenario
     from mixed_coord.sim.engine import simulate
 
@@ -299,7 +299,7 @@ def test_world_frame_sharing_round_trip(tmp_path):
                                  "robots.types": "u-o-u-o", "communication.tau_s": 0.02})
     r = simulate(sc)
     result_to_bag(r, sc, tmp_path / "b")
-    sent = shared_error(r.e, r.q[..., 2], sc.body_frame[None, :], sc.sharing)
+    sent = shared_errors(r.e, r.q[..., 2], sc.body_frame[None, :], sc.sharing)
     n = 0
     for msg in open_bag(tmp_path / "b", ["/robot_1/tracking_error", "/robot_2/tracking_error"]):
         te = msg.message

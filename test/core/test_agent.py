@@ -1,49 +1,66 @@
-"""RobotAgent works on Python floats; its numbers are those of the core's array forms, bit for bit."""
+"""RobotAgent runs the core step on Python floats; the same step on arrays gives the same numbers, bit for bit."""
+
+import math
 
 import numpy as np
 import pytest
 
+from mixed_coord.core import step
 from mixed_coord.core.agent import Command, RobotAgent
-from mixed_coord.core.geometry import rotate, rotate_inv, zoh_step
-from mixed_coord.core.laws import (COUPLINGS, omni_law, received_in_own_frame, shared_error, tracking_error_body,
-                                   tracking_error_world, unicycle_law)
+from mixed_coord.core.geometry import zoh_step
+from mixed_coord.core.laws import COUPLINGS
 from mixed_coord.core.scenario import load_scenario
 
 
 def sc(**over):
-    base = {"time.steps": 300, "perturbations": []}
+    base = {"time.steps": 300, "perturbations": [], "robots.types": "o-u-m-c",
+            "reference.formation": {"kind": "line", "spacing_m": 0.5}}
     base.update({k.replace("__", "."): v for k, v in over.items()})
     return load_scenario("paper", base)
 
 
-def array_command(a: RobotAgent, k: int, e, received: dict):
-    """The agent's command of sample k written with the core's array functions (as before the float form)."""
-    s = a.sc
-    c = np.zeros(2)
-    for j in a.neighbours:
+def array_command(s, i: int, k: int, q, e, received: dict, prev):
+    """Sample k of robot i by the core step on one-element arrays (the batched engines' form), with a
+    stacked model of the robot's class."""
+    mo = s.models[i]
+    model = type(mo).stacked([mo])
+    a1 = lambda v: np.array([float(v)])  # noqa: E731
+    th = a1(q[2])
+    turn = bool(not mo.holonomic and s.sharing == "world-frame")
+    topo = s.topology
+    vals = []
+    for j in topo.neighbours(i):
         val = received.get(j)
         if val is None:
             continue
-        e_nb = received_in_own_frame(np.asarray(val, float), a.q[2], a.unicycle, s.sharing)
-        c = c + COUPLINGS.get(s.coupling_law)(np.asarray(e[:2]), e_nb, a.gains[j], s.coupling_saturation_m)
-    if a.unicycle:
-        inp = unicycle_law(np.asarray(e), a.v_ref[k], a.omega_ref[k], s.unicycle_gains, c)
-    else:
-        inp = omni_law(a.model, a.q[2], np.asarray(e), a.qdot_ref[k], s.omni_gains, c, s.omni_injection)
-    inp = a.model.saturate(inp)
-    return inp, a.model.twist(inp), c
+        vx, vy = step.received(np.array([turn]), a1(val[0]), a1(val[1]), th)
+        kx, ky = topo.gains[topo.link_index(i, j)]
+        vals.append((vx, vy, kx, ky))
+    c = step.coupling(COUPLINGS.get(s.coupling_law), a1(e[0]), a1(e[1]), vals, s.coupling_saturation_m)
+    c = tuple(np.zeros(1) + x for x in c)
+    ref = s.reference
+    r = (ref.v_ref[k, i], ref.omega_ref[k, i], *ref.qdot_ref[k, i])
+    inp = step.command(model, tuple(a1(x) for x in e), tuple(a1(x) for x in r), s.law_gains(i), c, th,
+                       np.array([s.omni_injection == "wheel"]), tuple(a1(p) for p in prev), s.ts_s, mo.has_limits)
+    twist = model.twist_of(inp)
+    return ([float(np.asarray(x)[0]) for x in inp], [float(np.broadcast_to(x, (1,))[0]) for x in twist],
+            [float(x[0]) for x in c])
 
 
 LIMITS = {"models.unicycle.v_max_mps": 0.3, "models.unicycle.omega_max_radps": 1.0,
-          "models.unicycle.wheel_speed_max_radps": 8.0, "models.omni3.wheel_speed_max_mps": 0.25}
+          "models.unicycle.wheel_speed_max_radps": 8.0, "models.omni3.wheel_speed_max_mps": 0.25,
+          "models.mecanum.wheel_speed_max_radps": 6.0, "models.carlike.v_max_mps": 0.3,
+          "models.carlike.steering_rate_max_radps": 2.0}
 
 
 @pytest.mark.parametrize("over", [
     {},
     {"coupling.law": "consensus", "coupling.sharing": "world-frame"},
-    {"coupling.law": "consensus-saturated", "coupling.omni_injection": "wheel", **LIMITS},
+    {"coupling.law": "consensus-saturated", "robots.types": "o-u-o-u", "coupling.omni_injection": "wheel",
+     **LIMITS},
+    {"coupling.law": "consensus-saturated", **LIMITS},
 ])
-def test_agent_equals_the_array_forms(over):
+def test_agent_equals_the_step_on_arrays(over):
     s = sc(**over)
     rng = np.random.default_rng(3)
     for i in range(s.m):
@@ -53,26 +70,29 @@ def test_agent_equals_the_array_forms(over):
             a.q = q
             assert a.q == tuple(q.tolist()) and all(type(x) is float for x in a.q)
             e = a.measure(k)
-            want = (tracking_error_body if a.unicycle else tracking_error_world)(q, a.q_ref[k])
-            assert all(type(x) is float for x in e) and np.array_equal(e, want)
-            assert np.array_equal(a.shared(e), shared_error(want, q[2], a.unicycle, s.sharing))
+            body = not s.models[i].holonomic
+            want = step.measure(np.array([body]), *(np.array([x]) for x in q), *(np.array([x]) for x in a.q_ref[k]))
+            assert all(type(x) is float for x in e) and np.array_equal(e, [float(w[0]) for w in want])
             received = {j: tuple(rng.normal(0, 0.4, 2).tolist()) for j in a.neighbours[1:]}
+            prev = a.prev
             cmd = a.command(k, e, received)
-            inp, twist, c = array_command(a, k, e, received)
-            assert np.array_equal(cmd.inp, inp) and np.array_equal(cmd.twist, twist)
-            assert np.array_equal(cmd.coupling, c) and cmd.push == (0.0, 0.0)
-            assert np.array_equal(a.advance(cmd), zoh_step(q, twist, s.ts_s))
+            inp, twist, c = array_command(s, i, k, q, e, received, prev)
+            assert list(cmd.inp) == inp and list(cmd.twist) == twist and list(cmd.coupling) == c
+            assert cmd.push == (0.0, 0.0) and a.prev == cmd.inp
+            assert np.array_equal(a.advance(cmd), zoh_step(q, np.array(twist), s.ts_s))
 
 
 def test_world_frame_sharing_rotates():
     s = sc(**{"coupling.sharing": "world-frame"})
     a = RobotAgent(s, 1)   # a unicycle
-    assert a.unicycle
+    assert a.body
     e = a.measure(0)
-    assert np.array_equal(a.shared(e), rotate(a.q[2], np.array(e[:2])))
+    c, sn = math.cos(a.q[2]), math.sin(a.q[2])
+    assert np.allclose(a.shared(e), (c * e[0] - sn * e[1], sn * e[0] + c * e[1]), rtol=0, atol=1e-15)
     got = a.coupling(e, {0: (0.2, -0.1)})
-    e_nb = rotate_inv(a.q[2], np.array([0.2, -0.1]))
-    assert np.array_equal(got, COUPLINGS.get(s.coupling_law)(np.array(e[:2]), e_nb, a.gains[0], s.coupling_saturation_m))
+    e_nb = np.array([c * 0.2 + sn * -0.1, -sn * 0.2 + c * -0.1])
+    want = COUPLINGS.get(s.coupling_law)(np.array(e[:2]), e_nb, a.gains[0], s.coupling_saturation_m)
+    assert np.allclose(got, want, rtol=1e-14, atol=0)
 
 
 def test_perturbations_fix_the_command_and_push():

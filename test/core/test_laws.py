@@ -5,9 +5,9 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
-from mixed_coord.core.laws import (omni_law, paper_coupling, received_in_own_frame, shared_error,
-                                   tracking_error_body, tracking_error_world, unicycle_law)
+from mixed_coord.core.laws import body_error, paper_coupling, unicycle_inputs, world_error
 from mixed_coord.core.models import OmniWheel3
+from mixed_coord.core.step import received_values, shared_errors
 
 small = st.floats(-3, 3, allow_nan=False)
 
@@ -16,10 +16,10 @@ def test_tracking_errors_hand_values():
     q = np.array([1.0, 2.0, math.pi / 2])
     qr = np.array([1.5, 2.25, -3.0])
     # World difference (0.5, 0.25); heading pi/2: body x is world y.
-    eb = tracking_error_body(q, qr)
+    eb = body_error(*q, *qr)
     assert np.allclose(eb[:2], [0.25, -0.5])
     assert math.isclose(eb[2], -3.0 - math.pi / 2 + 2 * math.pi)
-    ew = tracking_error_world(q, qr)
+    ew = world_error(*q, *qr)
     assert np.allclose(ew[:2], [0.5, 0.25]) and ew[2] == eb[2]
 
 
@@ -61,11 +61,9 @@ def test_coupling_power_is_not_zero_with_delay():
 
 
 def test_unicycle_law_is_feedforward_at_zero_error_and_matches_eq4():
-    out = unicycle_law(np.zeros(3), 0.25, -0.4, (0.4, 100.0, 0.5), np.zeros(2))
+    out = unicycle_inputs(0.0, 0.0, 0.0, 0.25, -0.4, 0.4, 100.0, 0.5, 0.0, 0.0)
     assert np.array_equal(out, [0.25, -0.4])
-    e = np.array([0.1, -0.02, 0.3])
-    c = np.array([0.01, -0.2])
-    v, w = unicycle_law(e, 0.2, 0.1, (0.4, 100.0, 0.5), c)
+    v, w = unicycle_inputs(0.1, -0.02, 0.3, 0.2, 0.1, 0.4, 100.0, 0.5, 0.01, -0.2)
     assert math.isclose(v, 0.2 * math.cos(0.3) + 0.4 * 0.1 + 0.01, rel_tol=1e-15)
     assert math.isclose(w, 0.1 + 100 * 0.2 * -0.02 * math.sin(0.3) / 0.3 + 0.5 * 0.3 - 0.2, rel_tol=1e-14)
 
@@ -76,26 +74,27 @@ def test_unicycle_law_is_feedforward_at_zero_error_and_matches_eq4():
 def test_omni_law_task_space_gives_the_commanded_world_velocity(theta, e, qdot, c):
     model = OmniWheel3(L_m=0.2)
     K = (2.0, 1.0, 1.0)
-    w = omni_law(model, theta, e, qdot, K, c, "task-space")
+    ref = (0.0, 0.0, *qdot)
+    w = model.control(tuple(e), ref, K, tuple(c), theta, False, None)
     want = qdot + np.array(K) * e + np.array([c[0], c[1], 0.0])
-    assert np.allclose(model.world_velocity(theta, w), want, atol=1e-10)
+    assert np.allclose(model.world_velocity(theta, np.array(w)), want, atol=1e-10)
     # Eq. 5 as printed adds the coupling to the first two wheel speeds instead.
-    w5 = omni_law(model, theta, e, qdot, K, c, "wheel")
-    assert np.allclose(w5 - omni_law(model, theta, e, qdot, K, np.zeros(2), "task-space"), [c[0], c[1], 0.0],
-                       atol=1e-12)
+    w5 = model.control(tuple(e), ref, K, tuple(c), theta, True, None)
+    w0 = model.control(tuple(e), ref, K, (0.0, 0.0), theta, False, None)
+    assert np.allclose(np.array(w5) - np.array(w0), [c[0], c[1], 0.0], atol=1e-12)
 
 
 def test_sharing_modes():
     e = np.array([0.3, -0.1, 0.2])
     theta = 0.7
-    assert np.array_equal(shared_error(e, theta, True, "as-measured"), e[:2])
-    world = shared_error(e, theta, True, "world-frame")
+    assert np.array_equal(shared_errors(e, theta, True, "as-measured"), e[:2])
+    world = shared_errors(e, theta, True, "world-frame")
     assert np.allclose(world, [0.3 * math.cos(0.7) + 0.1 * math.sin(0.7), 0.3 * math.sin(0.7) - 0.1 * math.cos(0.7)])
-    assert np.array_equal(shared_error(e, theta, False, "world-frame"), e[:2])
-    # A unicycle receiver rotates world errors back into its body frame; an omni one uses them as they are.
-    assert np.allclose(received_in_own_frame(world, theta, True, "world-frame"), e[:2])
-    assert np.array_equal(received_in_own_frame(world, theta, False, "world-frame"), world)
-    assert np.array_equal(received_in_own_frame(world, theta, True, "as-measured"), world)
+    assert np.array_equal(shared_errors(e, theta, False, "world-frame"), e[:2])
+    # A body-frame receiver rotates world errors back into its body frame; a holonomic one uses them as they are.
+    assert np.allclose(received_values(world, theta, True, "world-frame"), e[:2])
+    assert np.array_equal(received_values(world, theta, False, "world-frame"), world)
+    assert np.array_equal(received_values(world, theta, True, "as-measured"), world)
 
 
 def test_consensus_couplings_hand_values_bound_and_first_order():

@@ -155,9 +155,9 @@ def assert_equals_simulate(out: Path, compare_received: bool = True) -> None:
     else:  # recorded as shared, R(θ) e, and rotated back by bag_to_result
         np.testing.assert_allclose(got.e, ref.e, rtol=0, atol=1e-12)
         from mixed_coord.bag.reader import open_bag
-        from mixed_coord.core.laws import shared_error
+        from mixed_coord.core.step import shared_errors
 
-        sent = shared_error(ref.e, ref.q[..., 2], sc.body_frame[None, :], sc.sharing)
+        sent = shared_errors(ref.e, ref.q[..., 2], sc.body_frame[None, :], sc.sharing)
         for msg in open_bag(out / "bag", [f"/robot_{i + 1}/tracking_error" for i in range(sc.m)]):
             te = msg.message
             assert (te.e_x, te.e_y) == tuple(sent[te.sample_index, te.robot_id - 1])
