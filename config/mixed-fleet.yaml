@@ -11,6 +11,9 @@ models:
   unicycle: {v_max_mps: 1.0, omega_max_radps: 3.0}
   omni3: {wheel_speed_max_mps: 1.0}
   mecanum: {wheel_radius_m: 0.04, half_length_m: 0.15, half_width_m: 0.15, wheel_speed_max_radps: 25.0}
-  carlike: {wheelbase_m: 0.3, steering_max_rad: 0.7, steering_rate_max_radps: 2.0, v_max_mps: 1.0}
+  # The car-like robot turns the unicycle law's (v, omega) into a steering
+  # angle; with the paper's k_y = 100 it needs a wide steering range to come
+  # back after a drive-away (0.7 rad: it never resettles; 1.0 rad: ~10 s).
+  carlike: {wheelbase_m: 0.3, steering_max_rad: 1.0, steering_rate_max_radps: 4.0, v_max_mps: 1.0}
 communication:
   tau_s: 0.1

@@ -18,9 +18,11 @@ pytestmark = pytest.mark.ros
 STEPS = 300
 
 SCENARIOS = {
-    # tau = 0: same-sample values; a drive-away inside the run
-    "uoou-complete-tau0": {
-        "robots.types": "u-o-o-u", "communication.topology": "complete", "communication.tau_s": 0.0,
+    # tau = 0: same-sample values; all four robot models, with input limits; a drive-away inside the run
+    "uomc-complete-tau0": {
+        "robots.types": "u-o-m-c", "communication.topology": "complete", "communication.tau_s": 0.0,
+        "models.carlike": {"steering_max_rad": 0.7, "steering_rate_max_radps": 3.0, "v_max_mps": 1.0},
+        "models.mecanum": {"wheel_speed_max_radps": 20.0},
         "perturbations": [{"kind": "drive-away", "robot": 2, "start_step": 100, "stop_step": 150,
                            "twist": [0.5, 0.0, 0.0]}]},
     # tau = 0.5 Ts: d = 1; platoon on a ring; a push
@@ -113,7 +115,7 @@ def test_orchestrator_leaves_no_process(lockstep_runs, name):
 
 
 def test_summary_and_counters(lockstep_runs):
-    out = lockstep_runs["uoou-complete-tau0"]
+    out = lockstep_runs["uomc-complete-tau0"]
     s = json.loads((out / "summary.json").read_text())
     g = s["graph"]
     assert g["status"] == "completed" and g["samples"] == STEPS + 1 and g["samples_per_s"] > 0
@@ -193,19 +195,19 @@ def test_external_subscriber_receives_documented_types(graph_env, tmp_path):
     assert os.path.isdir(tmp_path / "run" / "bag")
 
 
-@pytest.mark.parametrize("name", ["uoou-complete-tau0", "ouuo-ring-tau5ms-platoon"])
-def test_bag_analyse_equals_the_supervisor_and_the_in_process_run(lockstep_runs, name):
-    """`mixed-coord bag analyse` of a recorded graph bag: the supervisor's published numbers and simulate()'s."""
+@pytest.mark.parametrize("name", ["uomc-complete-tau0", "ouuo-ring-tau5ms-platoon"])
+def test_bag_analyze_equals_the_supervisor_and_the_in_process_run(lockstep_runs, name):
+    """`mixed-coord bag analyze` of a recorded graph bag: the supervisor's published numbers and simulate()'s."""
     import math
 
-    from mixed_coord.bag.analyse import analyse_bag
+    from mixed_coord.bag.analyze import analyze_bag
     from mixed_coord.bag.reader import open_bag
     from mixed_coord.core.metrics import coupling_power, lyapunov, p_form
     from mixed_coord.core.scenario import load_scenario
     from mixed_coord.sim.engine import simulate
 
     out = lockstep_runs[name]
-    rep = analyse_bag(out / "bag")
+    rep = analyze_bag(out / "bag")
     published = [m.message for m in open_bag(out / "bag", ["/formation/metrics"])]
     assert len(published) == STEPS + 1
     last = published[-1]
