@@ -22,7 +22,10 @@ SCENARIO_OPTIONS = {
 def add_scenario_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("scenario", nargs="?", default="paper",
                    help="built-in scenario name (default: paper) or a scenario YAML file")
-    p.add_argument("--types", help="robot types, robot 1 first, e.g. u-o-o-u ('u' unicycle, 'o' omni)")
+    from ..core.models import type_letters
+
+    letters = ", ".join(f"'{k}' {v}" for k, v in sorted(type_letters().items(), key=lambda kv: kv[1]))
+    p.add_argument("--types", help=f"robot types, robot 1 first, e.g. u-o-m-c ({letters})")
     p.add_argument("--topology", help="communication topology: complete, path, ring, star, pairs, cross-pairs, "
                    "none, or a topology YAML file")
     p.add_argument("--formation", help="formation preset: triangle, platoon, line, wedge, circle, grid")

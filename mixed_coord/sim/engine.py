@@ -62,7 +62,7 @@ def simulate(sc: Scenario) -> Result:
     T = N + 1
     q = np.full((T, m, 3), np.nan)
     e = np.full((T, m, 3), np.nan)
-    inputs = np.zeros((N, m, 3))
+    inputs = np.zeros((N, m, max([3] + [mo.input_size for mo in sc.models])))
     twists = np.zeros((N, m, 3))
     coupling = np.zeros((N, m, 2))
     received = np.full((N, len(links), 2), np.nan)
