@@ -1,4 +1,4 @@
-# The paper study's scenario (paper-study.md), at its default grid point:
+# The paper study's scenario (docs/paper-study.md), at its default grid point:
 # types o-u-u-o, complete topology, triangle formation, tau = 0.
 # Every field is shown; a scenario file only needs the fields it changes
 # (missing fields take these values). Robots are numbered from 1.

@@ -1,4 +1,4 @@
-"""An independent, deliberately plain implementation of paper-study.md.
+"""An independent, deliberately plain implementation of docs/paper-study.md.
 
 It imports nothing from mixed_coord: it is written straight from the spec, as
 a test oracle for the package's engines (grid points must agree to 1e-9).

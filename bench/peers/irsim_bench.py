@@ -4,7 +4,7 @@ Standalone on purpose: it imports only ``irsim``, ``numpy`` and the standard
 library (not ``mixed_coord``), so it runs in the virtual environment that
 ``run_irsim.sh`` makes for it.
 
-What it runs (see shared/paper-study.md): 4 differential-drive (unicycle)
+What it runs (see docs/paper-study.md): 4 differential-drive (unicycle)
 robots, no obstacles, no sensors, no figure, tracking the 'triangle' formation
 around a lemniscate of Gerono c(t) = (2 sin Ωt, sin 2Ωt), Ω = 2π/60, at
 Ts = 0.01 s, with the unicycle law
@@ -88,7 +88,7 @@ def wrap(a: float) -> float:
 
 
 def control(x: float, y: float, th: float, xr: float, yr: float, thr: float, vr: float, wr: float):
-    """The unicycle tracking law of paper-study.md, no coupling term."""
+    """The unicycle tracking law of docs/paper-study.md, no coupling term."""
     ex_w, ey_w = xr - x, yr - y
     c, s = math.cos(th), math.sin(th)
     ex = c * ex_w + s * ey_w

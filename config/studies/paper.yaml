@@ -1,4 +1,4 @@
-# The paper study (paper-study.md, "The grid"): robot types x topologies x
+# The paper study (docs/paper-study.md, "The grid"): robot types x topologies x
 # formations x delays = 7 x 7 x 2 x 2 = 196 runs of the paper scenario.
 # Run it with `mixed-coord study paper` (or `mixed-coord study FILE`).
 schema_version: 1

@@ -1,4 +1,4 @@
-# Topology 1 of the paper study (paper-study.md): complete.
+# Topology 1 of the paper study (docs/paper-study.md): complete.
 # Undirected edges; gains default to the scenario's coupling.k_x / k_y.
 schema_version: 1
 name: complete

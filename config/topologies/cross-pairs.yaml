@@ -1,4 +1,4 @@
-# Topology 6 of the paper study (paper-study.md): cross-pairs.
+# Topology 6 of the paper study (docs/paper-study.md): cross-pairs.
 # Undirected edges; gains default to the scenario's coupling.k_x / k_y.
 schema_version: 1
 name: cross-pairs

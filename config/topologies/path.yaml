@@ -1,4 +1,4 @@
-# Topology 2 of the paper study (paper-study.md): path.
+# Topology 2 of the paper study (docs/paper-study.md): path.
 # Undirected edges; gains default to the scenario's coupling.k_x / k_y.
 schema_version: 1
 name: path

@@ -1,4 +1,4 @@
-# Topology 3 of the paper study (paper-study.md): ring.
+# Topology 3 of the paper study (docs/paper-study.md): ring.
 # Undirected edges; gains default to the scenario's coupling.k_x / k_y.
 schema_version: 1
 name: ring

@@ -1,4 +1,4 @@
-# Topology 4 of the paper study (paper-study.md): star.
+# Topology 4 of the paper study (docs/paper-study.md): star.
 # Undirected edges; gains default to the scenario's coupling.k_x / k_y.
 schema_version: 1
 name: star

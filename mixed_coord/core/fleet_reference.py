@@ -1,7 +1,7 @@
 """Per-robot reference poses and velocities on the sample grid.
 
 From each robot's reference position p_i(t) and its analytic derivatives
-(paper-study.md, "References"):
+(docs/paper-study.md, "References"):
 
 - unicycle: θ_r = atan2(ẏ_r, ẋ_r), v_r = ‖ṗ_i‖, ω_r = (ẋ_r ÿ_r − ẏ_r ẍ_r) / v_r²;
 - omni-wheel: θ_r = 0 and q̇_r = (ẋ_r, ẏ_r, 0) (``omni_heading='zero'``, the spec),

@@ -106,7 +106,7 @@ def zoh_components(x, y, th, u, s, r, h):
 def zoh_step(q, twist, h):
     """Exact integration of a body twist held constant for ``h`` seconds.
 
-    For body velocity (u, s) and turn rate r held over h (paper-study.md, "Time"):
+    For body velocity (u, s) and turn rate r held over h (docs/paper-study.md, "Time"):
 
         Δ(x, y) = h · sinc(r h / 2) · R(θ + r h / 2) · (u, s),   Δθ = r h.
 

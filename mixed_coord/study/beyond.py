@@ -186,7 +186,7 @@ def _report(study, flat, formations, types, topologies, couplings, taus, losses,
     parts = ["# Beyond the paper: a synchronising coupling, delays and loss\n",
              f"{n} runs ({len(types)} robot types x {len(topologies)} topologies x {len(formations)} formations x "
              f"{len(couplings)} coupling laws x {len(taus)} delays x {len(losses)} loss rates) of the scenario "
-             f"`{study.data['base']}` (the paper study's set-up, paper-study.md: m = {sc.m}, Ts = {sc.ts_s} s, "
+             f"`{study.data['base']}` (the paper study's set-up, docs/paper-study.md: m = {sc.m}, Ts = {sc.ts_s} s, "
              f"N = {sc.steps}, drive-aways of robots 2 and 4, coupling gains k_x, k_y = {sc.coupling_gains} on "
              f"every link, as-measured sharing). Coupling laws: "
              + ", ".join(f"`{c}`" for c in couplings)

@@ -110,7 +110,7 @@ def _report_text(study, flat, formations, types, topologies, taus, tab, claims, 
     n = len(flat)
     parts = [f"# The paper study, reproduced and judged\n",
              f"{n} runs ({len(types)} robot types x {len(topologies)} topologies x {len(formations)} formations x "
-             f"{len(taus)} delays) of the scenario `{study.data['base']}`, as `paper-study.md` pins them down: "
+             f"{len(taus)} delays) of the scenario `{study.data['base']}`, as `docs/paper-study.md` pins them down: "
              f"m = {sc.m} robots on a lemniscate of Gerono (A = 2 m, B = 1 m, 60 s lap), Ts = {sc.ts_s} s, "
              f"N = {sc.steps} steps, exact zero-order-hold integration; gains k_xu, k_yu, k_θu = "
              f"{sc.unicycle_gains}, k_xo, k_yo, k_θo = {sc.omni_gains}, coupling k_x, k_y = {sc.coupling_gains} on "
