@@ -4,7 +4,8 @@
 #   make          same as `make venv`
 #   make venv     .venv with the ROS wheels, mixed_coord (editable, [test])
 #                 and the mixed_coord_msgs interfaces built into it
-#   make test     run the test suite in that venv
+#   make lint     ruff check and ruff format --check (the rules are in pyproject.toml)
+#   make test     lint, then run the test suite in that venv
 #   make run      run the paper study (196 runs) into study-paper/ and print the claims
 #   make clean    remove build outputs (msg build tree, caches)
 #   make distclean  clean, and remove .venv too
@@ -37,7 +38,7 @@ STAMP_PY := $(VENV)/.stamp-python
 STAMP_CMAKE := $(VENV)/.stamp-cmake
 STAMP_MSGS := $(VENV)/.stamp-msgs
 
-.PHONY: all venv test run clean distclean
+.PHONY: all venv lint test run clean distclean
 .DELETE_ON_ERROR:
 
 all: venv
@@ -74,14 +75,19 @@ $(STAMP_MSGS): $(STAMP_PY) $(STAMP_CMAKE) $(MSG_SRCS) scripts/build_msgs.sh
 	bash scripts/build_msgs.sh $(VENV)
 	touch $@
 
-test: venv
+# ruff comes with the [test] extra; it reads its configuration from pyproject.toml
+lint: venv
+	$(VENV)/bin/ruff check .
+	$(VENV)/bin/ruff format --check .
+
+test: venv lint
 	$(VENV_PY) -m pytest $(PYTEST_ARGS)
 
 run: venv
 	$(VENV)/bin/mixed-coord study paper --out study-paper --jobs 2
 
 clean:
-	rm -rf msg_defs/build build .pytest_cache .hypothesis *.egg-info
+	rm -rf msg_defs/build build .pytest_cache .hypothesis .ruff_cache *.egg-info
 	find . -path ./$(VENV) -prune -o -name __pycache__ -type d -prune -exec rm -rf {} +
 	rm -f $(STAMP_MSGS)
 

@@ -64,7 +64,7 @@ setup(
         'rosbags',
     ],
     extras_require={
-        'test': ['pytest', 'hypothesis', 'matplotlib', 'numba'],
+        'test': ['pytest', 'hypothesis', 'matplotlib', 'numba', 'ruff'],
         'plots': ['matplotlib'],
         'fast': ['numba'],
         'video': ['imageio-ffmpeg'],

@@ -23,12 +23,12 @@ COMMANDS = {
     "run": ("mixed_coord.commands.run", "run a scenario in-process and print its summary"),
     "scenario": ("mixed_coord.commands.scenario", "show or list scenarios"),
     "launch": ("mixed_coord.commands.launch", "run a scenario on the ROS 2 graph (one process per node)"),
-    "bag": ("mixed_coord.commands.bag", "inspect, analyse, replay or export bags (rosbag2 / MCAP)"),
+    "bag": ("mixed_coord.commands.bag", "inspect, analyze, replay or export bags (rosbag2 / MCAP)"),
     "study": ("mixed_coord.commands.study", "run a study (a sweep of scenarios), resumable; the paper study"),
     "plot": ("mixed_coord.commands.plot", "plot a run (result.npz or bag)"),
     "animate": ("mixed_coord.commands.animate", "animate a run into a GIF or MP4"),
     "bench": ("mixed_coord.commands.bench", "measure engine and ROS graph speed (medians, side by side)"),
-    "analyze": ("mixed_coord.commands.analyze", "analyse a scenario: V and φ, linearised loop, delay margins, sensitivity"),
+    "analyze": ("mixed_coord.commands.analyze", "analyze a scenario: V and φ, linearised loop, delay margins, sensitivity"),
     "tune": ("mixed_coord.commands.tune", "choose coupling gains minimising mean P_T^form over perturbation cases"),
 }
 

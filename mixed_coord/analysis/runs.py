@@ -24,8 +24,10 @@ class Batch:
 RUN_CHUNK = 4096
 
 
-def run_metrics(scenarios, engine: str = "batched", chunk: int = RUN_CHUNK) -> Batch:
-    """P_T^form of each scenario (same m and N), metrics only.
+def p_form_batch(scenarios, engine: str = "batched", chunk: int = RUN_CHUNK) -> Batch:
+    """P_T^form and status of each scenario (same m and N), as one :class:`Batch`; no other metric.
+
+    (:func:`mixed_coord.study.runner.metric_rows` gives every metric of a study's runs, one dict per run.)
 
     ``engine='batched'`` (or ``'auto'``) uses :func:`~mixed_coord.sim.batched.simulate_batch`, every
     member in one call per ``chunk`` members; ``'reference'`` runs the reference engine one run at a time.

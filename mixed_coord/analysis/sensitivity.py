@@ -14,7 +14,7 @@ import numpy as np
 from ..core import memory
 from ..core.errors import ConfigError
 from ..core.scenario import Scenario
-from .runs import RUN_CHUNK, run_metrics
+from .runs import RUN_CHUNK, p_form_batch
 from .variants import drive_away_cases, perturbation_dicts, push_cases, topology_with_gains, variant
 
 CASE_KINDS = ("own", "push")
@@ -64,7 +64,7 @@ def sensitivity(sc: Scenario, engine: str = "auto") -> dict:
     off_topo = topology_with_gains(sc, 0.0, 0.0)
     off = [variant(sc, {"perturbations": [p], "communication.topology": off_topo, "coupling.k_x": 0.0,
                         "coupling.k_y": 0.0}) for _, _, p in pushes]
-    res = run_metrics(on + off, engine)
+    res = p_form_batch(on + off, engine)
     n = len(pushes)
     rows = []
     for i, (robot, label, p) in enumerate(pushes):
@@ -79,7 +79,7 @@ def sensitivity(sc: Scenario, engine: str = "auto") -> dict:
 
 
 def _mean_pform(sc, gains, cases, law, engine):
-    res = run_metrics(gain_variants(sc, gains, cases, law), engine)
+    res = p_form_batch(gain_variants(sc, gains, cases, law), engine)
     pf = res.p_form.reshape(len(gains), len(cases))
     return np.mean(pf, axis=1), res
 

@@ -4,7 +4,7 @@
 - :mod:`.writer`: :class:`~.writer.BagWriter`, the rosbag2/MCAP writer the supervisor records with;
 - :mod:`.reader`: :func:`~.reader.open_bag`, :func:`~.reader.bag_info`;
 - :mod:`.convert`: :func:`~.convert.result_to_bag`, :func:`~.convert.bag_to_result`;
-- :mod:`.analyse`: :func:`~.analyse.analyse_bag`;
+- :mod:`.analyze`: :func:`~.analyze.analyze_bag`;
 - :mod:`.replay`: :func:`~.replay.replay` (the only module that imports rclpy, lazily).
 
 Importing this package imports none of them (nor rosbags, mcap or rclpy).

@@ -29,10 +29,10 @@ import yaml
 
 from ..core.errors import ConfigError
 from ..core.io import load_yaml
+from ..core.topics import SCENARIO_TOPIC
 from .types import make_typestore, register_definitions
 
 MCAP_MAGIC = b"\x89MCAP0\r\n"
-SCENARIO_TOPIC = "/mixed_coord/scenario"
 _FOOTER_SIZE = 37  # opcode 1 + length 8 + summary_start 8 + summary_offset_start 8 + crc 4 + magic 8
 
 

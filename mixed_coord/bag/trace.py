@@ -22,6 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from ..core.errors import ConfigError
+from ..core.topics import ROBOT_NS_PREFIX
 from .reader import open_bag
 
 
@@ -39,7 +40,7 @@ def delay_trace(path) -> dict:
     order = []
     for msg in open_bag(path):
         name = msg.topic.rsplit("/", 1)[-1]
-        if not msg.topic.startswith("/robot_"):
+        if not msg.topic.startswith(ROBOT_NS_PREFIX):
             continue
         o = msg.message
         if name == "tracking_error":

@@ -9,7 +9,7 @@ import sys
 from pathlib import Path
 
 from ..core.errors import ConfigError
-from ..core.io import atomic_write_text
+from ..core.io import atomic_write_text, jsonable
 from .common import add_scenario_arguments, scenario_from_args
 
 
@@ -64,27 +64,6 @@ def options(args) -> dict:
             "check_steps": None if args.check_steps is None else _int(args.check_steps, "--check-steps", 8)}
 
 
-def jsonable(x):
-    import math
-
-    import numpy as np
-
-    if isinstance(x, dict):
-        return {str(k): jsonable(v) for k, v in x.items() if not str(k).startswith("_")}
-    if isinstance(x, (list, tuple)):
-        return [jsonable(v) for v in x]
-    if isinstance(x, np.ndarray):
-        return jsonable(x.tolist())
-    if isinstance(x, (np.floating, float)):
-        x = float(x)
-        return x if math.isfinite(x) else ("inf" if x > 0 else "-inf") if not math.isnan(x) else None
-    if isinstance(x, (np.integer,)):
-        return int(x)
-    if isinstance(x, np.bool_):
-        return bool(x)
-    return x
-
-
 def run(args) -> int:
     opts = options(args)
     sc = scenario_from_args(args)
@@ -96,7 +75,7 @@ def run(args) -> int:
     a = analyze(sc, progress=say, **opts)
     text = report(a)
     print(text)
-    data = json.dumps(jsonable(a), indent=2) + "\n"
+    data = json.dumps(jsonable(a, skip_private=True), indent=2) + "\n"
     if args.json:
         atomic_write_text(args.json, data)
     if args.out:

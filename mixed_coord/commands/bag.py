@@ -1,8 +1,8 @@
-"""``mixed-coord bag info|analyse|replay|export``: inspect, analyse, replay and write bags.
+"""``mixed-coord bag info|analyze|replay|export|trace``: inspect, analyze, replay and write bags.
 
 - ``info BAG [--json]``: topics, types, counts, time span; says whether the
   bag was closed by its writer or recovered;
-- ``analyse BAG [--json] [--scenario S]``: every metric recomputed from the
+- ``analyze BAG [--json] [--scenario S]``: every metric recomputed from the
   bag, next to what its ``/formation/metrics`` recorded;
 - ``replay BAG [--rate R] [--topics T ...]``: republish on the ROS 2 graph
   (imports rclpy; the others do not);
@@ -17,11 +17,11 @@ A missing or unreadable bag is a ConfigError: one line, exit status 2.
 from __future__ import annotations
 
 import json
-import math
 import sys
 from pathlib import Path
 
 from ..core.errors import ConfigError
+from ..core.io import jsonable
 from .common import number_type
 
 
@@ -32,7 +32,7 @@ def add_arguments(p) -> None:
     info.add_argument("bag", metavar="BAG", help="a rosbag2 folder (metadata.yaml + .mcap) or an .mcap file")
     info.add_argument("--json", action="store_true", help="print JSON instead of a table")
 
-    an = sub.add_parser("analyse", aliases=["analyze"],
+    an = sub.add_parser("analyze", aliases=["analyse"],  # "analyse": the old spelling, still accepted
                         help="recompute every metric from a bag and compare with its recorded /formation/metrics")
     an.add_argument("bag", metavar="BAG")
     an.add_argument("--scenario", help="scenario name or file to use instead of the one the bag records")
@@ -62,7 +62,7 @@ _seconds = number_type("a finite time in s >= 0")
 
 
 def run(args) -> int:
-    return {"info": _info, "analyse": _analyse, "analyze": _analyse, "replay": _replay,
+    return {"info": _info, "analyze": _analyze, "analyse": _analyze, "replay": _replay,
             "export": _export, "trace": _trace}[args.action](args)
 
 
@@ -74,12 +74,12 @@ def _info(args) -> int:
     return 0
 
 
-def _analyse(args) -> int:
-    from ..bag.analyse import analyse_bag, format_analysis
+def _analyze(args) -> int:
+    from ..bag.analyze import analyze_bag, format_analysis
     from ..core.scenario import load_scenario
 
     sc = load_scenario(args.scenario) if args.scenario else None
-    report = analyse_bag(args.bag, sc)
+    report = analyze_bag(args.bag, sc)
     print(json.dumps(jsonable(report), indent=2) if args.json else format_analysis(report))
     return 0 if report["status"] == "completed" else 1
 
@@ -130,16 +130,3 @@ def _trace(args) -> int:
           f"{trace['median_s'] * 1e3:.3f} ms, 95th percentile {trace['p95_s'] * 1e3:.3f} ms, "
           f"max {trace['max_s'] * 1e3:.3f} ms")
     return 0
-
-
-def jsonable(x):
-    """Plain JSON values: non-finite floats as null / "inf" / "-inf", tuples as lists, keys as strings."""
-    if isinstance(x, float) and not math.isfinite(x):
-        return None if math.isnan(x) else ("inf" if x > 0 else "-inf")
-    if isinstance(x, dict):
-        return {str(k): jsonable(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [jsonable(v) for v in x]
-    if hasattr(x, "tolist"):
-        return jsonable(x.tolist())
-    return x

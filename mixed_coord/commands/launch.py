@@ -34,9 +34,10 @@ import time
 from pathlib import Path
 
 from ..core.errors import ConfigError
-from ..core.io import atomic_write_text
+from ..core.io import atomic_write_text, jsonable
+from ..core.topics import RELAY_NODE, SUPERVISOR_NODE, robot_node_name
 from .common import add_scenario_arguments, number_type, scenario_from_args
-from .run import _jsonable, format_table, summary_for
+from .run import format_table, summary_for
 
 DISCOVERY_RANGES = ("LOCALHOST", "SUBNET", "OFF", "SYSTEM_DEFAULT")
 EXIT_OK, EXIT_FAILED, EXIT_INCOMPLETE, EXIT_INTERRUPTED = 0, 1, 3, 130
@@ -277,11 +278,12 @@ def node_commands(sc_path: Path, bag: Path, status: Path, m: int, mode: str, sta
     node_timeout = max(args.timeout, args.startup_timeout) + 10.0
     common = {"scenario": str(sc_path), "mode": mode, "start_time_ns": int(start_time_ns),
               "timeout_s": float(node_timeout)}
-    cmds = {f"robot_{i}": ros("robot_node", f"robot_{i}", robot_id=i, stale_after_s=float(args.stale_after),
-                              viz_every=int(getattr(args, "viz_every", 1)), **common) for i in range(1, m + 1)}
-    cmds["delay_relay"] = ros("delay_relay", "delay_relay", **common)
-    cmds["supervisor"] = ros("supervisor", "supervisor", **common, bag_path=str(bag), status_path=str(status),
-                             step_timeout_s=float(args.timeout), startup_timeout_s=float(args.startup_timeout))
+    cmds = {robot_node_name(i): ros("robot_node", robot_node_name(i), robot_id=i,
+                                    stale_after_s=float(args.stale_after),
+                                    viz_every=int(getattr(args, "viz_every", 1)), **common) for i in range(1, m + 1)}
+    cmds[RELAY_NODE] = ros("delay_relay", RELAY_NODE, **common)
+    cmds[SUPERVISOR_NODE] = ros("supervisor", SUPERVISOR_NODE, **common, bag_path=str(bag), status_path=str(status),
+                                step_timeout_s=float(args.timeout), startup_timeout_s=float(args.startup_timeout))
     return cmds
 
 
@@ -349,7 +351,7 @@ def run(args) -> int:
     start_ns = time.monotonic_ns() + int(args.start_delay * 1e9) if args.mode == "realtime" and args.start_delay else 0
     cmds = node_commands(sc_path, bag, status_path, sc.m, args.mode, start_ns, args)
     # the supervisor and the relay first (every robot waits for them), then the robots, a few at a time
-    order = ["supervisor", "delay_relay"] + [n for n in cmds if n not in ("supervisor", "delay_relay")]
+    order = [SUPERVISOR_NODE, RELAY_NODE] + [n for n in cmds if n not in (SUPERVISOR_NODE, RELAY_NODE)]
     nodes = [NodeProcess(name, cmds[name], out / "logs" / f"{name}.log") for name in order]
     by_name = {n.name: n for n in nodes}
 
@@ -361,7 +363,7 @@ def run(args) -> int:
         _write_graph(out, nodes, env, args.mode, start_ns)
         print(f"launched {len(nodes)} nodes ({args.mode}, ROS_DOMAIN_ID={env['ROS_DOMAIN_ID']}, "
               f"discovery {env['ROS_AUTOMATIC_DISCOVERY_RANGE']}); logs in {out / 'logs'}", file=sys.stderr, flush=True)
-        sup = by_name["supervisor"]
+        sup = by_name[SUPERVISOR_NODE]
         deadline = None
         if args.mode == "realtime":
             deadline = t0 + args.start_delay + sc.steps * sc.ts_s + args.startup_timeout + 30.0
@@ -371,7 +373,7 @@ def run(args) -> int:
             time.sleep(0.05)
     finally:
         # nodes that had died before the end (killed, crashed): the supervisor only sees silence
-        died = {n.name: n.returncode for n in nodes if n.name != "supervisor" and n.returncode not in (None, 0)}
+        died = {n.name: n.returncode for n in nodes if n.name != SUPERVISOR_NODE and n.returncode not in (None, 0)}
         stop_all(nodes, grace_s=0.0 if stop.signal is not None else 3.0)
         for s, h in old.items():
             signal.signal(s, h)
@@ -408,7 +410,7 @@ def _finish(sc, args, out: Path, bag: Path, status_path: Path, nodes, wall: floa
     try:
         graph = json.loads(status_path.read_text())
     except (OSError, ValueError):
-        sup = next(n for n in nodes if n.name == "supervisor")
+        sup = next(n for n in nodes if n.name == SUPERVISOR_NODE)
         graph = {"status": "failed", "message": f"the supervisor exited ({sup.returncode}) without a verdict; "
                  f"see {sup.log_path}"}
     graph["launch_wall_s"] = wall
@@ -439,9 +441,9 @@ def _finish(sc, args, out: Path, bag: Path, status_path: Path, nodes, wall: floa
              "formation": sc.formation.name, "tau_s": sc.tau_s, "engine": f"ros-{args.mode}",
              "status": graph.get("status", "failed"), "message": graph.get("message", "")}
     s["graph"] = graph
-    atomic_write_text(out / "summary.json", json.dumps(_jsonable(s), indent=2) + "\n")
+    atomic_write_text(out / "summary.json", json.dumps(jsonable(s), indent=2) + "\n")
     if args.json:
-        print(json.dumps(_jsonable(s), indent=2))
+        print(json.dumps(jsonable(s), indent=2))
     elif result is not None:
         print(format_table(sc, s))
     rate = graph.get("samples_per_s")

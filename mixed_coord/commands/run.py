@@ -3,10 +3,9 @@
 from __future__ import annotations
 
 import json
-import math
 from pathlib import Path
 
-from ..core.io import atomic_write_text
+from ..core.io import atomic_write_text, jsonable
 from ..core.metrics import robot_table, summarize
 from .common import add_scenario_arguments, scenario_from_args
 
@@ -75,18 +74,8 @@ def run(args) -> int:
         out.mkdir(parents=True, exist_ok=True)
         result.save(out / "result.npz")
         atomic_write_text(out / "scenario.yaml", sc.to_yaml())
-        atomic_write_text(out / "summary.json", json.dumps(_jsonable(s), indent=2) + "\n")
-    print(json.dumps(_jsonable(s), indent=2) if args.json else format_table(sc, s))
+        atomic_write_text(out / "summary.json", json.dumps(jsonable(s), indent=2) + "\n")
+    print(json.dumps(jsonable(s), indent=2) if args.json else format_table(sc, s))
     if args.out:
         print(f"wrote {args.out}/result.npz, summary.json, scenario.yaml")
     return 0 if result.completed else 1
-
-
-def _jsonable(x):
-    if isinstance(x, float) and not math.isfinite(x):
-        return None if math.isnan(x) else "inf"
-    if isinstance(x, dict):
-        return {k: _jsonable(v) for k, v in x.items()}
-    if isinstance(x, list):
-        return [_jsonable(v) for v in x]
-    return x

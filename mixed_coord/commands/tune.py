@@ -8,8 +8,8 @@ import sys
 from pathlib import Path
 
 from ..core.errors import ConfigError
-from ..core.io import atomic_write_text
-from .analyze import _int, _names, jsonable
+from ..core.io import atomic_write_text, jsonable
+from .analyze import _int, _names
 from .common import add_scenario_arguments, scenario_from_args
 
 
@@ -71,5 +71,5 @@ def run(args) -> int:
         lines.append("no grid point beat no coupling: the chosen gains are k = 0")
     print("\n".join(lines))
     if args.json:
-        atomic_write_text(args.json, json.dumps(jsonable(r), indent=2) + "\n")
+        atomic_write_text(args.json, json.dumps(jsonable(r, skip_private=True), indent=2) + "\n")
     return 0

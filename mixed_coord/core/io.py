@@ -1,12 +1,16 @@
-"""File helpers: YAML reading with clear errors, atomic writes.
+"""File helpers: YAML reading with clear errors, atomic writes, plain JSON values.
 
 Every YAML a user writes (scenario, topology, study and trace files, the
 values of ``--set``, the scenario a bag records) is parsed by
-:func:`load_yaml`, so a value means the same wherever it is written.
+:func:`load_yaml`, so a value means the same wherever it is written. Every
+JSON the commands print or write goes through :func:`jsonable`, so a
+non-finite number reads the same in every file.
 """
 
 from __future__ import annotations
 
+import dataclasses
+import math
 import os
 import re
 import tempfile
@@ -87,3 +91,33 @@ def atomic_write_bytes(path, data: bytes) -> None:
 
 def atomic_write_text(path, text: str) -> None:
     atomic_write_bytes(path, text.encode("utf-8"))
+
+
+def jsonable(x, *, skip_private: bool = False):
+    """``x`` as plain JSON values (what ``json.dumps(..., allow_nan=False)`` accepts), recursively.
+
+    The one rule for every JSON output of mixed_coord:
+
+    - non-finite floats (JSON has none): ``inf`` -> ``"inf"``, ``-inf`` -> ``"-inf"``, ``nan`` -> ``None``
+      (JSON ``null``: no value, as :func:`mixed_coord.core.metrics.summarize` writes it);
+    - numpy scalars -> the Python ``bool`` / ``int`` / ``float`` (then the rule above), numpy arrays -> nested
+      lists (anything with ``.tolist()`` is converted through it);
+    - tuples -> lists; dataclass instances -> dicts of their fields;
+    - dict keys -> strings; with ``skip_private``, entries whose key starts with ``_`` are left out at every
+      depth (``mixed-coord analyze`` keeps its plotting series under such keys);
+    - everything else is returned unchanged.
+    """
+    if isinstance(x, dict):
+        return {str(k): jsonable(v, skip_private=skip_private) for k, v in x.items()
+                if not (skip_private and str(k).startswith("_"))}
+    if isinstance(x, (list, tuple)):
+        return [jsonable(v, skip_private=skip_private) for v in x]
+    if dataclasses.is_dataclass(x) and not isinstance(x, type):
+        return jsonable({f.name: getattr(x, f.name) for f in dataclasses.fields(x)}, skip_private=skip_private)
+    if isinstance(x, float):
+        if math.isfinite(x):
+            return float(x)
+        return None if math.isnan(x) else ("inf" if x > 0 else "-inf")
+    if not isinstance(x, (bool, int, str)) and hasattr(x, "tolist"):
+        return jsonable(x.tolist(), skip_private=skip_private)
+    return x

@@ -2,7 +2,7 @@
 
 - P_T^form = Σ_{i<j} sqrt((1/l) Σ_{k=0}^{N} δ_ij(k)²), l = N + 1, with
   δ_ij(k) = ‖p_i(t_k) − p_j(t_k)‖ − ‖(x_i, y_i)(t_k) − (x_j, y_j)(t_k)‖
-  (paper eq. "(8)" of section 4, as pinned by paper-study.md; p are references);
+  (paper eq. "(8)" of section 4, as pinned by docs/paper-study.md; p are references);
 - per-robot RMS and maximum position error;
 - re-settling time: after each perturbation ends, the time until the robot's
   position error is within 5 cm and stays there until the next perturbation starts;
@@ -18,6 +18,8 @@ from __future__ import annotations
 import math
 
 import numpy as np
+
+from .io import jsonable
 
 SETTLE_TOLERANCE_M = 0.05
 
@@ -296,7 +298,5 @@ def robot_table(summary: dict, labels, label_width: int = 8) -> list[str]:
 
 
 def _num(x):
-    x = float(x)
-    if math.isnan(x):
-        return None
-    return "inf" if math.isinf(x) else x
+    """A number for a JSON summary: :func:`~mixed_coord.core.io.jsonable`'s rule (nan -> None, ±inf -> "±inf")."""
+    return jsonable(float(x))

@@ -7,6 +7,7 @@ The nodes are thin: every number comes from the core (``RobotAgent``,
 ``DelayLine``, ``Inbox``, ``MetricsAccumulator``), so a lock-step run
 reproduces ``mixed-coord run`` bit for bit.
 
-Importing this package imports no rclpy (``names`` and ``validation`` are
-ROS-free); the node modules do.
+Importing this package imports no rclpy (``validation``, ``processes`` and
+``cdr`` are ROS-free); the node modules do. Every ROS name (topics, frames,
+node names) is in :mod:`mixed_coord.core.topics`.
 """

@@ -20,9 +20,9 @@ from rclpy.node import Node
 
 from ..core.errors import ConfigError
 from ..core.scenario import load_scenario
+from ..core.topics import FINISHED_TOPIC, MODES, READY_TOPIC, START_MARGIN_S, START_TOPIC, STATS_PREFIX, UP_LINE
 from .loop import WaitLoop
 from .messages import StepDone, step_done_msg
-from .names import FINISHED_TOPIC, MODES, READY_TOPIC, START_MARGIN_S, START_TOPIC, STATS_PREFIX, UP_LINE
 from .qos import LATCHED
 
 EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130
@@ -86,7 +86,7 @@ class GraphNode(Node):
     once its endpoints are matched; the supervisor, once every node is ready (or
     its start-up timeout has passed), announces the start instant on
     ``/realtime/start`` (no earlier than ``start_time_ns``, and
-    :data:`~mixed_coord.nodes.names.START_MARGIN_S` after the announcement), and
+    :data:`~mixed_coord.core.topics.START_MARGIN_S` after the announcement), and
     every node ticks from that instant (:meth:`begin_realtime`). A node that
     starts when the run is under way gets the announcement (transient local)
     and joins at the current sample. So a slow start-up (a loaded machine)

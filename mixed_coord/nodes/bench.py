@@ -17,6 +17,8 @@ import tempfile
 import time
 from pathlib import Path
 
+from ..core.topics import ROBOT_NODE_PREFIX
+
 
 def fleet_overrides(m: int) -> list[str]:
     """``--set`` options scaling the paper scenario to m robots (a ring, a grid formation, no perturbation)."""
@@ -56,7 +58,8 @@ def lockstep_rate(steps: int, timeout_s: float = 900.0, scenario: str = "paper",
 
 def overrun_rate(graph: dict) -> float:
     """Share of the robots' ticks that started more than Ts/2 late or were missed (real-time mode)."""
-    robots = [n["stats"] for name, n in graph.get("nodes", {}).items() if name.startswith("robot_") and n.get("stats")]
+    robots = [n["stats"] for name, n in graph.get("nodes", {}).items()
+              if name.startswith(ROBOT_NODE_PREFIX) and n.get("stats")]
     ticks = sum(max(int(st.get("samples", 0)), 1) for st in robots)
     return sum(int(st.get("overruns", 0)) for st in robots) / ticks if ticks else float("nan")
 

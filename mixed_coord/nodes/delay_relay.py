@@ -39,11 +39,11 @@ import sys
 import time
 
 from ..core.delay import DelayLine
-from ..core.topics import robot_topic, sample_time_ns
+from ..core.topics import (LOCKSTEP_WINDOW, RELAY_DONE_TOPIC, RELAY_ID, RELAY_LINK_STATS_TOPIC, RELAY_NODE,
+                           SUPERVISOR_NODE, robot_node_name, robot_topic, sample_time_ns)
 from .base import EXIT_FAILED, EXIT_INTERRUPTED, EXIT_OK, GraphNode, run_node
 from . import cdr
 from .messages import LinkStats, NeighbourErrors, StepDone, TrackingError, link_stats_msg
-from .names import LOCKSTEP_WINDOW, RELAY_DONE_TOPIC, RELAY_ID, RELAY_LINK_STATS_TOPIC, RELAY_NODE
 from .qos import DATA, STATS
 from .validation import EntryChecker
 
@@ -178,12 +178,12 @@ class DelayRelay(GraphNode):
         return status
 
     def _matched(self):
-        checks = [(f"robot_{j + 1}'s tracking_error", (lambda s: lambda: s.get_publisher_count() >= 1)(s))
+        checks = [(f"{robot_node_name(j + 1)}'s tracking_error", (lambda s: lambda: s.get_publisher_count() >= 1)(s))
                   for j, s in enumerate(self.subs)]
-        checks += [(f"robot_{i + 1} on neighbour_errors",
+        checks += [(f"{robot_node_name(i + 1)} on neighbour_errors",
                     (lambda p: lambda: p.get_subscription_count() >= 1)(p)) for i, p in enumerate(self.pubs)]
         if not self.realtime:
-            checks.append(("the supervisor on " + RELAY_DONE_TOPIC,
+            checks.append((f"the {SUPERVISOR_NODE} on {RELAY_DONE_TOPIC}",
                            lambda: self.pub_done.get_subscription_count() >= 1))
         return checks
 
@@ -207,7 +207,7 @@ class DelayRelay(GraphNode):
                 last, k = now, self.k
             elif now - last > self.timeout_s:
                 have = self.buffer.get(self.k, {})
-                missing = [f"robot_{j + 1}" for j in range(self.m) if j not in have]
+                missing = [robot_node_name(j + 1) for j in range(self.m) if j not in have]
                 log.error(f"no progress for {self.timeout_s:g} s: waiting for the tracking_error of "
                           f"{', '.join(missing)} for sample {self.k}")
                 return EXIT_FAILED

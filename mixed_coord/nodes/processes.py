@@ -20,7 +20,7 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from .names import STATS_PREFIX, UP_LINE
+from ..core.topics import STATS_PREFIX, UP_LINE
 
 #: (signal, seconds to wait for the exit after sending it)
 STOP_SEQUENCE = ((signal.SIGINT, 3.0), (signal.SIGTERM, 2.0), (signal.SIGKILL, 2.0))

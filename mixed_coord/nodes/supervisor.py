@@ -41,6 +41,9 @@ whose odom or tracking error never came); the metrics are taken over the
 samples where every robot reported. The run ends once sample N is finalised:
 ``completed`` if nothing is missing, else ``incomplete`` with the gaps.
 
+What is kept of each sample and the rules above (who is blamed, when a sample is settled, the gap
+ranges) are in :mod:`mixed_coord.nodes.samples` (ROS-free); this module is the ROS side.
+
 Exit status: 0 completed or incomplete, 1 failed or diverged, 130 interrupted.
 """
 
@@ -56,56 +59,24 @@ from pathlib import Path
 import numpy as np
 from rclpy.serialization import serialize_message
 
-from ..bag.reader import SCENARIO_TOPIC
 from ..core import topics as tp
 from ..core.errors import SimulationDiverged
 from ..core.io import atomic_write_text
 from ..core.metrics import MetricsAccumulator, gaps_text, settle_windows
+from ..core.topics import (FINISHED_TOPIC, LOCKSTEP_WINDOW, READY_TOPIC, RELAY_DONE_TOPIC, RELAY_ID,
+                           RELAY_LINK_STATS_TOPIC, RELAY_NODE, ROBOT_NODE_PREFIX, SAMPLE_RECORD_TOPIC, SCENARIO_TOPIC,
+                           SCENARIO_TYPE, SUPERVISOR_ID, SUPERVISOR_NODE, robot_link_stats_topic, robot_node_name,
+                           sample_of_ns)
 from ..sim.engine import check_error
 from . import cdr
 from .base import EXIT_FAILED, EXIT_INTERRUPTED, EXIT_OK, BadParameter, GraphNode, run_node
 from .messages import Clock, FormationMetrics, LinkStats, SampleRecord, StepDone, TrackingError, step_done_msg
-from .names import (FINISHED_TOPIC, LOCKSTEP_WINDOW, READY_TOPIC, RELAY_DONE_TOPIC, RELAY_ID, RELAY_LINK_STATS_TOPIC, RELAY_NODE,
-                    SAMPLE_RECORD_TOPIC,
-                    SUPERVISOR_ID, SUPERVISOR_NODE, robot_link_stats_topic, robot_node_name, sample_of_ns)
 from .qos import DATA, DATA_DEPTH, HISTORY, LATCHED, LATCHED_READER, STATS, history
 from .recorder import open_recorder, qos_yaml
-
-SCENARIO_TYPE = "std_msgs/msg/String"
+from .samples import Sample, add_gap, blame, settled
 
 #: topics the supervisor subscribes per robot (raw CDR, recorded unchanged)
 _MSG = {"tracking_error": TrackingError}
-#: what the barrier needs of every robot at every sample: its tracking error and its sample record
-#: (reference, odom, cmd_vel, coupling and the relay's deliveries to it; at k = N reference and odom)
-PER_SAMPLE = ("tracking_error", "record")
-LAST_SAMPLE = PER_SAMPLE
-#: what is noted of every sample: the barrier's needs and the record's parts
-NOTED = PER_SAMPLE + cdr.RECORD_PARTS
-
-
-class Sample:
-    """What has arrived of one sample: flags per topic and robot, and the values the metrics need."""
-
-    __slots__ = ("need", "have", "missing", "q", "e", "c")
-
-    def __init__(self, m: int, last: bool):
-        self.need = LAST_SAMPLE if last else PER_SAMPLE
-        self.have = {name: [False] * m for name in NOTED}
-        self.missing = m * len(self.need)
-        nan3 = (np.nan, np.nan, np.nan)
-        self.q = [nan3] * m
-        self.e = [nan3] * m
-        self.c = [nan3[:2]] * m
-
-    def mark(self, name: str, i: int) -> None:
-        have = self.have[name]
-        if not have[i]:
-            have[i] = True
-            if name in self.need:
-                self.missing -= 1
-
-    def absent(self, name: str) -> list:
-        return [i for i, h in enumerate(self.have[name]) if not h]
 
 
 class Supervisor(GraphNode):
@@ -325,13 +296,8 @@ class Supervisor(GraphNode):
         ok = [isfinite(q[0]) and isfinite(e[0]) for q, e in zip(s.q, s.e)]
         if self.realtime:
             for i, good in enumerate(ok):
-                if good:
-                    continue
-                rng = self.gaps.setdefault(i + 1, [])
-                if rng and rng[-1][1] == k - 1:
-                    rng[-1][1] = k
-                else:
-                    rng.append([k, k])
+                if not good:
+                    add_gap(self.gaps, i + 1, k)
         if all(ok):
             c = np.array(s.c) if k < self.N else None
             if c is not None and not np.isfinite(c).all():
@@ -360,10 +326,11 @@ class Supervisor(GraphNode):
     def _startup_checks(self):
         checks = []
         for (i, name), sub in self.subs.items():
-            who = f"robot_{i + 1}" if name != "neighbour_errors" else RELAY_NODE
+            who = robot_node_name(i + 1) if name != "neighbour_errors" else RELAY_NODE
             checks.append((f"{who} on {tp.robot_topic(i + 1, name)}",
                            (lambda s: lambda: s.get_publisher_count() >= 1)(sub)))
-        checks.append((f"{self.m} robots on /clock", lambda: self.pub_clock.get_subscription_count() >= self.m))
+        checks.append((f"{self.m} robots on {tp.CLOCK_TOPIC}",
+                       lambda: self.pub_clock.get_subscription_count() >= self.m))
         checks.append((f"{RELAY_NODE} on {RELAY_DONE_TOPIC}", lambda: self.sub_relay_done.get_publisher_count() >= 1))
         checks.append((f"{self.m} robots on {SAMPLE_RECORD_TOPIC}",
                        lambda: self.sub_record.get_publisher_count() >= self.m))
@@ -374,17 +341,7 @@ class Supervisor(GraphNode):
 
     def blame(self, k: int) -> tuple[list, str]:
         """(names of the nodes that stopped answering, what is missing) at an incomplete sample k."""
-        s = self.samples.get(k) or Sample(self.m, k == self.N)
-        silent = sorted(set(s.absent("tracking_error")) | (set(s.absent("record")) if k == self.N else set()))
-        if silent:
-            names = [robot_node_name(i + 1) for i in silent]
-            return names, f"no tracking error of sample {k} from {', '.join(names)}"
-        stuck = s.absent("record")
-        if k < self.N and self.relay_done < k:  # every robot measured, the relay did not deliver them all
-            return [RELAY_NODE], (f"all tracking errors of sample {k} are in but {RELAY_NODE} delivered nothing "
-                                  f"to {', '.join(robot_node_name(i + 1) for i in stuck)}")
-        names = [robot_node_name(i + 1) for i in stuck]
-        return names, f"{', '.join(names)} did not finish sample {k}"
+        return blame(self.samples.get(k) or Sample(self.m, k == self.N), k, self.N, self.relay_done)
 
     def _absent_from_graph(self, names) -> list:
         try:
@@ -407,7 +364,7 @@ class Supervisor(GraphNode):
         if not self.loop.ok():
             return self._end("interrupted", "stopped before the start")
         if missing:
-            nodes = sorted({w.split()[0] for w in missing if w.split()[0].startswith(("robot_", RELAY_NODE))})
+            nodes = sorted({w.split()[0] for w in missing if w.split()[0].startswith((ROBOT_NODE_PREFIX, RELAY_NODE))})
             self._fail(nodes, f"not ready after {self.startup_timeout_s:g} s: {'; '.join(missing)}",
                        "lock-step start")
             return self._end()
@@ -523,18 +480,8 @@ class Supervisor(GraphNode):
 
     def _settled(self, k: int, now_ns: int) -> bool:
         """Real time: whether sample k can be finalised at ``now_ns`` (see the module's docstring)."""
-        s = self.sample(k)
-        if s.missing == 0:
-            return True
-        # each robot's records and tracking errors come in order, each on its own topic: a robot that has
-        # sent later samples on both will send nothing more of k
-        te, rec, newest, newest_te = s.have["tracking_error"], s.have["record"], self.newest_record, self.newest_te
-        if all((te[i] or newest_te[i] > k) and (rec[i] or newest[i] > k) for i in range(self.m)):
-            return True
-        age = now_ns - self.ticker.deadline_ns(k)
-        if age <= self.lag_ns:
-            return False
-        return max(newest) >= min(k + self.lag_samples, self.N) or age > 5 * self.lag_ns
+        return settled(self.sample(k), k, self.N, self.newest_te, self.newest_record,
+                       now_ns - self.ticker.deadline_ns(k), self.lag_ns, self.lag_samples)
 
     # --- the end -----------------------------------------------------------
 

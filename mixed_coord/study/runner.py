@@ -16,7 +16,6 @@ from __future__ import annotations
 import csv
 import io
 import json
-import math
 import os
 import sys
 import time
@@ -24,24 +23,18 @@ from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 from ..core.errors import ConfigError, quote
-from ..core.io import atomic_write_text
+from ..core.io import atomic_write_text, jsonable
 from ..core.memory import check_study
 from .spec import Study
 
 DEFAULT_BATCH = 49
 
 
-def _clean(x):
-    if isinstance(x, float):
-        if math.isnan(x):
-            return None
-        if math.isinf(x):
-            return "inf"
-    return x
+def metric_rows(scenarios, engine: str = "batched") -> list[dict]:
+    """Every metric of each scenario (same m and steps), one dict per run: a study's ``metrics`` rows.
 
-
-def run_metrics(scenarios, engine: str = "batched") -> list[dict]:
-    """Metrics of each scenario (same m and steps), one dict per run."""
+    (:func:`mixed_coord.analysis.runs.p_form_batch` gives only P_T^form and status, as arrays.)
+    """
     if engine in ("batched", "numba"):
         from ..sim.batched import simulate_batch
 
@@ -77,13 +70,13 @@ def _per_robot(row, sc, rms, mx, rs):
     for i in range(sc.m):
         row[f"max_error_{i + 1}_m"] = float(mx[i])
     for n, p in enumerate(sc.perturbations):
-        row[f"settle_{n + 1}_robot{p.robot + 1}_s"] = _clean(float(rs[n, p.robot]))
-        row[f"settle_{n + 1}_fleet_max_s"] = _clean(float(max(rs[n])))
+        row[f"settle_{n + 1}_robot{p.robot + 1}_s"] = jsonable(float(rs[n, p.robot]))
+        row[f"settle_{n + 1}_fleet_max_s"] = jsonable(float(max(rs[n])))
 
 
 def _worker(args):
     scenarios, engine = args
-    return run_metrics(scenarios, engine)
+    return metric_rows(scenarios, engine)
 
 
 class Journal:
@@ -221,7 +214,7 @@ def run_study(study: Study, out: Path, jobs: int = 1, batch_size: int | None = N
 
     def record(batch, metrics):
         recs = [{"run_id": r.run_id, "index": r.index, "columns": r.columns, "overrides": r.overrides,
-                 "metrics": {k: _clean(v) for k, v in mtr.items()}} for r, mtr in zip(batch, metrics)]
+                 "metrics": {k: jsonable(v) for k, v in mtr.items()}} for r, mtr in zip(batch, metrics)]
         journal.append(recs)
         atomic_write_text(out / "results.csv", results_csv(study, list(journal.rows.values())))
         bar.update(len(batch))
@@ -238,7 +231,7 @@ def run_study(study: Study, out: Path, jobs: int = 1, batch_size: int | None = N
                 record(futs[f], f.result())
     else:
         for b in batches:
-            record(b, run_metrics([study.scenarios[r.index] for r in b], engine))
+            record(b, metric_rows([study.scenarios[r.index] for r in b], engine))
     if not (out / "results.csv").exists():
         atomic_write_text(out / "results.csv", results_csv(study, list(journal.rows.values())))
     return sorted(journal.rows.values(), key=lambda r: r["index"])

@@ -67,12 +67,12 @@ def test_tune_reports_gains_and_comparison(tmp_path, capsys):
 
 
 def test_tune_runs_every_law_batched_equal_to_the_reference_engine():
-    from mixed_coord.analysis.runs import run_metrics
+    from mixed_coord.analysis.runs import p_form_batch
     from mixed_coord.core.scenario import load_scenario
 
     scs = [load_scenario("paper", {"time.steps": 60, "perturbations": [], "coupling.law": law,
                                    "communication.tau_s": 0.02})
            for law in ("paper", "consensus", "consensus-saturated")]
-    a, b = run_metrics(scs), run_metrics(scs, engine="reference")
+    a, b = p_form_batch(scs), p_form_batch(scs, engine="reference")
     assert a.engine == "batched" and b.engine == "reference"
     assert np.allclose(a.p_form, b.p_form, rtol=1e-12, atol=0) and len(set(a.p_form.tolist())) == 3

@@ -29,7 +29,7 @@ def test_info_table_and_json(capsys, short_run, short_bag):
     assert info["custom_data"]["mixed_coord.engine"] == "reference"
 
 
-@pytest.mark.parametrize("action", ["info", "analyse", "replay"])
+@pytest.mark.parametrize("action", ["info", "analyze", "analyse", "replay"])  # analyse: the old spelling
 def test_missing_bag_is_one_line_and_exit_2(capsys, tmp_path, action):
     code, out, err = run_cli(capsys, "bag", action, str(tmp_path / "nope"))
     assert code == 2 and out == ""
@@ -44,16 +44,16 @@ def test_unreadable_bag_exit_2(capsys, tmp_path):
     assert code == 2 and "not an MCAP file" in err and "Traceback" not in err
 
 
-def test_analyse_json_matches_the_library(capsys, short_run, short_bag):
+def test_analyze_json_matches_the_library(capsys, short_run, short_bag):
     from mixed_coord.core.metrics import summarize
 
     sc, orig = short_run
-    code, out, _ = run_cli(capsys, "bag", "analyse", str(short_bag), "--json")
+    code, out, _ = run_cli(capsys, "bag", "analyze", str(short_bag), "--json")
     report = json.loads(out)
     assert code == 0
     assert report["p_form"] == pytest.approx(summarize(orig)["p_form"], rel=1e-12)
     assert report["gaps"] == {} and report["recorded"]["samples"] == 301
-    code, out, _ = run_cli(capsys, "bag", "analyse", str(short_bag))
+    code, out, _ = run_cli(capsys, "bag", "analyze", str(short_bag))
     assert code == 0 and "recorded on /formation/metrics" in out and "settle r2@120" in out
 
 

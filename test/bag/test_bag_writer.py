@@ -337,7 +337,7 @@ def test_bag_modules_but_replay_import_no_rclpy():
     import subprocess
 
     code = ("import sys, mixed_coord.bag.types, mixed_coord.bag.writer, mixed_coord.bag.reader, "
-            "mixed_coord.bag.convert, mixed_coord.bag.analyse, mixed_coord.bag.replay, mixed_coord.commands.bag; "
+            "mixed_coord.bag.convert, mixed_coord.bag.analyze, mixed_coord.bag.replay, mixed_coord.commands.bag; "
             "bad = sorted(m for m in sys.modules if m.split('.')[0] in ('rclpy', 'matplotlib')); "
             "print(bad); sys.exit(1 if bad else 0)")
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)

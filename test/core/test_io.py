@@ -64,3 +64,39 @@ def test_read_yaml_uses_the_loader(tmp_path):
     f.write_text("a: [1e6\n")
     with pytest.raises(ConfigError, match="not valid YAML at line"):
         read_yaml(f)
+
+
+def test_jsonable_pins_the_one_rule_for_non_finite_numbers_numpy_and_containers():
+    import dataclasses
+    import json
+
+    import numpy as np
+
+    from mixed_coord.core.io import jsonable
+
+    # non-finite floats, Python and numpy alike: inf -> "inf", -inf -> "-inf" (never "inf"), nan -> null
+    assert jsonable(math.inf) == "inf" and jsonable(-math.inf) == "-inf" and jsonable(math.nan) is None
+    assert jsonable(np.float64("-inf")) == "-inf" and jsonable(np.float32("inf")) == "inf"
+    assert jsonable(np.float64("nan")) is None and jsonable(1.5) == 1.5 and jsonable(-0.0) == 0.0
+    # numpy scalars become the Python types, arrays nested lists (with the rule inside)
+    for value, want in [(np.int64(3), 3), (np.int8(-2), -2), (np.float32(0.5), 0.5), (np.bool_(True), True),
+                        (np.bool_(False), False)]:
+        got = jsonable(value)
+        assert got == want and type(got) is type(want), (value, got)
+    assert jsonable(np.array([[1.0, -np.inf], [np.nan, np.inf]])) == [[1.0, "-inf"], [None, "inf"]]
+    assert jsonable(np.arange(3)) == [0, 1, 2] and type(jsonable(np.arange(3))[0]) is int
+    # ints, bools, strings and None unchanged; tuples -> lists; keys -> strings; dataclasses -> dicts
+
+    @dataclasses.dataclass
+    class Point:
+        x: float
+        tags: tuple
+
+    data = {"a": (1, -math.inf), 2: True, "s": "inf", "n": None, "p": Point(math.inf, ("u", np.int64(1))),
+            "_private": [math.nan]}
+    want = {"a": [1, "-inf"], "2": True, "s": "inf", "n": None, "p": {"x": "inf", "tags": ["u", 1]},
+            "_private": [None]}
+    assert jsonable(data) == want
+    json.dumps(jsonable(data), allow_nan=False)  # plain JSON: no NaN / Infinity tokens
+    # skip_private leaves out "_" keys at every depth (mixed-coord analyze's plotting series)
+    assert jsonable({"_s": 1, "k": {"_t": 2, "u": 3}}, skip_private=True) == {"k": {"u": 3}}

@@ -102,8 +102,8 @@ def test_killed_relay_cuts_deliveries_until_it_returns(graph_env, tmp_path):
 
 def test_realtime_under_a_cpu_hog_loses_nothing_and_has_one_truth(graph_env, tmp_path):
     """A busy-looping process competes for the CPU throughout: every robot produces every sample once,
-    and the launch summary, summary.json, the last /formation/metrics and `bag analyse` agree."""
-    from mixed_coord.bag.analyse import analyse_bag, recorded_metrics
+    and the launch summary, summary.json, the last /formation/metrics and `bag analyze` agree."""
+    from mixed_coord.bag.analyze import analyze_bag, recorded_metrics
     from mixed_coord.bag.reader import open_bag
 
     steps = 1000
@@ -126,15 +126,15 @@ def test_realtime_under_a_cpu_hog_loses_nothing_and_has_one_truth(graph_env, tmp
             ks = [int(round((b.message.header.stamp.sec * 1e9 + b.message.header.stamp.nanosec) / 1e7))
                   for b in open_bag(out / "bag", topics=[f"/robot_{i}/{topic}"])]
             assert sorted(ks) == list(range(n)), (i, topic, len(ks))
-    a = analyse_bag(out / "bag")
+    a = analyze_bag(out / "bag")
     rec = recorded_metrics(out / "bag")
     assert s["status"] == a["status"] == "completed" and s["complete_samples"] == a["samples"] == steps + 1
     assert rec["samples"][-1] == steps + 1 == g["complete_samples"]
     for value in (a["p_form"], rec["p_form"][-1], g["p_form"]):
         assert value == pytest.approx(s["p_form"], rel=1e-12, abs=0)
     assert np.isfinite(s["p_form"])
-    # the printed form says the same (the CLI's bag analyse)
-    p = subprocess.run([sys.executable, "-m", "mixed_coord.cli", "bag", "analyse", str(out / "bag")],
+    # the printed form says the same (the CLI's bag analyze)
+    p = subprocess.run([sys.executable, "-m", "mixed_coord.cli", "bag", "analyze", str(out / "bag")],
                        capture_output=True, text=True, timeout=120)
     assert p.returncode == 0, p.stderr
     assert f"P_T^form = {s['p_form']:.12g} m recomputed over {steps + 1} samples (completed)" in p.stdout

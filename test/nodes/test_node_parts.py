@@ -1,5 +1,5 @@
 """The graph's parts that need no running graph: entry validation, CDR field readers, launch input errors,
-process helpers, and the one-way imports (names, validation, processes import no rclpy)."""
+process helpers, and the one-way imports (core.topics, validation, processes import no rclpy)."""
 
 import math
 import subprocess
@@ -12,12 +12,48 @@ from mixed_coord.nodes.validation import FRAME_BODY, FRAME_WORLD, EntryChecker, 
 
 
 def test_ros_free_node_modules_import_no_rclpy():
-    code = ("import sys\nimport mixed_coord.nodes, mixed_coord.nodes.names, mixed_coord.nodes.validation, "
-            "mixed_coord.nodes.processes, mixed_coord.nodes.cdr, mixed_coord.commands.launch\n"
+    code = ("import sys\nimport mixed_coord.nodes, mixed_coord.core.topics, mixed_coord.nodes.validation, "
+            "mixed_coord.nodes.processes, mixed_coord.nodes.cdr, mixed_coord.nodes.samples, "
+            "mixed_coord.commands.launch\n"
             "print(','.join(sorted(m for m in sys.modules if m.split('.')[0] in ('rclpy', 'rosidl_runtime_py'))))")
     p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
     assert p.returncode == 0, p.stderr
     assert p.stdout.strip() == ""
+
+
+def test_sample_bookkeeping_blames_settles_and_notes_gaps():
+    from mixed_coord.nodes.samples import Sample, add_gap, blame, settled
+
+    s = Sample(3, last=False)
+    assert s.missing == 6 and s.absent("record") == [0, 1, 2]
+    s.mark("tracking_error", 0), s.mark("tracking_error", 0), s.mark("odom", 1)  # twice counts once; odom not needed
+    assert s.missing == 5
+    assert blame(s, 7, 10, 7) == (["robot_2", "robot_3"], "no tracking error of sample 7 from robot_2, robot_3")
+    for i in (1, 2):
+        s.mark("tracking_error", i)
+    s.mark("record", 1)
+    assert blame(s, 7, 10, 6) == (["delay_relay"], "all tracking errors of sample 7 are in but delay_relay "
+                                                   "delivered nothing to robot_1, robot_3")
+    assert blame(s, 7, 10, 7) == (["robot_1", "robot_3"], "robot_1, robot_3 did not finish sample 7")
+    # real time: robots 1 and 3 sent later samples on both topics, so nothing more of 7 comes
+    assert settled(s, 7, 10, [8, 7, 9], [8, 7, 8], age_ns=0, lag_ns=100, lag_samples=3)
+    assert not settled(s, 7, 10, [8, 7, 9], [7, 7, 8], age_ns=100, lag_ns=100, lag_samples=3)
+    assert settled(s, 7, 10, [8, 7, 9], [7, 7, 10], age_ns=101, lag_ns=100, lag_samples=3)  # 10 >= 7 + 3
+    assert not settled(s, 7, 10, [8, 7, 9], [7, 7, 9], age_ns=500, lag_ns=100, lag_samples=3)
+    assert settled(s, 7, 10, [8, 7, 9], [7, 7, 9], age_ns=501, lag_ns=100, lag_samples=3)  # > 5 lags
+    gaps = {}
+    for k in (3, 4, 5, 9):
+        add_gap(gaps, 2, k)
+    assert gaps == {2: [[3, 5], [9, 9]]}
+
+
+def test_robot_topics_parse_back():
+    from mixed_coord.core.topics import parse_robot_topic, robot_link_stats_topic, robot_node_name, robot_topic
+
+    assert parse_robot_topic(robot_topic(12, "odom")) == (12, "odom") and robot_node_name(3) == "robot_3"
+    assert parse_robot_topic(robot_link_stats_topic(2)) == (2, "link_stats")
+    for topic in ("/clock", "/robot_x/odom", "robot_1/odom", "/robot_1/a/b", "/robots_1/odom"):
+        assert parse_robot_topic(topic) is None, topic
 
 
 def test_frames_follow_the_sharing_mode():

@@ -1,4 +1,4 @@
-"""analyse_bag: the recomputed metrics equal core.metrics.summarize of the in-process Result,
+"""analyze_bag: the recomputed metrics equal core.metrics.summarize of the in-process Result,
 the recorded /formation/metrics agree with them, and a tampered recording shows as a difference."""
 
 import math
@@ -6,7 +6,7 @@ import math
 import numpy as np
 import pytest
 
-from mixed_coord.bag.analyse import analyse_bag, running_p_form, series_stats
+from mixed_coord.bag.analyze import analyze_bag, running_p_form, series_stats
 from mixed_coord.bag.reader import bag_info, open_bag
 from mixed_coord.bag.writer import BagWriter
 from mixed_coord.core import topics as tp
@@ -28,9 +28,9 @@ def assert_close(a, b, path="report"):
         assert a == b, path
 
 
-def test_analyse_equals_summarize_of_the_in_process_result(short_run, short_bag):
+def test_analyze_equals_summarize_of_the_in_process_result(short_run, short_bag):
     sc, orig = short_run
-    report = analyse_bag(short_bag)
+    report = analyze_bag(short_bag)
     expected = summarize(orig, sc.perturbations, sc.ts_s)
     assert expected["resettling_time_s"]  # the drive-away of robot 2 is in it
     assert_close(report, expected)
@@ -46,7 +46,7 @@ def test_analyse_equals_summarize_of_the_in_process_result(short_run, short_bag)
 
 def test_recorded_metrics_agree(short_run, short_bag):
     sc, orig = short_run
-    report = analyse_bag(short_bag)
+    report = analyze_bag(short_bag)
     rec, diff = report["recorded"], report["difference"]
     assert rec["sample_index"] == orig.q.shape[0] - 1 and rec["samples"] == orig.q.shape[0]
     assert rec["p_form"] == pytest.approx(p_form(orig.q, orig.q_ref), rel=1e-12, abs=0)
@@ -73,7 +73,7 @@ def test_a_wrong_recording_shows_as_a_difference(short_bag, tmp_path):
             if m.topic == tp.METRICS_TOPIC:
                 msg.p_form += 0.01
             w.write_msg(m.topic, msg, m.log_time_ns)
-    report = analyse_bag(bag)
+    report = analyze_bag(bag)
     assert report["difference"]["p_form"] == pytest.approx(-0.01, rel=1e-9)
     assert report["difference"]["running_p_form_max_abs"] == pytest.approx(0.01, rel=1e-9)
     assert report["difference"]["lyapunov_max_abs"] < 1e-12

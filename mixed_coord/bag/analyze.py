@@ -81,7 +81,7 @@ def _max_abs_diff(a, b) -> float | None:
     return float(d.max()) if d.size else None
 
 
-def analyse_bag(path, scenario: Scenario | None = None) -> dict:
+def analyze_bag(path, scenario: Scenario | None = None) -> dict:
     """Recompute every metric of a bag and compare it with the recorded metrics.
 
     Parameters
@@ -157,7 +157,7 @@ def _over(a: dict) -> str:
 
 
 def format_analysis(a: dict) -> str:
-    """``analyse_bag``'s report as the text ``mixed-coord bag analyse`` prints."""
+    """``analyze_bag``'s report as the text ``mixed-coord bag analyze`` prints."""
     lines = [f"bag {a['bag']}: scenario {a['scenario']}, types {a['types']}, topology {a['topology']}, "
              f"formation {a['formation']}, tau {a['tau_s']:g} s, engine {a['engine']}",
              f"P_T^form = {a['p_form']:.12g} m recomputed over {_over(a)} ({a['status']})"]
@@ -165,12 +165,12 @@ def format_analysis(a: dict) -> str:
         lines.append(f"  {a['message']}")
     rec, diff = a.get("recorded"), a.get("difference")
     if rec is not None:
-        lines.append(f"P_T^form = {rec['p_form']:.12g} m recorded on /formation/metrics at sample "
+        lines.append(f"P_T^form = {rec['p_form']:.12g} m recorded on {tp.METRICS_TOPIC} at sample "
                      f"{rec['sample_index']} ({rec['samples']} samples); recomputed - recorded = {diff['p_form']:.3g} m")
         lines.append(f"  largest deviation over all samples: running p_form {_fmt(diff['running_p_form_max_abs'], '.3g')}, "
                      f"V {_fmt(diff['lyapunov_max_abs'], '.3g')}, phi {_fmt(diff['coupling_power_max_abs'], '.3g')}")
     else:
-        lines.append("the bag has no /formation/metrics to compare with")
+        lines.append(f"the bag has no {tp.METRICS_TOPIC} to compare with")
     for name, label in (("lyapunov", "V(t)"), ("coupling_power", "phi(t)")):
         s = a.get(name)
         if s:
