@@ -32,7 +32,7 @@ def add_arguments(p) -> None:
     info.add_argument("bag", metavar="BAG", help="a rosbag2 folder (metadata.yaml + .mcap) or an .mcap file")
     info.add_argument("--json", action="store_true", help="print JSON instead of a table")
 
-    an = sub.add_parser("analyze", aliases=["analyse"],  # "analyse": the old spelling, still accepted
+    an = sub.add_parser("analyze",
                         help="recompute every metric from a bag and compare with its recorded /formation/metrics")
     an.add_argument("bag", metavar="BAG")
     an.add_argument("--scenario", help="scenario name or file to use instead of the one the bag records")
@@ -62,7 +62,7 @@ _seconds = number_type("a finite time in s >= 0")
 
 
 def run(args) -> int:
-    return {"info": _info, "analyze": _analyze, "analyse": _analyze, "replay": _replay,
+    return {"info": _info, "analyze": _analyze, "replay": _replay,
             "export": _export, "trace": _trace}[args.action](args)
 
 

@@ -29,7 +29,7 @@ def test_info_table_and_json(capsys, short_run, short_bag):
     assert info["custom_data"]["mixed_coord.engine"] == "reference"
 
 
-@pytest.mark.parametrize("action", ["info", "analyze", "analyse", "replay"])  # analyse: the old spelling
+@pytest.mark.parametrize("action", ["info", "analyze", "replay"])
 def test_missing_bag_is_one_line_and_exit_2(capsys, tmp_path, action):
     code, out, err = run_cli(capsys, "bag", action, str(tmp_path / "nope"))
     assert code == 2 and out == ""

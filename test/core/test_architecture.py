@@ -212,7 +212,7 @@ def test_no_module_over_the_size_limit():
 
 
 def test_every_registry_is_filled():
-    assert MODELS.names() == ["omni3", "unicycle"]
+    assert MODELS.names() == ["carlike", "mecanum", "omni3", "unicycle"]
     assert PATHS.names() == ["circle", "figure_eight", "line", "lissajous", "spline"]
     assert "platoon" in FORMATIONS and "triangle" in FORMATIONS
     assert COUPLINGS.names() == ["consensus", "consensus-saturated", "paper"]
