@@ -3,13 +3,22 @@
 Every check raises :class:`~mixed_coord.core.errors.ConfigError` with the
 dotted field path, the value and what is allowed; unknown keys come with a
 "did you mean" suggestion.
+
+A file format is declared as a list of :class:`Field` (path, type, default,
+check, description, once each) and :class:`Derived` steps: its defaults
+(:func:`defaults_of`), its validation (``resolve`` in order) and its field
+table (:func:`markdown_table`) all come from that list.
 """
 
 from __future__ import annotations
 
+import copy
 import dataclasses
+import inspect
 import math
-from typing import Any, Iterable, Mapping
+from collections.abc import Callable, Iterable, Mapping
+from dataclasses import dataclass
+from typing import Any
 
 from .errors import ConfigError, suggest
 
@@ -131,3 +140,190 @@ def to_plain(obj: Any) -> Any:
     if isinstance(obj, np.ndarray):
         return obj.tolist()
     return obj
+
+
+# ---------------------------------------------------------------- declared fields
+
+@dataclass(frozen=True)
+class Check:
+    """A field's validator ``fn(value, path, resolution) -> typed value`` and, for the field table, what it allows."""
+
+    fn: Callable[[Any, str, Resolution], Any]
+    allowed: str
+
+    def __call__(self, value: Any, path: str, res: Resolution) -> Any:
+        return self.fn(value, path, res)
+
+
+positive = Check(lambda v, p, r: number(v, p, positive=True), "> 0")
+nonneg = Check(lambda v, p, r: number(v, p, nonneg=True), ">= 0")
+positive_int = Check(lambda v, p, r: number(v, p, integer=True, positive=True), "integer > 0")
+
+
+def one_of(allowed: Iterable[str]) -> Check:
+    """The check of a field that takes one of ``allowed`` (in that order in messages and the table)."""
+    allowed = tuple(allowed)
+    return Check(lambda v, p, r: choice(v, p, allowed), ", ".join(f"`{a}`" for a in allowed))
+
+
+@dataclass(frozen=True)
+class Field:
+    """One field of a file, declared once: its default, its check and its documentation.
+
+    Parameters
+    ----------
+    path : str
+        Dotted path in the file (``time.ts_s``); a one-part path is a whole section.
+    type : str
+        The YAML type, as the field table writes it.
+    default : Any
+        The value a file that leaves the field out gets.
+    doc : str
+        What it means, with units.
+    check : Check, optional
+        Validates the (merged) value and returns the typed one; None: the field is
+        validated together with others by a :class:`Derived` step.
+    attr : str, optional
+        The attribute of the built object that the check's result becomes.
+    shown : callable, optional
+        ``shown(value, resolution)``: how the normalised mapping writes the field
+        (default: as given).
+    allowed : str, optional
+        The table's "allowed" text (default: the check's).
+    rows : callable, optional
+        ``rows(field)`` -> the table rows of a field documented part by part
+        (a section whose parts come from a registry).
+    """
+
+    path: str
+    type: str
+    default: Any
+    doc: str
+    check: Check | None = None
+    attr: str | None = None
+    shown: Callable[[Any, Resolution], Any] | None = None
+    allowed: str | None = None
+    rows: Callable[[Field], list] | None = None
+
+    def resolve(self, res: Resolution) -> None:
+        if self.check is None:
+            return
+        value = self.check(lookup(res.data, self.path), self.path, res)
+        res.checked[self.path] = value
+        if self.attr:
+            res.values[self.attr] = value
+
+    def table_rows(self) -> list:
+        """(path, type, default, allowed, description) rows of the field table."""
+        if self.rows is not None:
+            return self.rows(self)
+        allowed = self.allowed if self.allowed is not None else (self.check.allowed if self.check else "")
+        return [(self.path, self.type, self.default, allowed, self.doc)]
+
+
+@dataclass(frozen=True)
+class Derived:
+    """An attribute built from fields resolved before it (``build(resolution)``), e.g. per-link delays in samples."""
+
+    attr: str
+    build: Callable[[Resolution], Any]
+
+    def resolve(self, res: Resolution) -> None:
+        res.values[self.attr] = self.build(res)
+
+    def table_rows(self) -> list:
+        return []
+
+
+@dataclass
+class Resolution:
+    """The state of one build: the file's mapping, the merged one, and what has been resolved so far."""
+
+    raw: dict
+    data: dict
+    base_dir: Any = None
+    values: dict = dataclasses.field(default_factory=dict)   # attribute -> value
+    checked: dict = dataclasses.field(default_factory=dict)  # field path -> checked value
+
+
+def lookup(data: Mapping, path: str) -> Any:
+    """The value at dotted ``path``; a part that is not a mapping is an error at its path."""
+    node, walked = data, ""
+    for part in path.split("."):
+        if not isinstance(node, Mapping):
+            raise ConfigError(walked, node, "must be a mapping of keys to values")
+        node, walked = node[part], join(walked, part)
+    return node
+
+
+def assign(data: dict, path: str, value: Any) -> None:
+    """Set dotted ``path`` in ``data`` (creating mappings on the way)."""
+    *head, last = path.split(".")
+    for part in head:
+        data = data.setdefault(part, {})
+    data[last] = value
+
+
+def defaults_of(fields: Iterable, sections: Iterable[str]) -> dict:
+    """The nested mapping of every field's default, sections in ``sections`` order, fields in declaration order."""
+    fields = [f for f in fields if isinstance(f, Field)]
+    out: dict = {}
+    for sec in sections:
+        for f in fields:
+            if f.path.split(".")[0] == sec:
+                assign(out, f.path, copy.deepcopy(f.default))
+    return out
+
+
+def param_docs(cls) -> dict:
+    """``name -> description`` from the numpy-style ``Parameters`` section of ``cls``'s docstring.
+
+    An entry naming several parameters (``a_m, b_m : float``) gives each the
+    text prefixed by the names; one without text gives ``""``.
+    """
+    lines = (inspect.getdoc(cls) or "").splitlines()
+    try:
+        start = next(i for i, ln in enumerate(lines[:-1]) if ln.strip() == "Parameters" and
+                     set(lines[i + 1].strip()) == {"-"}) + 2
+    except StopIteration:
+        return {}
+    out, names, text = {}, [], []
+
+    def flush():
+        for n in names:
+            out[n] = (f"{', '.join(names)}: " if len(names) > 1 and text else "") + " ".join(text)
+
+    for ln in lines[start:]:
+        if ln and not ln[0].isspace():
+            if " : " not in ln:
+                break  # the next section's title
+            flush()
+            names, text = [n.strip() for n in ln.split(" : ")[0].split(",")], []
+        elif ln.strip():
+            text.append(ln.strip())
+    flush()
+    return out
+
+
+def yaml_inline(value: Any) -> str:
+    """``value`` as one line of YAML flow style (``{kind: circle, radius_m: 1.0}``, ``null``, ``[]``)."""
+    import yaml
+
+    text = yaml.safe_dump(to_plain(value), default_flow_style=True, sort_keys=False, width=10 ** 9)
+    return text.strip().removesuffix("...").strip()
+
+
+def markdown_table(fields: Iterable, sections: Iterable[str]) -> str:
+    """The Markdown table of ``fields`` (field, type, default, allowed, description), grouped by section."""
+    def cell(text: str) -> str:
+        return str(text).replace("|", "\\|").replace("\n", " ")
+
+    fields = list(fields)
+    out = ["| field | type | default | allowed | description |", "| --- | --- | --- | --- | --- |"]
+    for sec in sections:
+        for f in fields:
+            if isinstance(f, Field) and f.path.split(".")[0] == sec:
+                for path, typ, default, allowed, doc in f.table_rows():
+                    out.append(f"| `{path}` | {cell(typ)} | `{cell(yaml_inline(default))}` | {cell(allowed)} | "
+                               f"{cell(doc)} |")
+    return "\n".join(out) + "\n"
