@@ -382,7 +382,8 @@ SCHEMA = (
           {"kind": "figure_eight", "a_m": 2.0, "b_m": 1.0, "period_s": 60.0, "center_m": [0.0, 0.0]},
           "The formation centre's path c(t), positions in m, times in s (analytic derivatives to the third); "
           "a file's path replaces the default whole, the parameters it leaves out take its kind's defaults.",
-          Check(lambda v, p, r: path_from_config(check_keys(v, list(v), p), p), "`kind` and its parameters: "
+          Check(lambda v, p, r: path_from_config(check_keys(v, list(v) if isinstance(v, dict) else (), p), p),
+                "`kind` and its parameters: "
                 + _path_kinds()),
           attr="path", shown=lambda v, r: {"kind": r.values["path"].kind, **to_plain(r.values["path"])}),
     Field("reference.formation", "mapping {kind, ...} or name", {"kind": "triangle"},

@@ -24,7 +24,7 @@ import numpy as np
 from .channels import Channels
 from .errors import ConfigError
 from .fields import (DEFAULTS, FIELDS, PAPER_OFFSETS_M, SCHEMA, SCHEMA_VERSION, SECTIONS, Perturbation,  # noqa: F401
-                     normalised, parse_types)
+                     normalised, parse_types, _model_defaults)
 from .fleet_reference import FleetReference, fleet_reference
 from .formations import Formation
 from .io import read_yaml
@@ -186,6 +186,8 @@ def _build(raw, base_dir) -> Scenario:
     if raw is None:
         raw = {}
     check_keys(raw, SECTIONS, "")
+    if set(DEFAULTS["models"]) != set(MODELS):  # a model registered after this module was imported (a plug-in)
+        DEFAULTS["models"] = _model_defaults()
     if "schema_version" in raw:  # the version first: another version's file is told so, not its unknown keys
         FIELDS["schema_version"].check(raw["schema_version"], "schema_version", None)
     for sec in SECTIONS:

@@ -38,8 +38,9 @@ class Mecanum(RobotModel):
     Parameters
     ----------
     wheel_radius_m : float
+        Wheel radius R (m).
     half_length_m, half_width_m : float
-        a and b (m).
+        a (centre to axle) and b (centre to wheel), m.
     wheel_speed_max_radps : float or None
         Limit on each wheel's angular speed; None means unlimited.
     """
