@@ -16,6 +16,7 @@ import math
 import time
 
 from ..core.errors import ConfigError
+from ..core.topics import fleet_namespace
 from .reader import bag_info, open_bag
 
 
@@ -40,13 +41,16 @@ def qos_from_profiles(profiles):
 
 def replay(path, rate: float = 1.0, topics=None, *, start_delay_s: float = 0.5,
            wait_for_subscribers_s: float = 0.0, node_name: str = "mixed_coord_bag_replay",
-           log=None) -> dict:
+           namespace: str | None = None, log=None) -> dict:
     """Publish a bag's messages again, spaced by their log-time differences divided by ``rate``.
 
     Parameters
     ----------
     path : str or Path
         The bag (finished or recovered).
+    namespace : str, optional
+        Publish every topic under this namespace (a fleet's, e.g. ``fleet_a``: ``/fleet_a/robot_1/odom``);
+        a bag names its topics as in a fleet at '/'.
     rate : float
         Playback speed factor (> 0): 2 plays twice as fast.
     topics : iterable of str, optional
@@ -106,7 +110,9 @@ def replay(path, rate: float = 1.0, topics=None, *, start_delay_s: float = 0.5,
     first = last = None
     try:
         node = rclpy.create_node(node_name, context=context)
-        pubs = {t: node.create_publisher(cls, t, qos_from_profiles(known[t]["offered_qos_profiles"]))
+        prefix = fleet_namespace(namespace)
+        pubs = {t: node.create_publisher(cls, t if prefix == "/" else prefix + t,
+                                         qos_from_profiles(known[t]["offered_qos_profiles"]))
                 for t, cls in classes.items()}
         if wait_for_subscribers_s > 0:
             deadline = time.monotonic() + wait_for_subscribers_s

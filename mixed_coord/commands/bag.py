@@ -22,7 +22,7 @@ from pathlib import Path
 
 from ..core.errors import ConfigError
 from ..core.io import jsonable
-from .common import number_type
+from .common import namespace_type, number_type
 
 
 def add_arguments(p) -> None:
@@ -44,6 +44,8 @@ def add_arguments(p) -> None:
     rp.add_argument("--topics", nargs="+", metavar="TOPIC", help="only these topics (default: all)")
     rp.add_argument("--start-delay", type=_seconds, default=0.5, metavar="S",
                     help="pause for discovery after creating the publishers (default 0.5 s)")
+    rp.add_argument("--namespace", type=namespace_type, default=None, metavar="NS",
+                    help="publish under this fleet namespace (/NS/robot_1/odom ...; default: as recorded)")
     rp.add_argument("--wait-for-subscribers", type=_seconds, default=0.0, metavar="S",
                     help="first wait up to S seconds until every replayed topic has a subscriber")
 
@@ -87,7 +89,7 @@ def _analyze(args) -> int:
 def _replay(args) -> int:
     from ..bag.replay import replay
 
-    out = replay(args.bag, rate=args.rate, topics=args.topics, start_delay_s=args.start_delay,
+    out = replay(args.bag, rate=args.rate, topics=args.topics, start_delay_s=args.start_delay, namespace=args.namespace,
                  wait_for_subscribers_s=args.wait_for_subscribers, log=lambda s: print(s, flush=True))
     for topic, why in out["skipped"].items():
         print(f"skipped {topic}: {why}", file=sys.stderr)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import re
 
 from ..core.errors import ConfigError, quote
 from ..core.scenario import Scenario, load_scenario
@@ -49,6 +50,16 @@ def number_type(what: str, minimum: float = 0.0, strict: bool = False, integer: 
         return v
 
     return parse
+
+
+def namespace_type(text: str) -> str:
+    """--namespace: a ROS namespace (letters, digits, '_', segments joined by '/', no segment starting with a
+    digit)."""
+    if not re.fullmatch(r"/?[A-Za-z][A-Za-z0-9_]*(/[A-Za-z][A-Za-z0-9_]*)*", text):
+        raise argparse.ArgumentTypeError(f"invalid value {quote(text)}: must be a ROS namespace such as fleet_a "
+                                         "or site/fleet_a (letters, digits and '_', each part starting with a "
+                                         "letter)")
+    return text
 
 
 _tau = number_type("a finite delay in s, >= 0")

@@ -26,6 +26,7 @@ interrupted.
 
 from __future__ import annotations
 
+import argparse
 import json
 import os
 import signal
@@ -33,10 +34,10 @@ import sys
 import time
 from pathlib import Path
 
-from ..core.errors import ConfigError
+from ..core.errors import ConfigError, quote
 from ..core.io import atomic_write_text, jsonable
-from ..core.topics import RELAY_NODE, SUPERVISOR_NODE, robot_node_name
-from .common import add_scenario_arguments, number_type, scenario_from_args
+from ..core.topics import RELAY_NODE, SUPERVISOR_NODE, fleet_namespace, robot_node_name, robot_ns
+from .common import add_scenario_arguments, namespace_type, number_type, scenario_from_args
 from .run import format_table, summary_for
 
 DISCOVERY_RANGES = ("LOCALHOST", "SUBNET", "OFF", "SYSTEM_DEFAULT")
@@ -49,6 +50,13 @@ EXIT_TEXT = {EXIT_OK: "completed: every sample of every robot is in the bag and 
                               "the samples where every robot is present",
              EXIT_INTERRUPTED: "interrupted (Ctrl-C, SIGTERM): every node was stopped"}
 MODES = ("lockstep", "realtime")
+
+
+def _params_file(text: str) -> Path:
+    p = Path(text)
+    if not p.is_file():
+        raise argparse.ArgumentTypeError(f"invalid value {quote(text)}: no such file")
+    return p.resolve()
 
 
 def add_arguments(p) -> None:
@@ -84,6 +92,13 @@ def add_arguments(p) -> None:
                    "start on a loaded machine)")
     p.add_argument("--domain-id", type=int, default=None,
                    help="ROS_DOMAIN_ID of the graph (default: $ROS_DOMAIN_ID, else a free one from 10..99)")
+    p.add_argument("--namespace", type=namespace_type, default=None, metavar="NS",
+                   help="run the whole fleet under this namespace (robot i's topics /NS/robot_<i>/..., the graph's "
+                        "/NS/clock, /NS/formation/metrics ...): fleets in different namespaces share a domain "
+                        "without seeing each other (default: none)")
+    p.add_argument("--params-file", type=_params_file, default=None, metavar="FILE",
+                   help="a ROS parameters YAML file given to every node (--ros-args --params-file), e.g. a "
+                        "robot's gains.k_x; its values override the launch's")
     p.add_argument("--json", action="store_true", help="print the summary as JSON instead of a table")
 
 
@@ -269,20 +284,28 @@ def add_discovery_profile(env: dict, out: Path, nodes: int, transport: str = "ud
 
 def node_commands(sc_path: Path, bag: Path, status: Path, m: int, mode: str, start_time_ns: int, args) -> dict:
     """Node name -> argv (``python -m mixed_coord.nodes.<module> --ros-args ...``)."""
-    def ros(module, name, **params):
+    prefix = fleet_namespace(getattr(args, "namespace", None))
+    params_file = getattr(args, "params_file", None)
+
+    def ros(module, name, ns, **params):
         argv = [sys.executable, "-m", f"mixed_coord.nodes.{module}", "--ros-args", "-r", f"__node:={name}"]
+        if ns != "/":
+            argv += ["-r", f"__ns:={ns}"]
         for k, v in params.items():
             argv += ["-p", f"{k}:={_param(v)}"]
+        if params_file is not None:  # after -p: the file's values win, as `ros2 run ... --params-file` does
+            argv += ["--params-file", str(params_file)]
         return argv
 
     node_timeout = max(args.timeout, args.startup_timeout) + 10.0
     common = {"scenario": str(sc_path), "mode": mode, "start_time_ns": int(start_time_ns),
               "timeout_s": float(node_timeout)}
-    cmds = {robot_node_name(i): ros("robot_node", robot_node_name(i), robot_id=i,
+    cmds = {robot_node_name(i): ros("robot_node", robot_node_name(i), prefix.rstrip("/") + robot_ns(i), robot_id=i,
                                     stale_after_s=float(args.stale_after),
                                     viz_every=int(getattr(args, "viz_every", 1)), **common) for i in range(1, m + 1)}
-    cmds[RELAY_NODE] = ros("delay_relay", RELAY_NODE, **common)
-    cmds[SUPERVISOR_NODE] = ros("supervisor", SUPERVISOR_NODE, **common, bag_path=str(bag), status_path=str(status),
+    cmds[RELAY_NODE] = ros("delay_relay", RELAY_NODE, prefix, **common)
+    cmds[SUPERVISOR_NODE] = ros("supervisor", SUPERVISOR_NODE, prefix, **common, bag_path=str(bag),
+                                status_path=str(status),
                                 step_timeout_s=float(args.timeout), startup_timeout_s=float(args.startup_timeout))
     return cmds
 

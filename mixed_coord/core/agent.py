@@ -25,7 +25,7 @@ import numpy as np
 
 from . import step
 from .laws import COUPLINGS
-from .scenario import Scenario
+from .scenario import Scenario  # noqa: F401 (the type of RobotAgent's scenario)
 
 _ZERO2 = (0.0, 0.0)
 
@@ -113,6 +113,19 @@ class RobotAgent:
         self.h = float(scenario.ts_s)
         self.prev = _floats(m.initial_input())
         self.q = scenario.initial_state()[index] if q0 is None else q0
+
+    # --- the law's gains ------------------------------------------------------
+
+    @property
+    def law_gains(self) -> tuple:
+        """(k_x, k_y, k_θ) of the robot's tracking law (the scenario's, unless changed)."""
+        return self._law_gains
+
+    def set_law_gain(self, axis: int, value: float) -> None:
+        """Change one gain of the tracking law (0: k_x, 1: k_y, 2: k_θ), from the next command on."""
+        g = list(self._law_gains)
+        g[axis] = float(value)
+        self._law_gains = tuple(g)
 
     # --- the pose -----------------------------------------------------------
 

@@ -45,6 +45,13 @@ def robot_ns(robot: int) -> str:
     return f"{ROBOT_NS_PREFIX}{robot}"
 
 
+def fleet_namespace(name: str | None) -> str:
+    """The namespace of a fleet ('fleet_a', '/fleet_a' or None) as an absolute name: '/fleet_a', or '/'."""
+    if not name:
+        return "/"
+    return "/" + name.strip("/")
+
+
 def body_frame(robot: int) -> str:
     """Body frame id of robot ``robot`` (1-based): ``robot_<i>/base_link``."""
     return f"robot_{robot}/base_link"

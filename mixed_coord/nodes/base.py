@@ -9,13 +9,15 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import resource
 import sys
 import time
 from pathlib import Path
 
 import rclpy
-from rcl_interfaces.msg import ParameterDescriptor
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
+from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
 from rclpy.node import Node
 
 from ..core.errors import ConfigError
@@ -34,6 +36,13 @@ _JOIN_GRACE_NS = 10_000_000_000
 
 class BadParameter(ConfigError):
     pass
+
+
+def _exception_reason(exc, name: str) -> tuple:
+    """(value, reason) of rclpy's refusal of a parameter value (outside its range, of another type)."""
+    text = str(exc.args[0]) if exc.args else str(exc)
+    m = re.match(r"Invalid parameter value \((.*)\) for parameter\. Reason: (.*?)(: " + re.escape(name) + ")?$", text)
+    return (m.group(1), m.group(2)) if m else (None, text)
 
 
 class Ticker:
@@ -93,8 +102,14 @@ class GraphNode(Node):
     postpones the run instead of losing its first samples.
     """
 
-    def __init__(self, name: str, default_timeout_s: float = 30.0):
+    def __init__(self, name: str, default_timeout_s: float = 30.0, robot_level: bool = False):
         super().__init__(name)
+        # The fleet's namespace: a robot node lives in <fleet>/robot_<i>, the relay and the supervisor in
+        # <fleet> ('/' by default). Topics of the whole graph are <fleet>/<name> (fleet_topic).
+        ns = self.get_namespace()
+        self.fleet = (ns.rsplit("/", 1)[0] or "/") if robot_level else ns
+        self._dynamic: dict = {}
+        self.add_on_set_parameters_callback(self._on_set_parameters)
         self.scenario_path = self.param("scenario", "", "path to the scenario YAML file (as written by "
                                         "'mixed-coord launch' into its output folder)")
         self.mode = self.param("mode", "lockstep", "time mode: 'lockstep' (simulated time on /clock, one "
@@ -123,15 +138,62 @@ class GraphNode(Node):
         self.first_k = None
         self.loop = WaitLoop(self)
         self.finished = False
-        self._ready_pub = self.create_publisher(StepDone, READY_TOPIC, LATCHED)
-        self.loop.subscribe(StepDone, FINISHED_TOPIC, self._on_finished, LATCHED)
+        self._ready_pub = self.create_publisher(StepDone, self.fleet_topic(READY_TOPIC), LATCHED)
+        self.loop.subscribe(StepDone, self.fleet_topic(FINISHED_TOPIC), self._on_finished, LATCHED)
         if self.realtime:
             self._start_pub = None
-            self.loop.subscribe(StepDone, START_TOPIC, self._on_start, LATCHED)
+            self.loop.subscribe(StepDone, self.fleet_topic(START_TOPIC), self._on_start, LATCHED)
 
-    def param(self, name: str, default, description: str):
-        desc = ParameterDescriptor(description=description, read_only=True)
-        return self.declare_parameter(name, default, desc).value
+    def fleet_topic(self, topic: str) -> str:
+        """A graph topic's name (``/clock``, ``/robot_2/tracking_error``) inside this node's fleet namespace."""
+        return topic if self.fleet == "/" else self.fleet + topic
+
+    def param(self, name: str, default, description: str, *, lo=None, hi=None, check=None, apply=None):
+        """Declare a ROS parameter (with its description and, for numbers, its range) and return its value.
+
+        Read-only unless ``apply`` is given: then it may change at run time through the parameter
+        services (``ros2 param set``); ``check(value)`` returns None or the reason a value is refused, and
+        ``apply(value)`` takes an accepted one.
+        """
+        desc = ParameterDescriptor(description=description, read_only=apply is None)
+        if lo is not None or hi is not None:
+            if isinstance(default, bool) or not isinstance(default, (int, float)):
+                raise TypeError(f"parameter {name}: a range needs a numeric default")
+            if isinstance(default, int):
+                desc.integer_range = [IntegerRange(from_value=int(lo if lo is not None else -2**63),
+                                                   to_value=int(hi if hi is not None else 2**63 - 1))]
+            else:
+                desc.floating_point_range = [FloatingPointRange(from_value=float(lo if lo is not None else -1e308),
+                                                                to_value=float(hi if hi is not None else 1e308))]
+        try:
+            value = self.declare_parameter(name, default, desc).value
+        except (InvalidParameterValueException, InvalidParameterTypeException) as exc:
+            value, reason = _exception_reason(exc, name)
+            if "out of range" in reason:
+                reason = ("must be >= " + repr(lo) if hi is None else "must be <= " + repr(hi) if lo is None
+                          else f"must be in [{lo!r}, {hi!r}]")
+            raise BadParameter(name, value, reason, f"node {self.get_name()}") from None
+        if check is not None and (reason := check(value)) is not None:
+            raise BadParameter(name, value, reason, f"node {self.get_name()}")
+        if apply is not None:
+            self._dynamic[name] = (check, apply)
+        return value
+
+    def _on_set_parameters(self, params) -> SetParametersResult:
+        """Validate parameter changes (ranges are checked by rclpy, read-only ones refused by it)."""
+        for p in params:
+            entry = self._dynamic.get(p.name)
+            if entry is None:
+                continue
+            check = entry[0]
+            reason = check(p.value) if check is not None else None
+            if reason is not None:
+                return SetParametersResult(successful=False, reason=f"{p.name} = {p.value!r}: {reason}")
+        for p in params:
+            entry = self._dynamic.get(p.name)
+            if entry is not None:
+                entry[1](p.value)
+        return SetParametersResult(successful=True)
 
     def _on_finished(self, msg) -> None:
         self.finished = True
@@ -174,7 +236,7 @@ class GraphNode(Node):
         """The supervisor: announce sample 0 at max(earliest_ns, now + START_MARGIN_S) and use it; returns it."""
         start = max(int(earliest_ns), time.monotonic_ns() + int(START_MARGIN_S * 1e9))
         if self._start_pub is None:
-            self._start_pub = self.create_publisher(StepDone, START_TOPIC, LATCHED)
+            self._start_pub = self.create_publisher(StepDone, self.fleet_topic(START_TOPIC), LATCHED)
         msg = step_done_msg(0xFFFFFFFF, self.get_name(), 0, self.ts)
         msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(start, 1_000_000_000)
         self._start_pub.publish(msg)

@@ -63,13 +63,14 @@ class DelayRelay(GraphNode):
         # samples wait in the buffer. Anything later is from the future.
         ahead = 0 if self.realtime else LOCKSTEP_WINDOW
         self.checker = EntryChecker(sc, {j: -ahead for j in range(m)})
-        self.subs = [self.loop.subscribe(TrackingError, robot_topic(j + 1, "tracking_error"),
+        ft = self.fleet_topic
+        self.subs = [self.loop.subscribe(TrackingError, ft(robot_topic(j + 1, "tracking_error")),
                                          self._receiver_for(j + 1), DATA, raw=True) for j in range(m)]
-        self.pubs = [self.create_publisher(NeighbourErrors, robot_topic(i + 1, "neighbour_errors"), DATA)
+        self.pubs = [self.create_publisher(NeighbourErrors, ft(robot_topic(i + 1, "neighbour_errors")), DATA)
                      for i in range(m)]
-        self.pub_stats = self.create_publisher(LinkStats, RELAY_LINK_STATS_TOPIC, STATS)
+        self.pub_stats = self.create_publisher(LinkStats, ft(RELAY_LINK_STATS_TOPIC), STATS)
         if not self.realtime:
-            self.pub_done = self.create_publisher(StepDone, RELAY_DONE_TOPIC, DATA)
+            self.pub_done = self.create_publisher(StepDone, ft(RELAY_DONE_TOPIC), DATA)
             self.enc_done = cdr.StepDoneEncoder(RELAY_ID, RELAY_NODE)
         self.k = 0                      # lock-step: the sample being assembled
         self.buffer = {}                # lock-step: sample -> {sender: TrackingError}

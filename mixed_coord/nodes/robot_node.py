@@ -62,7 +62,7 @@ import time
 from ..core.agent import RobotAgent
 from ..core.delay import Inbox
 from ..core.topics import (CLOCK_TOPIC, LOCKSTEP_WINDOW, ROBOT_NODE, SAMPLE_RECORD_TOPIC, SUPERVISOR_NODE, WORLD_FRAME,
-                           body_frame, robot_link_stats_topic, robot_topic, sample_of_ns, sample_time_ns)
+                           body_frame, robot_topic, sample_of_ns, sample_time_ns)
 from . import cdr
 from .base import EXIT_FAILED, EXIT_INTERRUPTED, EXIT_OK, BadParameter, GraphNode, run_node
 from .messages import (Clock, LinkStats, NeighbourErrors, Odometry, PoseStamped, SampleRecord, TrackingError,
@@ -71,22 +71,27 @@ from .qos import DATA, HISTORY, STATS
 from .validation import EntryChecker, own_frame, sent_frame
 
 ZERO_TWIST = (0.0, 0.0, 0.0)
+
+
+def _positive(v):
+    return None if isinstance(v, (int, float)) and math.isfinite(v) and v > 0 else "must be a finite number > 0"
 _REF, _ODOM, _CMD, _COUPLING, _NE = range(5)  # cdr.RECORD_PARTS
 
 
 class RobotNode(GraphNode):
     def __init__(self):
-        super().__init__(ROBOT_NODE)
-        self.robot_id = self.param("robot_id", 0, "this robot's number, 1..m (robot_<i> in topic names)")
+        super().__init__(ROBOT_NODE, robot_level=True)
+        self.robot_id = self.param("robot_id", 0, "this robot's number, 1..m (robot_<i> in topic names)", lo=0)
         self.stale_after_s = self.param("stale_after_s", 0.0, "real-time mode: drop held neighbour values older "
                                         "than this (s); 0 keeps the last value for ever (the spec's semantics; "
-                                        "lock-step always does)")
+                                        "lock-step always does); may change at run time", lo=0.0,
+                                        apply=lambda v: setattr(self, "stale_after_s", float(v)))
         if not 1 <= self.robot_id <= self.m:
             raise BadParameter("robot_id", self.robot_id, f"must be a robot of the scenario, 1..{self.m}",
                                f"node {self.get_name()}")
         self.viz_every = self.param("viz_every", 1, "publish odom, reference, cmd_vel and coupling at every n-th "
                                     "sample only (1: every sample, the default; 0: never); the supervisor records "
-                                    "every sample whatever n is, and tracking_error is always published")
+                                    "every sample whatever n is, and tracking_error is always published", lo=0)
         if not self.viz_every >= 0:
             raise BadParameter("viz_every", self.viz_every, "must be >= 0", f"node {self.get_name()}")
         if not self.stale_after_s >= 0:
@@ -94,6 +99,13 @@ class RobotNode(GraphNode):
         i = self.index = self.robot_id - 1
         sc = self.sc
         self.agent = RobotAgent(sc, i)
+        # the tracking law's gains: the scenario's, changeable at run time (real time; a lock-step run that
+        # changes them no longer equals the in-process engine)
+        for a, key in enumerate(("k_x", "k_y", "k_theta")):
+            self.param(f"gains.{key}", float(self.agent.law_gains[a]),
+                       f"{key} of this robot's tracking law (gains.{sc.models[i].gains_section}.{key} of the "
+                       "scenario by default); may change at run time", lo=0.0,
+                       check=_positive, apply=lambda v, a=a: self.agent.set_law_gain(a, float(v)))
         self.neighbours = list(self.agent.neighbours)
         self.delay = {j: int(sc.link_delay_steps[sc.topology.link_index(i, j)]) for j in self.neighbours}
         # With jitter or loss: the sample each link holds at every k (the channel realisation's src table).
@@ -111,18 +123,19 @@ class RobotNode(GraphNode):
         self.ref_cdr = None      # reference of the sample being worked on (it goes into the record)
         self.received = []       # neighbour_errors messages (raw) not yet forwarded in a record
 
-        r = self.robot_id
-        self.pub_te = self.create_publisher(TrackingError, robot_topic(r, "tracking_error"), HISTORY)
-        self.pub_ref = self.create_publisher(PoseStamped, robot_topic(r, "reference"), DATA)
-        self.pub_odom = self.create_publisher(Odometry, robot_topic(r, "odom"), DATA)
-        self.pub_cmd = self.create_publisher(TwistStamped, robot_topic(r, "cmd_vel"), DATA)
-        self.pub_coupling = self.create_publisher(Vector3Stamped, robot_topic(r, "coupling"), DATA)
-        self.pub_stats = self.create_publisher(LinkStats, robot_link_stats_topic(r), STATS)
-        self.pub_record = self.create_publisher(SampleRecord, SAMPLE_RECORD_TOPIC, HISTORY)
-        self.sub_ne = self.loop.subscribe(NeighbourErrors, robot_topic(r, "neighbour_errors"), self.on_neighbours,
+        own = self.own_topic
+        self.pub_te = self.create_publisher(TrackingError, own("tracking_error"), HISTORY)
+        self.pub_ref = self.create_publisher(PoseStamped, own("reference"), DATA)
+        self.pub_odom = self.create_publisher(Odometry, own("odom"), DATA)
+        self.pub_cmd = self.create_publisher(TwistStamped, own("cmd_vel"), DATA)
+        self.pub_coupling = self.create_publisher(Vector3Stamped, own("coupling"), DATA)
+        self.pub_stats = self.create_publisher(LinkStats, own("link_stats"), STATS)
+        self.pub_record = self.create_publisher(SampleRecord, self.fleet_topic(SAMPLE_RECORD_TOPIC), HISTORY)
+        self.sub_ne = self.loop.subscribe(NeighbourErrors, own("neighbour_errors"), self.on_neighbours,
                                           DATA, raw=True)
         if not self.realtime:
-            self.sub_clock = self.loop.subscribe(Clock, CLOCK_TOPIC, self.on_clock, DATA, raw=True)
+            self.sub_clock = self.loop.subscribe(Clock, self.fleet_topic(CLOCK_TOPIC), self.on_clock, DATA,
+                                                 raw=True)
 
         self.seq = 0
         self.k_next = 0          # next sample to measure
@@ -140,6 +153,11 @@ class RobotNode(GraphNode):
         self.messages = 0
         self.viz_samples = 0     # samples published on the visualisation topics
         self.stray_markers = 0
+
+    def own_topic(self, name: str) -> str:
+        """One of this robot's topics: relative to the node's namespace (<fleet>/robot_<i>), or
+        ``/robot_<i>/<name>`` for a node started without a namespace."""
+        return name if self.get_namespace() != "/" else robot_topic(self.robot_id, name)
 
     # --- receiving -------------------------------------------------------
 

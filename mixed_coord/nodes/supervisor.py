@@ -114,6 +114,9 @@ class Supervisor(GraphNode):
         self.bag = open_recorder(self.bag_path, {"mixed_coord.engine": self.engine,
                                                  "mixed_coord.status": "running", "mixed_coord.message": ""})
         data_qos = qos_yaml(depth=DATA_DEPTH)
+        # the graph's topics live in the fleet's namespace; the bag names them as in a fleet at '/', so a
+        # bag of any fleet reads, converts and replays the same
+        ft = self.fleet_topic
         self.bag.add_topic(SCENARIO_TOPIC, SCENARIO_TYPE, qos_yaml("transient_local", 1))
         self.h_clock = self.bag.add_topic(tp.CLOCK_TOPIC, tp.CLOCK_TYPE, data_qos)
         self.h_metrics = self.bag.add_topic(tp.METRICS_TOPIC, tp.METRICS_TYPE, data_qos)
@@ -124,26 +127,27 @@ class Supervisor(GraphNode):
             for name in tp.ROBOT_TOPICS:
                 self.handles[(i, name)] = self.bag.add_topic(tp.robot_topic(r, name), tp.ROBOT_TOPICS[name], data_qos)
             for name, cls in _MSG.items():
-                self.subs[(i, name)] = self.loop.subscribe(cls, tp.robot_topic(r, name),
+                self.subs[(i, name)] = self.loop.subscribe(cls, ft(tp.robot_topic(r, name)),
                                                            self._raw_cb(i, name, self.handles[(i, name)]), HISTORY,
                                                            raw=True)
             topic = robot_link_stats_topic(r)
             h = self.bag.add_topic(topic, tp.LINK_STATS_TYPE, qos_yaml("transient_local", 100))
-            self.loop.subscribe(LinkStats, topic, self._stats_cb(h), STATS, raw=True)
+            self.loop.subscribe(LinkStats, ft(topic), self._stats_cb(h), STATS, raw=True)
         self.relay_done = -1       # lock-step: the newest sample whose deliveries the relay has all published
         self.part_handles = [[self.handles[(i, name)] for name in cdr.RECORD_PARTS] for i in range(m)]
         h = self.bag.add_topic(RELAY_LINK_STATS_TOPIC, tp.LINK_STATS_TYPE, qos_yaml("transient_local", 100))
-        self.loop.subscribe(LinkStats, RELAY_LINK_STATS_TOPIC, self._stats_cb(h), STATS, raw=True)
-        self.sub_record = self.loop.subscribe(SampleRecord, SAMPLE_RECORD_TOPIC, self.on_record,
+        self.loop.subscribe(LinkStats, ft(RELAY_LINK_STATS_TOPIC), self._stats_cb(h), STATS, raw=True)
+        self.sub_record = self.loop.subscribe(SampleRecord, ft(SAMPLE_RECORD_TOPIC), self.on_record,
                                              history(DATA_DEPTH * m), raw=True)  # one topic, m writers
         self.wake_on = [self.sub_record]
-        self.pub_clock = self.create_publisher(Clock, tp.CLOCK_TOPIC, DATA)
-        self.pub_metrics = self.create_publisher(FormationMetrics, tp.METRICS_TOPIC, DATA)
-        self.pub_finished = self.create_publisher(StepDone, FINISHED_TOPIC, LATCHED)
+        self.pub_clock = self.create_publisher(Clock, ft(tp.CLOCK_TOPIC), DATA)
+        self.pub_metrics = self.create_publisher(FormationMetrics, ft(tp.METRICS_TOPIC), DATA)
+        self.pub_finished = self.create_publisher(StepDone, ft(FINISHED_TOPIC), LATCHED)
         self.ready = set()
-        self.loop.subscribe(StepDone, READY_TOPIC, self.on_ready, LATCHED_READER)
+        self.loop.subscribe(StepDone, ft(READY_TOPIC), self.on_ready, LATCHED_READER)
         if not self.realtime:
-            self.sub_relay_done = self.loop.subscribe(StepDone, RELAY_DONE_TOPIC, self.on_relay_done, DATA, raw=True)
+            self.sub_relay_done = self.loop.subscribe(StepDone, ft(RELAY_DONE_TOPIC), self.on_relay_done, DATA,
+                                                      raw=True)
 
         self.k = 0
         self.to_write = []         # recorded messages not yet in the bag (written off the barrier's path)
