@@ -76,6 +76,8 @@ setup(
             'robot_node = mixed_coord.nodes.robot_node:main',
             'delay_relay = mixed_coord.nodes.delay_relay:main',
             'supervisor = mixed_coord.nodes.supervisor:main',
+            'plant_node = mixed_coord.nodes.plant_node:main',
+            'controller_node = mixed_coord.nodes.controller_node:main',
         ],
     },
 )

@@ -36,7 +36,7 @@ from pathlib import Path
 
 from ..core.errors import ConfigError, quote
 from ..core.io import atomic_write_text, jsonable
-from ..core.topics import RELAY_NODE, SUPERVISOR_NODE, fleet_namespace, robot_node_name, robot_ns
+from ..core.topics import RELAY_NODE, SUPERVISOR_NODE, fleet_namespace, plant_node_name, robot_node_name, robot_ns
 from .common import add_scenario_arguments, namespace_type, number_type, scenario_from_args
 from .run import format_table, summary_for
 
@@ -96,6 +96,18 @@ def add_arguments(p) -> None:
                    help="run the whole fleet under this namespace (robot i's topics /NS/robot_<i>/..., the graph's "
                         "/NS/clock, /NS/formation/metrics ...): fleets in different namespaces share a domain "
                         "without seeing each other (default: none)")
+    p.add_argument("--split", action="store_true",
+                   help="run each robot as a plant_node (a simulated robot driver: cmd_vel in, odom out) and a "
+                        "controller_node (the tracking law and coupling driving it) instead of one robot_node")
+    p.add_argument("--plant", choices=("internal", "external"), default="internal",
+                   help="external: start only the controllers, for robots that already publish odometry on "
+                        "/robot_<i>/odom and take cmd_vel (real robots, another simulator); implies --split")
+    p.add_argument("--odom-rate", type=_rate_hz, default=50.0, metavar="HZ",
+                   help="--split, real time: the plant nodes' odometry rate (default 50 Hz)")
+    p.add_argument("--pose-latency", type=_nonneg, default=0.0, metavar="S",
+                   help="--split, real time: the plant nodes deliver each pose this long after its stamp")
+    p.add_argument("--pose-timeout", type=_positive, default=0.5, metavar="S",
+                   help="--split: a pose older than this at a tick is lost localisation (zero command)")
     p.add_argument("--params-file", type=_params_file, default=None, metavar="FILE",
                    help="a ROS parameters YAML file given to every node (--ros-args --params-file), e.g. a "
                         "robot's gains.k_x; its values override the launch's")
@@ -127,6 +139,7 @@ def _viz_every(text: str) -> int:
 
 
 _positive = number_type("a finite number of seconds > 0", strict=True)
+_rate_hz = number_type("a finite rate in Hz > 0", strict=True)
 _nonneg = number_type("a finite number of seconds >= 0")
 
 
@@ -300,9 +313,21 @@ def node_commands(sc_path: Path, bag: Path, status: Path, m: int, mode: str, sta
     node_timeout = max(args.timeout, args.startup_timeout) + 10.0
     common = {"scenario": str(sc_path), "mode": mode, "start_time_ns": int(start_time_ns),
               "timeout_s": float(node_timeout)}
-    cmds = {robot_node_name(i): ros("robot_node", robot_node_name(i), prefix.rstrip("/") + robot_ns(i), robot_id=i,
-                                    stale_after_s=float(args.stale_after),
-                                    viz_every=int(getattr(args, "viz_every", 1)), **common) for i in range(1, m + 1)}
+    plant = getattr(args, "plant", "internal")
+    split = bool(getattr(args, "split", False)) or plant == "external"
+    robot = dict(stale_after_s=float(args.stale_after), viz_every=int(getattr(args, "viz_every", 1)), **common)
+    if split:  # controller_node per robot (named robot_<i>: the graph's robot), the plant its own node or outside
+        source = "odom" if plant == "external" or mode == "realtime" else "plant_state"
+        robot.update(pose_source=source, pose_timeout_s=float(getattr(args, "pose_timeout", 0.5)))
+    cmds = {}
+    for i in range(1, m + 1):
+        ns = prefix.rstrip("/") + robot_ns(i)
+        cmds[robot_node_name(i)] = ros("controller_node" if split else "robot_node", robot_node_name(i), ns,
+                                       robot_id=i, **robot)
+        if split and plant != "external":
+            cmds[plant_node_name(i)] = ros("plant_node", plant_node_name(i), ns, robot_id=i, scenario=str(sc_path),
+                                           mode=mode, odom_rate_hz=float(getattr(args, "odom_rate", 50.0)),
+                                           pose_latency_s=float(getattr(args, "pose_latency", 0.0)))
     cmds[RELAY_NODE] = ros("delay_relay", RELAY_NODE, prefix, **common)
     cmds[SUPERVISOR_NODE] = ros("supervisor", SUPERVISOR_NODE, prefix, **common, bag_path=str(bag),
                                 status_path=str(status),
@@ -370,7 +395,8 @@ def run(args) -> int:
     sc_path = out / "scenario.yaml"
     atomic_write_text(sc_path, sc.to_yaml())
     env = graph_env(args)
-    add_discovery_profile(env, out, sc.m + 2, args.transport)
+    add_discovery_profile(env, out, 2 * sc.m + 2 if args.split or args.plant == "external" else sc.m + 2,
+                          args.transport)
     start_ns = time.monotonic_ns() + int(args.start_delay * 1e9) if args.mode == "realtime" and args.start_delay else 0
     cmds = node_commands(sc_path, bag, status_path, sc.m, args.mode, start_ns, args)
     # the supervisor and the relay first (every robot waits for them), then the robots, a few at a time

@@ -115,6 +115,11 @@ def robot_node_name(robot: int) -> str:
     return f"{ROBOT_NODE_PREFIX}{robot}"
 
 
+def plant_node_name(robot: int) -> str:
+    """ROS node name of robot ``robot``'s simulated plant in a split graph: ``plant_<i>``."""
+    return f"plant_{robot}"
+
+
 # --- the graph's own plumbing: topics only the graph uses, node ids, what nodes print --------------------------
 
 #: StepDone.node_id of the relay and the supervisor (robots use 1..m)

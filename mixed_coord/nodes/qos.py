@@ -34,6 +34,11 @@ def history(depth: int = DATA_DEPTH) -> QoSProfile:
 
 HISTORY = history()
 
+#: a real-time controller's pose reader: best effort, keep last 10 (matches reliable and best-effort odometry
+#: of any driver; an old pose is worth nothing once a newer one exists)
+POSES_REALTIME = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.BEST_EFFORT,
+                            durability=DurabilityPolicy.VOLATILE)
+
 
 def latched(depth: int = 1) -> QoSProfile:
     """Reliable, transient-local, keep-last ``depth``."""

@@ -79,8 +79,8 @@ _REF, _ODOM, _CMD, _COUPLING, _NE = range(5)  # cdr.RECORD_PARTS
 
 
 class RobotNode(GraphNode):
-    def __init__(self):
-        super().__init__(ROBOT_NODE, robot_level=True)
+    def __init__(self, name: str = ROBOT_NODE):
+        super().__init__(name, robot_level=True)
         self.robot_id = self.param("robot_id", 0, "this robot's number, 1..m (robot_<i> in topic names)", lo=0)
         self.stale_after_s = self.param("stale_after_s", 0.0, "real-time mode: drop held neighbour values older "
                                         "than this (s); 0 keeps the last value for ever (the spec's semantics; "
@@ -222,7 +222,7 @@ class RobotNode(GraphNode):
                 if not (k in self.markers and self._due_complete(k)):
                     return
                 self._command()
-            elif self.k_next <= self.clock_k + LOCKSTEP_WINDOW:
+            elif self.k_next <= self.clock_k + LOCKSTEP_WINDOW and self._pose_ready(self.k_next):
                 self._measure(self.k_next)
             else:
                 return
@@ -240,8 +240,31 @@ class RobotNode(GraphNode):
         half = 0.5 * float(q[2])
         return float(q[0]), float(q[1]), math.sin(half), math.cos(half)
 
+    # --- the plant: hooks a controller of an outside robot replaces (controller_node) -----------------
+
+    def _pose_ready(self, k: int) -> bool:
+        """Lock-step: whether the robot's pose at t_k is known (this node's own plant: always)."""
+        return True
+
+    def _observe(self, k: int) -> None:
+        """Make ``agent.q`` the robot's pose at t_k (this node's own plant: it already is)."""
+
+    def _decide(self, k: int, e):
+        """The command of sample k: the law with the held neighbour values."""
+        return self.agent.command(k, e, self._held(k))
+
+    def _actuate(self, k: int, cmd, held: bool) -> None:
+        """Apply sample k's command: this node's own plant integrates it over the sample."""
+        self.agent.advance(cmd)
+
+    def _publish_viz(self, twist, coupling, odom) -> None:
+        self.pub_cmd.publish(twist)
+        self.pub_coupling.publish(coupling)
+        self.pub_odom.publish(odom)
+
     def _measure(self, k: int):
         a = self.agent
+        self._observe(k)
         e = a.measure(k)
         r = self.robot_id
         t_ns = sample_time_ns(k, self.ts)
@@ -286,17 +309,15 @@ class RobotNode(GraphNode):
         command through it: the plant moves on under it, and the sample is published all the same."""
         k, e = self.pending
         a = self.agent
-        cmd = a.command(k, e, self._held(k)) if held is None else held
+        cmd = self._decide(k, e) if held is None else held
         t_ns = sample_time_ns(k, self.ts)
         u, sv, w = cmd.twist  # floats (RobotAgent works on Python floats)
         twist = self.enc_cmd.encode(t_ns, u, sv, w)
         coupling = self.enc_coupling.encode(t_ns, cmd.coupling[0], cmd.coupling[1], 0.0)
         odom = self.enc_odom.encode(t_ns, *self._pose(a.q), u, sv, w)
         if self._viz(k):
-            self.pub_cmd.publish(twist)
-            self.pub_coupling.publish(coupling)
-            self.pub_odom.publish(odom)
-        a.advance(cmd)
+            self._publish_viz(twist, coupling, odom)
+        self._actuate(k, cmd, held is not None)
         self.last_cmd = cmd
         self.pending = None
         self.k_next = k + 1

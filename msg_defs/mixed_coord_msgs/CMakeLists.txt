@@ -16,6 +16,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/StepDone.msg"
   "msg/LinkStats.msg"
   "msg/NeighbourErrors.msg"
+  "msg/PlantState.msg"
   DEPENDENCIES std_msgs builtin_interfaces
 )
 

@@ -176,6 +176,14 @@ class RobotModel:
     def check_twist(self, twist, field: str) -> None:
         """Refuse a fixed body twist (a drive-away perturbation) the model cannot produce."""
 
+    #: names of the joints :meth:`wheel_velocities` commands (empty: no wheel-level command interface)
+    wheel_joints: ClassVar[tuple[str, ...]] = ()
+
+    def wheel_velocities(self, inp) -> tuple:
+        """Joint velocities (rad/s) of an input, in the order of :attr:`wheel_joints` (what a
+        forward_command_controller of the wheels takes); only for models that have wheel joints."""
+        raise NotImplementedError(f"a {self.name} robot has no wheel-velocity command interface")
+
     # --- array forms (..., n) of the contract ---------------------------------
 
     def twist(self, inp):

@@ -87,6 +87,12 @@ class Mecanum(RobotModel):
         co, si = np.cos(th), np.sin(th)
         return self.input_of(co * vx + si * vy, -si * vx + co * vy, vt)
 
+    wheel_joints: ClassVar[tuple[str, ...]] = ("front_left_wheel", "front_right_wheel", "rear_left_wheel",
+                                                "rear_right_wheel")
+
+    def wheel_velocities(self, inp):
+        return tuple(inp)
+
     def limit(self, inp, prev, h):
         lim = self.lim
         r = [ratio(w, lim) for w in inp]

@@ -136,6 +136,12 @@ class OmniWheel3(RobotModel):
         tw = self.twist(inp)
         return np.concatenate([rotate(theta, tw[..., :2]), tw[..., 2:3]], -1)
 
+    wheel_joints: ClassVar[tuple[str, ...]] = ("wheel_1", "wheel_2", "wheel_3")
+
+    def wheel_velocities(self, inp):
+        r = self.wheel_radius_m
+        return inp[0] / r, inp[1] / r, inp[2] / r
+
     def wheel_angular_speeds(self, inp):
         """Wheel angular speeds (rad/s) of rim speeds w (m/s)."""
         return np.asarray(inp, dtype=float) / self.wheel_radius_m

@@ -88,6 +88,12 @@ class Unicycle(RobotModel):
 
     # --- the differential-drive wheel view ------------------------------------
 
+    wheel_joints: ClassVar[tuple[str, ...]] = ("right_wheel", "left_wheel")
+
+    def wheel_velocities(self, inp):
+        half = 0.5 * self.track_width_m * inp[1]
+        return (inp[0] + half) / self.wheel_radius_m, (inp[0] - half) / self.wheel_radius_m
+
     def wheel_speeds(self, inp):
         """Wheel angular speeds (φ̇_right, φ̇_left) in rad/s of (v, ω); (..., 2) -> (..., 2).
 
