@@ -150,7 +150,10 @@ def parse_twist(raw, stamped: bool):
 
 
 def _same(a, b) -> bool:
-    return all(x == y or abs(x - y) <= SAME_TOL * max(abs(x), abs(y)) for x, y in zip(a, b))
+    """Equal to rounding: every component within SAME_TOL of the larger vector's size (a component that
+    is zero in one and 1e-17 in the other is the same)."""
+    scale = max([abs(x) for x in a] + [abs(y) for y in b])
+    return all(x == y or abs(x - y) <= SAME_TOL * scale for x, y in zip(a, b))
 
 
 def _floats(v) -> tuple:

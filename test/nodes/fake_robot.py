@@ -11,7 +11,8 @@ to T1 s after its first command; ``--nan I:T``: at T s robot I publishes one
 odometry with a NaN position. It watches ``NAMESPACE/diagnostics``. Prints
 ``READY``, then at the end one JSON line: every robot's commands (ROS time
 stamp ns, u, s, r), the times its blackout began and ended, the
-diagnostics seen (header stamp, name, level, message). Exits 0.
+diagnostics seen (header stamp, name, level, message), when DURATION_S has
+passed or on SIGINT. Exits 0.
 """
 
 import json
@@ -107,6 +108,18 @@ def main(argv) -> int:
     period = int(1e9 / hz)
     t_next = now_ns()
     end = time.monotonic() + duration_s
+    try:
+        run(node, sc, now_ns, t_next, period, end, blackout, first_cmd, marks, step_to, publish)
+    except (KeyboardInterrupt, Exception):  # SIGINT shut the context down: report what was seen
+        pass
+    print(json.dumps({"commands": cmds, "marks": marks, "diagnostics": diags}), flush=True)
+    node.destroy_node()
+    if rclpy.ok():
+        rclpy.shutdown()
+    return 0
+
+
+def run(node, sc, now_ns, t_next, period, end, blackout, first_cmd, marks, step_to, publish):
     while time.monotonic() < end and rclpy.ok():
         rclpy.spin_once(node, timeout_sec=max(0.0, (t_next - now_ns()) / 1e9))
         t = now_ns()
@@ -124,10 +137,6 @@ def main(argv) -> int:
                 if rel >= b and f"blackout_start_{i + 1}" in marks:
                     marks.setdefault(f"blackout_end_{i + 1}", t)
             publish(i, t)
-    print(json.dumps({"commands": cmds, "marks": marks, "diagnostics": diags}), flush=True)
-    node.destroy_node()
-    rclpy.shutdown()
-    return 0
 
 
 if __name__ == "__main__":
