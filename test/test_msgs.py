@@ -21,7 +21,7 @@ from rosutil import start_python, wait_until
 pytestmark = pytest.mark.ros
 
 MSG_DIR = Path(__file__).resolve().parents[1] / "msg_defs" / "mixed_coord_msgs" / "msg"
-MSG_NAMES = ("TrackingError", "FormationMetrics", "StepDone", "LinkStats")
+MSG_NAMES = ("TrackingError", "FormationMetrics", "StepDone", "LinkStats", "PlantState")
 
 HEADER = {"stamp": {"sec": 12, "nanosec": 345_678_901}, "frame_id": "robot_2/base_link"}
 
@@ -47,6 +47,11 @@ SAMPLES = {
         "receiver": 2, "sender": 1, "delivered": 1000, "dropped": 7, "rejected": 1,
         "last_delay_s": 0.15,
     },
+    "PlantState": {
+        "header": {"stamp": {"sec": 6, "nanosec": 123}, "frame_id": "map"},
+        "robot_id": 4, "sample_index": 2**35 + 3, "x": 1.25, "y": -0.375, "theta": 7.5,
+        "twist": [0.5, -0.125, 0.0625],
+    },
 }
 
 # Field order matters: it is the CDR layout and part of the type hash.
@@ -70,6 +75,10 @@ EXPECTED_FIELDS = {
         ("header", "std_msgs/Header"), ("receiver", "uint32"), ("sender", "uint32"),
         ("delivered", "uint64"), ("dropped", "uint64"), ("rejected", "uint64"),
         ("last_delay_s", "double"),
+    ],
+    "PlantState": [
+        ("header", "std_msgs/Header"), ("robot_id", "uint32"), ("sample_index", "uint64"), ("x", "double"),
+        ("y", "double"), ("theta", "double"), ("twist", "double[3]"),
     ],
 }
 
