@@ -3,7 +3,8 @@
 #
 #   make          same as `make venv`
 #   make venv     .venv with the ROS wheels, mixed_coord (editable, [test])
-#                 and the mixed_coord_msgs interfaces built into it
+#                 and the mixed_coord_msgs interfaces built into it (and
+#                 tf2_msgs/TFMessage, which the wheels lack)
 #   make lint     ruff check and ruff format --check (the rules are in pyproject.toml)
 #   make test     lint, then run the test suite in that venv
 #   make run      run the paper study (196 runs) into study-paper/ and print the claims
@@ -18,7 +19,7 @@
 #
 # Steps are tracked with stamp files inside .venv, so `make` is incremental:
 # the Python step reruns when requirements-ros.txt, setup.py, setup.cfg or
-# pyproject.toml change, the msg build when a .msg file, the msg package's
+# pyproject.toml change, the msg build when a .msg file, a msg package's
 # CMakeLists.txt / package.xml or scripts/build_msgs.sh change. Removing
 # .venv removes the stamps with it.
 
@@ -30,8 +31,9 @@ VENV_PY := $(VENV)/bin/python3
 PIP := $(VENV_PY) -m pip
 CMAKE_MIN := 3.22
 
-MSG_PKG := msg_defs/mixed_coord_msgs
-MSG_SRCS := $(wildcard $(MSG_PKG)/msg/*.msg) $(MSG_PKG)/CMakeLists.txt $(MSG_PKG)/package.xml
+# the interface packages scripts/build_msgs.sh builds (tf2_msgs only where no ROS install provides it)
+MSG_PKGS := msg_defs/mixed_coord_msgs msg_defs/tf2_msgs
+MSG_SRCS := $(foreach p,$(MSG_PKGS),$(wildcard $(p)/msg/*.msg) $(p)/CMakeLists.txt $(p)/package.xml)
 
 STAMP_CREATED := $(VENV)/pyvenv.cfg
 STAMP_PY := $(VENV)/.stamp-python

@@ -64,7 +64,10 @@ setup(
         'rosbags',
     ],
     extras_require={
-        'test': ['pytest', 'hypothesis', 'matplotlib', 'numba', 'ruff'],
+        # foxglove-sdk and websockets (the tests' Foxglove WebSocket client) so the suite tests the live view
+        'test': ['pytest', 'hypothesis', 'matplotlib', 'numba', 'ruff', 'foxglove-sdk', 'websockets'],
+        # the live view: `mixed-coord launch --live` and `mixed-coord view BAG` (docs/live-view.md)
+        'live': ['foxglove-sdk'],
         'plots': ['matplotlib'],
         'fast': ['numba'],
         'video': ['imageio-ffmpeg'],

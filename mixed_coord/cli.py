@@ -24,6 +24,7 @@ COMMANDS = {
     "scenario": ("mixed_coord.commands.scenario", "show or list scenarios"),
     "launch": ("mixed_coord.commands.launch", "run a scenario on the ROS 2 graph (one process per node)"),
     "bag": ("mixed_coord.commands.bag", "inspect, analyze, replay or export bags (rosbag2 / MCAP)"),
+    "view": ("mixed_coord.commands.view", "play a bag in Foxglove (WebSocket server with playback controls)"),
     "study": ("mixed_coord.commands.study", "run a study (a sweep of scenarios), resumable; the paper study"),
     "plot": ("mixed_coord.commands.plot", "plot a run (result.npz or bag)"),
     "animate": ("mixed_coord.commands.animate", "animate a run into a GIF or MP4"),

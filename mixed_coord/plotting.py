@@ -366,3 +366,76 @@ def analysis_figures(a: dict, out) -> list:
         files += save(fig, out / "analysis_rho")
         plt.close(fig)
     return files
+
+
+def scene_figure(markers, out=None, title=None, ax=None):
+    """A top view (x-y, ``map``) of the fleet's markers: what RViz or Foxglove show of one sample.
+
+    ``markers`` are :class:`mixed_coord.core.markers.Marker` plain data, e.g. a bag's ``/markers`` array
+    (:func:`mixed_coord.bag.convert.bag_markers`): glyphs (arrow, disc, box) with their heading lines,
+    translucent reference arrows, trails, the error texts and the link arrows coloured by state. Draws into
+    ``ax`` (returns it) or a new figure saved to ``out`` (returns the paths).
+    """
+    from matplotlib.collections import LineCollection
+    from matplotlib.lines import Line2D
+    from matplotlib.patches import Circle, FancyArrow, Patch, Rectangle
+
+    from .core import markers as mk
+
+    plt = _plt()
+    fig = None
+    if ax is None:
+        fig, ax = plt.subplots(figsize=(7.5, 6.5))
+    xs, ys = [], []
+    for x in markers:
+        if x.type == mk.ARROW:
+            length, width = x.scale[0], x.scale[1]
+            ax.add_patch(FancyArrow(x.x, x.y, length * np.cos(x.theta), length * np.sin(x.theta), width=0.45 * width,
+                                    head_width=width, head_length=0.4 * length, length_includes_head=True,
+                                    color=x.color, zorder=3 if x.ns == mk.NS_ROBOTS else 2, lw=0))
+            xs.append(x.x)
+            ys.append(x.y)
+        elif x.type == mk.CYLINDER:
+            ax.add_patch(Circle((x.x, x.y), 0.5 * x.scale[0], color=x.color, zorder=3, lw=0))
+            xs.append(x.x)
+            ys.append(x.y)
+        elif x.type == mk.CUBE:
+            c, s = np.cos(x.theta), np.sin(x.theta)
+            hl, hw = 0.5 * x.scale[0], 0.5 * x.scale[1]
+            corner = (x.x - c * hl + s * hw, x.y - s * hl - c * hw)
+            ax.add_patch(Rectangle(corner, x.scale[0], x.scale[1], angle=np.degrees(x.theta), color=x.color,
+                                   zorder=3, lw=0))
+            xs.append(x.x)
+            ys.append(x.y)
+        elif x.type == mk.LINE_STRIP and x.points:
+            p = np.asarray(x.points)
+            ax.plot(p[:, 0], p[:, 1], "-", color=x.color[:3], alpha=x.color[3], lw=1.2, zorder=1)
+        elif x.type == mk.LINE_LIST and x.points:
+            p = np.asarray(x.points)[:, :2]
+            cols = x.colors[::2] if x.colors else [x.color] * (len(p) // 2)
+            lw = 1.6 if x.ns == mk.NS_LINKS else 1.4
+            ax.add_collection(LineCollection(p.reshape(-1, 2, 2), colors=cols, linewidths=lw,
+                                             zorder=4 if x.ns == mk.NS_HEADINGS else 2))
+        elif x.type == mk.TEXT_VIEW_FACING:  # above the robot, as a 3D view shows it; on two lines here
+            text = " ".join(x.text.split()).replace(", ", "\n")
+            ax.annotate(text, (x.x, x.y), xytext=(0, 14), textcoords="offset points", fontsize=6.5, ha="center",
+                        va="bottom", color=tuple(0.6 * v for v in x.color[:3]), zorder=5,
+                        bbox={"boxstyle": "round,pad=0.2", "fc": "white", "ec": "none", "alpha": 0.75})
+    if xs:
+        pad = 0.4
+        ax.set_xlim(min(xs) - pad, max(xs) + pad)
+        ax.set_ylim(min(ys) - pad, max(ys) + pad + 0.15)  # room for the texts above the robots
+    ax.set_aspect("equal", adjustable="box")
+    ax.set_xlabel("x (m), frame map")
+    ax.set_ylabel("y (m)")
+    ax.grid(True, alpha=0.3)
+    handles = [Line2D([], [], color=c[:3], lw=2, label=f"link {name}") for name, c in zip(mk.LINK_STATES,
+                                                                                        mk.LINK_COLOURS)]
+    handles += [Patch(color=(0.5, 0.5, 0.5, 0.35), label="reference (translucent arrow)"),
+                Line2D([], [], color="0.4", lw=1.2, label=f"trail ({mk.TRAIL_S:g} s)")]
+    ax.legend(handles=handles, fontsize=7, loc="best")
+    if title:
+        ax.set_title(title, fontsize=10)
+    if fig is None:
+        return ax
+    return save(fig, out) if out is not None else fig

@@ -12,7 +12,12 @@ t_k = k Ts in sim time):
 - ``/robot_<i>/cmd_vel``: geometry_msgs/msg/TwistStamped (``robot_<i>/base_link``), 0..N-1;
 - ``/robot_<i>/coupling``: geometry_msgs/msg/Vector3Stamped, 0..N-1;
 - ``/robot_<i>/neighbour_errors``: mixed_coord_msgs/msg/NeighbourErrors, 0..N-1;
-- ``/formation/metrics``: mixed_coord_msgs/msg/FormationMetrics, 0..N (running P^form).
+- ``/formation/metrics``: mixed_coord_msgs/msg/FormationMetrics, 0..N (running P^form);
+- ``/tf``: tf2_msgs/msg/TFMessage, 0..N: ``map -> robot_<i>/base_link`` (the odometry's pose) and
+  ``map -> robot_<i>/reference`` of every robot;
+- ``/markers``: visualization_msgs/msg/MarkerArray at the visualisation rate (every
+  :func:`~mixed_coord.core.markers.viz_every` samples and the last): the fleet's view
+  (:mod:`mixed_coord.core.markers`), so the bag opens in Foxglove's 3D panel as it is.
 
 Frames (REP-103/105): poses and references in ``map``; odometry
 ``child_frame_id`` ``robot_<i>/base_link`` with ``twist.twist`` the body twist
@@ -57,6 +62,9 @@ def recorded_topics(m: int) -> dict:
         for name in ("odom", "reference", "tracking_error", "cmd_vel", "coupling", "neighbour_errors"):
             out[tp.robot_topic(i, name)] = (tp.ROBOT_TOPICS[name], reliable)
     out[tp.METRICS_TOPIC] = (tp.METRICS_TYPE, reliable)
+    view = qos_profiles_yaml(depth=100)
+    out[tp.TF_TOPIC] = (tp.TF_TYPE, view)
+    out[tp.MARKERS_TOPIC] = (tp.MARKERS_TYPE, view)
     return out
 
 
@@ -145,6 +153,11 @@ def _write_result(w: BagWriter, result: Result, sc: Scenario, T: int, m: int, li
     acc = MetricsAccumulator(m, sc.ts_s, settle_windows(sc.perturbations, sc.steps))
     topic = {(i, name): h[tp.robot_topic(i + 1, name)] for i in range(m) for name in tp.ROBOT_TOPICS}
     zero_tw = Twist(linear=Vec3(x=0.0, y=0.0, z=0.0), angular=Vec3(x=0.0, y=0.0, z=0.0))
+    # /tf and the markers: the supervisor's FleetView (ROS-free), fed the values each receiver holds
+    from ..nodes.view import FleetView
+
+    view = FleetView(sc)
+    held = np.full(len(links), -1, dtype=np.int64)
 
     for k in range(T):
         t_ns = ts_ns[k]
@@ -186,6 +199,15 @@ def _write_result(w: BagWriter, result: Result, sc: Scenario, T: int, m: int, li
                                   e_x=ex, e_y=ey, e_theta=e[ks][s][2], frame=sfr))
             w.write_msg(topic[i, "neighbour_errors"], NE(header=header(k, ""), receiver=i + 1, sample_index=k,
                                                          errors=entries), t_ns)
+        if has_cmd:
+            for n in range(len(links)):
+                if math.isfinite(rc[k][n][0]):
+                    held[n] = k - delays[n] if src is None else int(src[n, k])
+        view.set_held(held)
+        _tf, tf_bag, markers = view.sample(k, q[k], qr[k], e[k])
+        w.write(h[tp.TF_TOPIC], tf_bag, t_ns)
+        if markers is not None:
+            w.write(h[tp.MARKERS_TOPIC], markers, t_ns)
         acc.update(k, result.q[k], result.q_ref[k], result.e[k], result.coupling[k] if has_cmd else None)
         w.write_msg(h[tp.METRICS_TOPIC], FM(
             header=header(k, tp.WORLD_FRAME), sample_index=k, p_form=acc.p_form(), pair_i=pair_i, pair_j=pair_j,
@@ -343,6 +365,35 @@ def bag_to_result(path, scenario: Scenario | None = None) -> Result:
             "engine": custom.get("mixed_coord.engine") or "ros", "gaps": gaps, "bag": str(files.path)}
     return Result(t=sc.times[:T].copy(), q=q, q_ref=qr, e=e, inputs=inputs, twists=twists, coupling=coupling,
                   received=received, links=np.array(sc.topology.links, dtype=np.int64).reshape(-1, 2), meta=meta)
+
+
+def bag_markers(path, k: int | None = None) -> tuple[int, list]:
+    """(sample, markers) of the bag's ``/markers`` array at sample k (or the last one before it; default: the
+    last of the bag), each marker as :class:`~mixed_coord.core.markers.Marker` plain data.
+
+    Raises
+    ------
+    ConfigError
+        The bag records no markers (before k).
+    """
+    from ..core.markers import from_message
+
+    sc_ts = None
+    found = None
+    for msg in open_bag(path, topics=[tp.MARKERS_TOPIC]):
+        arr = msg.message.markers
+        if not arr:
+            continue
+        if sc_ts is None:
+            sc_ts = scenario_of_bag(path).ts_s * 1e9
+        kk = _sample(arr[0].header.stamp, sc_ts)
+        if k is not None and kk > k:
+            break
+        found = (kk, arr)
+    if found is None:
+        raise ConfigError("BAG", str(path), f"the bag records no {tp.MARKERS_TOPIC}"
+                          + (f" at or before sample {k}" if k is not None else ""))
+    return found[0], [from_message(x) for x in found[1]]
 
 
 def _held_values(deliveries, link_of: dict, T: int, L: int) -> np.ndarray:

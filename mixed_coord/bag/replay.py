@@ -16,8 +16,17 @@ import math
 import time
 
 from ..core.errors import ConfigError
-from ..core.topics import fleet_namespace
+from ..core.topics import TF_TOPIC, fleet_namespace
 from .reader import bag_info, open_bag
+
+#: topics that stay where they are under ``namespace``: the TF tree is global (its frames carry a fleet's prefix)
+GLOBAL_TOPICS = (TF_TOPIC, "/tf_static")
+
+
+def replayed_name(topic: str, namespace: str | None) -> str:
+    """Where ``topic`` of a bag is republished under a fleet ``namespace`` (``/fleet_b/robot_1/odom``; /tf stays)."""
+    prefix = fleet_namespace(namespace)
+    return topic if prefix == "/" or topic in GLOBAL_TOPICS else prefix + topic
 
 
 def message_class(msgtype: str):
@@ -49,8 +58,9 @@ def replay(path, rate: float = 1.0, topics=None, *, start_delay_s: float = 0.5,
     path : str or Path
         The bag (finished or recovered).
     namespace : str, optional
-        Publish every topic under this namespace (a fleet's, e.g. ``fleet_a``: ``/fleet_a/robot_1/odom``);
-        a bag names its topics as in a fleet at '/'.
+        Publish every topic under this namespace (a fleet's, e.g. ``fleet_a``: ``/fleet_a/robot_1/odom``,
+        ``/fleet_a/markers``), except ``/tf``, which is global (the frames are as recorded); a bag names its
+        topics as in a fleet at '/'.
     rate : float
         Playback speed factor (> 0): 2 plays twice as fast.
     topics : iterable of str, optional
@@ -110,8 +120,7 @@ def replay(path, rate: float = 1.0, topics=None, *, start_delay_s: float = 0.5,
     first = last = None
     try:
         node = rclpy.create_node(node_name, context=context)
-        prefix = fleet_namespace(namespace)
-        pubs = {t: node.create_publisher(cls, t if prefix == "/" else prefix + t,
+        pubs = {t: node.create_publisher(cls, replayed_name(t, namespace),
                                          qos_from_profiles(known[t]["offered_qos_profiles"]))
                 for t, cls in classes.items()}
         if wait_for_subscribers_s > 0:

@@ -37,6 +37,7 @@ from pathlib import Path
 from ..core.errors import ConfigError, quote
 from ..core.io import atomic_write_text, jsonable
 from ..core.topics import RELAY_NODE, SUPERVISOR_NODE, fleet_namespace, plant_node_name, robot_node_name, robot_ns
+from ..live import add_server_arguments
 from .common import add_scenario_arguments, namespace_type, number_type, scenario_from_args
 from .run import format_table, summary_for
 
@@ -111,6 +112,10 @@ def add_arguments(p) -> None:
     p.add_argument("--params-file", type=_params_file, default=None, metavar="FILE",
                    help="a ROS parameters YAML file given to every node (--ros-args --params-file), e.g. a "
                         "robot's gains.k_x; its values override the launch's")
+    p.add_argument("--live", action="store_true",
+                   help="stream the graph's topics to Foxglove while it runs (a Foxglove WebSocket server, "
+                        "ws://127.0.0.1:8765; needs the 'live' extra, foxglove-sdk; see docs/live-view.md)")
+    add_server_arguments(p, "--live's Foxglove WebSocket server")
     p.add_argument("--json", action="store_true", help="print the summary as JSON instead of a table")
 
 
@@ -376,6 +381,10 @@ def check_graph_size(m: int, limit: int | None = None) -> None:
 def run(args) -> int:
     from ..nodes.processes import NodeProcess, start_in_waves, stop_all
 
+    if args.live or args.port is not None or args.host is not None:
+        from ..live.process import check_live_options
+
+        check_live_options(args)  # before anything is written or started
     sc = scenario_from_args(args)
     check_graph_size(sc.m, args.max_robots)
     if args.startup_timeout is None:
@@ -397,6 +406,9 @@ def run(args) -> int:
     env = graph_env(args)
     add_discovery_profile(env, out, 2 * sc.m + 2 if args.split or args.plant == "external" else sc.m + 2,
                           args.transport)
+    from ..live.process import start_bridge
+
+    live = start_bridge(out, env, args) if args.live else None  # before the nodes; stopped after them
     start_ns = time.monotonic_ns() + int(args.start_delay * 1e9) if args.mode == "realtime" and args.start_delay else 0
     cmds = node_commands(sc_path, bag, status_path, sc.m, args.mode, start_ns, args)
     # the supervisor and the relay first (every robot waits for them), then the robots, a few at a time
@@ -424,6 +436,8 @@ def run(args) -> int:
         # nodes that had died before the end (killed, crashed): the supervisor only sees silence
         died = {n.name: n.returncode for n in nodes if n.name != SUPERVISOR_NODE and n.returncode not in (None, 0)}
         stop_all(nodes, grace_s=0.0 if stop.signal is not None else 3.0)
+        if live is not None:
+            live.stop()
         for s, h in old.items():
             signal.signal(s, h)
         _write_graph(out, nodes, env, args.mode, start_ns)

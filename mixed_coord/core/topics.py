@@ -6,7 +6,10 @@ start topics, node ids, the lines nodes print for the orchestrator).
 
 Robots are numbered from 1 in every ROS name and message (``/robot_1/odom``);
 the core's arrays are 0-based. Frames follow REP-103 / REP-105: the world
-frame is ``map``, robot i's body frame ``robot_<i>/base_link``.
+frame is ``map``, robot i's body frame ``robot_<i>/base_link``; in a fleet
+namespace ``/fleet_a`` every robot frame carries the fleet's prefix
+(``fleet_a/robot_<i>/base_link``, :func:`frame_prefix`) so that fleets share
+one TF tree, while ``map`` is common to all.
 """
 
 from __future__ import annotations
@@ -29,11 +32,19 @@ LINK_STATS_TYPE = "mixed_coord_msgs/msg/LinkStats"
 CLOCK_TYPE = "rosgraph_msgs/msg/Clock"
 
 SCENARIO_TYPE = "std_msgs/msg/String"
+SAMPLE_RECORD_TYPE = "mixed_coord_msgs/msg/SampleRecord"
+TF_TYPE = "tf2_msgs/msg/TFMessage"
+MARKERS_TYPE = "visualization_msgs/msg/MarkerArray"
 
 METRICS_TOPIC = "/formation/metrics"
 CLOCK_TOPIC = "/clock"
 #: the scenario YAML (std_msgs/String, transient local), once at t = 0: what a bag replays or converts with
 SCENARIO_TOPIC = "/mixed_coord/scenario"
+#: the transforms of every robot (TFMessage): always the absolute /tf, whatever the fleet's namespace (fleets
+#: share one TF tree; their frames carry the fleet's prefix)
+TF_TOPIC = "/tf"
+#: the fleet's view (MarkerArray, frame ``map``): a graph topic, <fleet>/markers
+MARKERS_TOPIC = "/markers"
 
 
 #: what every robot's namespace starts with
@@ -52,9 +63,21 @@ def fleet_namespace(name: str | None) -> str:
     return "/" + name.strip("/")
 
 
-def body_frame(robot: int) -> str:
-    """Body frame id of robot ``robot`` (1-based): ``robot_<i>/base_link``."""
-    return f"robot_{robot}/base_link"
+def frame_prefix(fleet: str | None) -> str:
+    """The prefix of a fleet's robot frames: '' for the fleet at '/', 'fleet_a/' for '/fleet_a' (no leading slash,
+    as tf2 frame ids have none)."""
+    ns = fleet_namespace(fleet).strip("/")
+    return f"{ns}/" if ns else ""
+
+
+def body_frame(robot: int, prefix: str = "") -> str:
+    """Body frame id of robot ``robot`` (1-based): ``<prefix>robot_<i>/base_link`` (REP-105's base_link)."""
+    return f"{prefix}robot_{robot}/base_link"
+
+
+def reference_frame(robot: int, prefix: str = "") -> str:
+    """Frame of robot ``robot``'s reference pose on /tf: ``<prefix>robot_<i>/reference`` (a child of ``map``)."""
+    return f"{prefix}robot_{robot}/reference"
 
 
 def robot_topic(robot: int, name: str) -> str:
@@ -129,9 +152,9 @@ SUPERVISOR_ID = 0xFFFFFFFF
 #: each node announces, once all its endpoints are matched, that it is ready
 #: for sample 0 (StepDone, transient local, one per node)
 READY_TOPIC = "/lockstep/ready"
-#: every robot's sample records for the supervisor (std_msgs/UInt8MultiArray carrying the CDR of the
-#: robot's reference, odom, cmd_vel and coupling of one sample; see :mod:`mixed_coord.nodes.cdr`); in
-#: lock-step a robot's record of sample k is also its acknowledgement that it has finished k
+#: every robot's sample records for the supervisor (mixed_coord_msgs/SampleRecord: the robot's pose,
+#: reference, twist and coupling of one sample and the deliveries it received); in lock-step a robot's
+#: record of sample k is also its acknowledgement that it has finished k
 SAMPLE_RECORD_TOPIC = "/mixed_coord/sample_records"
 #: the relay's lock-step acknowledgement: it has published every delivery of sample k (StepDone); lets
 #: the supervisor tell a dead relay from a dead robot when a sample stalls

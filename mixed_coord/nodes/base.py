@@ -22,7 +22,8 @@ from rclpy.node import Node
 
 from ..core.errors import ConfigError
 from ..core.scenario import load_scenario
-from ..core.topics import FINISHED_TOPIC, MODES, READY_TOPIC, START_MARGIN_S, START_TOPIC, STATS_PREFIX, UP_LINE
+from ..core.topics import (FINISHED_TOPIC, MODES, READY_TOPIC, START_MARGIN_S, START_TOPIC, STATS_PREFIX, UP_LINE,
+                           frame_prefix)
 from .loop import WaitLoop
 from .messages import StepDone, step_done_msg
 from .qos import LATCHED
@@ -108,6 +109,8 @@ class GraphNode(Node):
         # <fleet> ('/' by default). Topics of the whole graph are <fleet>/<name> (fleet_topic).
         ns = self.get_namespace()
         self.fleet = (ns.rsplit("/", 1)[0] or "/") if robot_level else ns
+        #: the fleet's frame prefix: '' at '/', 'fleet_a/' in /fleet_a (robot frames fleet_a/robot_1/base_link)
+        self.frame_prefix = frame_prefix(self.fleet)
         self._dynamic: dict = {}
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.scenario_path = self.param("scenario", "", "path to the scenario YAML file (as written by "

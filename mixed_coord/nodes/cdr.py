@@ -79,7 +79,7 @@ def vector3_stamped(raw) -> tuple[float, float, float]:
 # ``serialize_message`` gives for the same values (the tests compare them).
 
 CDR_LE = b"\x00\x01\x00\x00"  # encapsulation: plain CDR, little endian, no options
-_SIZE = {"B": 1, "I": 4, "i": 4, "Q": 8, "d": 8}
+_SIZE = {"B": 1, "I": 4, "i": 4, "Q": 8, "d": 8, "f": 4}
 
 
 def _string_field(text: str) -> tuple[int, bytes]:
@@ -90,7 +90,7 @@ def _string_field(text: str) -> tuple[int, bytes]:
 def cdr_struct(tokens, start: int = 0) -> struct.Struct:
     """A little-endian ``struct.Struct`` of a CDR body (after the encapsulation header).
 
-    ``tokens``: primitive codes ``B I i Q d`` (aligned to their size) or ``("str", n)`` for a string
+    ``tokens``: primitive codes ``B I i Q d f`` (aligned to their size) or ``("str", n)`` for a string
     of n bytes with its NUL (packed as a uint32 length and ``n`` bytes: pass both). ``start``: the
     body offset the packed bytes will start at (alignment counts from the body's start).
     """
@@ -352,50 +352,3 @@ def neighbour_errors_cdr(t_ns: int, receiver: int, k: int, entries) -> bytes:
         w.put("I", 4, robot)
         w.put("QQdddB", 8, seq, ks, ex, ey, eth, frame)
     return bytes(w.b)
-
-
-# --- the robots' sample records ------------------------------------------------
-#
-# One message per robot and sample carries to the supervisor what it records of that robot besides
-# the tracking error (which the supervisor takes from its topic, to tell a silent robot from a silent
-# relay): the CDR of reference, odom, cmd_vel and coupling, and every neighbour_errors message the
-# robot received since its previous record, unchanged, as a std_msgs/UInt8MultiArray (empty layout)
-# whose data is
-#   uint32 robot_id, uint64 sample_index, uint32 count, count x (uint8 part, uint32 length, bytes).
-
-RECORD_PARTS = ("reference", "odom", "cmd_vel", "coupling", "neighbour_errors")
-_REC_HEAD = struct.Struct("<IQI")
-_REC_PART = struct.Struct("<BI")
-_U8MA_HEAD = struct.Struct("<III")  # layout.dim length (0), layout.data_offset (0), data length
-
-
-def record_cdr(robot: int, k: int, parts) -> bytes:
-    """A sample record: ``parts`` is a sequence of (part index into :data:`RECORD_PARTS`, CDR bytes)."""
-    body = [_REC_HEAD.pack(robot, k, len(parts))]
-    for idx, data in parts:
-        body.append(_REC_PART.pack(idx, len(data)))
-        body.append(data)
-    data = b"".join(body)
-    return CDR_LE + _U8MA_HEAD.pack(0, 0, len(data)) + data
-
-
-def read_record(raw) -> tuple[int, int, list]:
-    """(robot_id, sample_index, [(part index, memoryview of its CDR), ...]) of a sample record."""
-    if bytes(raw[:4]) != CDR_LE:
-        raise ValueError("a sample record is little-endian plain CDR")
-    dims, _offset, n = _U8MA_HEAD.unpack_from(raw, _HDR)
-    if dims != 0 or _HDR + 12 + n > len(raw):
-        raise ValueError("not a sample record")
-    view = memoryview(raw)
-    off = _HDR + 12
-    robot, k, count = _REC_HEAD.unpack_from(raw, off)
-    off += _REC_HEAD.size
-    parts = []
-    for _ in range(count):
-        idx, length = _REC_PART.unpack_from(raw, off)
-        off += _REC_PART.size
-        if idx >= len(RECORD_PARTS) or off + length > len(raw):
-            raise ValueError("bad sample record part")
-        parts.append((idx, view[off:off + length]))
-        off += length
-    return robot, k, parts

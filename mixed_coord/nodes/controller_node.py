@@ -16,6 +16,12 @@ Pose in (``pose_source``, on ``pose_topic``, relative to the node's namespace):
   the exact state (the unwrapped heading as a double), for lock-step runs that
   equal the in-process engines bit for bit.
 
+Frames: the poses' frame (the odometry's ``header.frame_id``, ``map`` where it is
+empty) is taken as the world frame, and the odometry's ``child_frame_id`` as
+the robot's body frame (the command's frame); both go into the sample records,
+so the bag's odometry names them and /tf links a driver's odometry frame F to
+``map`` (``map -> F``, identity; the driver broadcasts ``F -> base_link``).
+
 Stamps are honoured. Real time: tick k is at t_k on the node's clock (the
 graph's start instant on CLOCK_MONOTONIC moved onto ROS time once, at the
 start); the pose used is the newest one stamped no later than t_k,
@@ -49,7 +55,7 @@ from std_msgs.msg import Float64MultiArray
 
 from ..core.agent import Command
 from ..core.step import advance
-from ..core.topics import sample_of_ns, sample_time_ns
+from ..core.topics import WORLD_FRAME, sample_of_ns, sample_time_ns
 from .base import BadParameter, run_node
 from .messages import Odometry, TwistStamped
 from .qos import DATA, HISTORY, POSES_REALTIME
@@ -102,6 +108,7 @@ class ControllerNode(RobotNode):
             raise BadParameter("pose_source", "pose", "lock-step needs the pose of every sample from a plant "
                                "(plant_state or odom)", where)
 
+        self.default_child_frame_id = self.child_frame_id
         self.poses = deque(maxlen=POSE_BUFFER)  # (stamp_ns, x, y, θ, twist or None), in arrival order
         self.pose_refused = {"non-finite": 0, "future": 0, "malformed": 0}
         self.poses_received = 0
@@ -154,19 +161,28 @@ class ControllerNode(RobotNode):
         super().announce_ready(node_id)
         self._announced = True
 
+    def _frames(self, frame_id: str, child_frame_id: str = "") -> None:
+        """The frames of the poses as the robot reports them (empty: the defaults, ``map`` and the graph's body
+        frame); they go into the records, hence into the bag and /tf."""
+        self.pose_frame_id = frame_id or WORLD_FRAME
+        self.child_frame_id = child_frame_id or self.default_child_frame_id
+
     def _on_state(self, msg) -> None:
         s = msg.header.stamp
+        self._frames(msg.header.frame_id)
         self._store(s.sec * 1_000_000_000 + s.nanosec, msg.x, msg.y, msg.theta, msg.twist)
 
     def _on_odom(self, msg) -> None:
         s, p, t = msg.header.stamp, msg.pose.pose, msg.twist.twist
         o = p.orientation
+        self._frames(msg.header.frame_id, msg.child_frame_id)
         self._store(s.sec * 1_000_000_000 + s.nanosec, p.position.x, p.position.y, yaw_of((o.x, o.y, o.z, o.w)),
                     (t.linear.x, t.linear.y, t.angular.z))
 
     def _on_pose(self, msg) -> None:
         s, p = msg.header.stamp, msg.pose
         o = p.orientation
+        self._frames(msg.header.frame_id)
         self._store(s.sec * 1_000_000_000 + s.nanosec, p.position.x, p.position.y, yaw_of((o.x, o.y, o.z, o.w)),
                     None)
 
@@ -249,9 +265,8 @@ class ControllerNode(RobotNode):
 
     @property
     def enc_cmd_frame(self) -> str:
-        from ..core.topics import body_frame
-
-        return body_frame(self.robot_id)
+        """The command's frame: the robot's body frame (its odometry's child frame where it names one)."""
+        return self.child_frame_id
 
     # --- localisation diagnostics ----------------------------------------------
 

@@ -62,7 +62,7 @@ class DelayRelay(GraphNode):
         # cannot in a regular run, but a stray "deliveries complete" marker can release it early); those
         # samples wait in the buffer. Anything later is from the future.
         ahead = 0 if self.realtime else LOCKSTEP_WINDOW
-        self.checker = EntryChecker(sc, {j: -ahead for j in range(m)})
+        self.checker = EntryChecker(sc, {j: -ahead for j in range(m)}, self.frame_prefix)
         ft = self.fleet_topic
         self.subs = [self.loop.subscribe(TrackingError, ft(robot_topic(j + 1, "tracking_error")),
                                          self._receiver_for(j + 1), DATA, raw=True) for j in range(m)]

@@ -11,17 +11,19 @@ import math
 
 from builtin_interfaces.msg import Time
 from geometry_msgs.msg import PoseStamped, TwistStamped, Vector3Stamped
-from mixed_coord_msgs.msg import FormationMetrics, LinkStats, NeighbourErrors, StepDone, TrackingError
+from mixed_coord_msgs.msg import (FormationMetrics, LinkStats, NeighbourErrors, SampleRecord, StepDone,
+                                  TrackingError)
 from nav_msgs.msg import Odometry
 from rosgraph_msgs.msg import Clock
-from std_msgs.msg import UInt8MultiArray as SampleRecord  # the robots' sample records (see nodes.cdr)
+from tf2_msgs.msg import TFMessage
+from visualization_msgs.msg import MarkerArray
 
 from ..core.topics import WORLD_FRAME, body_frame, sample_time_ns
 
-__all__ = ["Clock", "FormationMetrics", "LinkStats", "NeighbourErrors", "Odometry", "PoseStamped", "SampleRecord",
-           "StepDone",
-           "TrackingError", "TwistStamped", "Vector3Stamped", "clock_msg", "coupling_msg", "cmd_vel_msg", "link_stats_msg",
-           "odom_msg", "pose_msg", "stamp", "stamp_ns", "step_done_msg", "tracking_error_msg", "yaw_of"]
+__all__ = ["Clock", "FormationMetrics", "LinkStats", "MarkerArray", "NeighbourErrors", "Odometry", "PoseStamped",
+           "SampleRecord", "StepDone", "TFMessage", "TrackingError", "TwistStamped", "Vector3Stamped", "clock_msg",
+           "coupling_msg", "cmd_vel_msg", "link_stats_msg", "odom_msg", "pose_msg", "stamp", "stamp_ns",
+           "step_done_msg", "tracking_error_msg", "yaw_of"]
 
 
 def stamp(t_ns: int) -> Time:

@@ -27,7 +27,8 @@ Topics (relative names)
     watchdog. linear.z and angular.x/y are ignored (planar robot).
 ``odom`` (out)
     nav_msgs/Odometry, ``frame_id`` (default ``map``) ->
-    ``child_frame_id`` (default ``robot_<i>/base_link``): the pose at the
+    ``child_frame_id`` (default ``robot_<i>/base_link``, ``fleet_a/robot_<i>/base_link`` in namespace
+    ``/fleet_a/robot_<i>``): the pose at the
     header stamp (plus Gaussian noise of std ``pose_noise_m`` on x and y and
     ``heading_noise_rad`` on θ where set, with those variances in the pose
     covariance), twist = the body twist the plant holds from that instant on.
@@ -105,8 +106,8 @@ from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from ..core import step
 from ..core.scenario import load_scenario
-from ..core.topics import (FINISHED_TOPIC, MODES, START_TOPIC, STATS_PREFIX, WORLD_FRAME, body_frame, sample_of_ns,
-                           sample_time_ns)
+from ..core.topics import (FINISHED_TOPIC, MODES, START_TOPIC, STATS_PREFIX, WORLD_FRAME, body_frame, frame_prefix,
+                           sample_of_ns, sample_time_ns)
 from .base import EXIT_OK, BadParameter, run_node
 from .messages import StepDone
 from .qos import DATA, HISTORY, LATCHED
@@ -229,7 +230,8 @@ class PlantNode(Node):
         self.noise_seed = self._param("noise_seed", 0, "seed of the pose noise", 0, 2**31 - 1)
         self.frame_id = self._param("frame_id", WORLD_FRAME, "odom header.frame_id and plant_state's frame "
                                     "(the world frame)")
-        child = self._param("child_frame_id", "", "odom child_frame_id; '' (default): robot_<i>/base_link")
+        child = self._param("child_frame_id", "", "odom child_frame_id; '' (default): robot_<i>/base_link "
+                            "(with the fleet's prefix in a fleet's namespace: fleet_a/robot_<i>/base_link)")
         self.latency_s = self._param("pose_latency_s", 0.0, "real time: publish each odom / plant_state this long "
                                      "after the instant it is stamped with (a sensor's or network's latency)",
                                      0.0, 10.0)
@@ -260,7 +262,10 @@ class PlantNode(Node):
         if not 1 <= robot_id <= sc.m:
             raise BadParameter("robot_id", robot_id, f"must be a robot of the scenario, 1..{sc.m}", where)
         self.robot_id = robot_id
-        self.child_frame_id = child or body_frame(robot_id)
+        # in a fleet's namespace (/fleet_a/robot_<i>) the body frame carries the fleet's prefix, as the graph's
+        ns = self.get_namespace().rstrip("/")
+        fleet = (ns.rsplit("/", 1)[0] or "/") if re.fullmatch(r".*/robot_\d+", ns) else "/"
+        self.child_frame_id = child or body_frame(robot_id, frame_prefix(fleet))
         self.sc = sc
         self.ts = float(sc.ts_s)
         self.model = sc.models[robot_id - 1]

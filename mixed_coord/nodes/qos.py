@@ -52,3 +52,9 @@ LATCHED = latched(1)
 LATCHED_READER = latched(100)
 #: link statistics: one message per link on one topic, the latest of each kept
 STATS = latched(100)
+
+#: /tf and the markers: reliable, volatile, keep last 100 (tf2's broadcaster QoS; a viewer that falls behind
+#: loses old samples, never blocks the graph)
+VIEW_DEPTH = 100
+VIEW = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=VIEW_DEPTH, reliability=ReliabilityPolicy.RELIABLE,
+                  durability=DurabilityPolicy.VOLATILE)

@@ -2,7 +2,8 @@
 
 It moves messages in and out of :class:`~mixed_coord.core.agent.RobotAgent`,
 the same object the in-process engine runs; it contains no control
-arithmetic. Robot i (1-based, parameter ``robot_id``) publishes
+arithmetic. Robot i (1-based, parameter ``robot_id``) publishes (in a fleet's namespace every robot frame carries
+the fleet's prefix, ``fleet_a/robot_<i>/base_link``)
 
 - ``/robot_<i>/tracking_error`` (mixed_coord_msgs/TrackingError): sample k's
   *shared* error ``RobotAgent.shared(e_k)`` in the frame the scenario's
@@ -17,10 +18,10 @@ arithmetic. Robot i (1-based, parameter ``robot_id``) publishes
   at t_k, twist = the body twist (u, s, r) held from t_k (zero at k = N);
 - ``/robot_<i>/cmd_vel`` (geometry_msgs/TwistStamped, ``robot_<i>/base_link``, stamped t_k): that body twist;
 - ``/robot_<i>/coupling`` (geometry_msgs/Vector3Stamped): (c_x, c_y) in the frame of its own law;
-- ``/mixed_coord/sample_records`` (std_msgs/UInt8MultiArray, see :mod:`mixed_coord.nodes.cdr`): sample
-  k's reference, odom, cmd_vel and coupling and the deliveries received since the last record, for the
-  supervisor's bag; in lock-step also the acknowledgement that sample k is finished. The four
-  visualisation topics above are published at every ``viz_every``-th sample (default every sample);
+- ``/mixed_coord/sample_records`` (mixed_coord_msgs/SampleRecord, see :mod:`mixed_coord.nodes.records`): sample
+  k's pose, reference, twist and coupling and the deliveries received since the last record, for the
+  supervisor's bag, /tf and markers; in lock-step also the acknowledgement that sample k is finished. The
+  four visualisation topics above are published at every ``viz_every``-th sample (default every sample);
   the record always carries every sample;
 - ``/robot_<i>/link_stats`` (LinkStats, one per neighbour, plus ``sender = 0`` for
   everything from non-neighbours): its receive counters.
@@ -63,7 +64,7 @@ from ..core.agent import RobotAgent
 from ..core.delay import Inbox
 from ..core.topics import (CLOCK_TOPIC, LOCKSTEP_WINDOW, ROBOT_NODE, SAMPLE_RECORD_TOPIC, SUPERVISOR_NODE, WORLD_FRAME,
                            body_frame, robot_topic, sample_of_ns, sample_time_ns)
-from . import cdr
+from . import cdr, records
 from .base import EXIT_FAILED, EXIT_INTERRUPTED, EXIT_OK, BadParameter, GraphNode, run_node
 from .messages import (Clock, LinkStats, NeighbourErrors, Odometry, PoseStamped, SampleRecord, TrackingError,
                        TwistStamped, Vector3Stamped, link_stats_msg)
@@ -71,11 +72,11 @@ from .qos import DATA, HISTORY, STATS
 from .validation import EntryChecker, own_frame, sent_frame
 
 ZERO_TWIST = (0.0, 0.0, 0.0)
+_ZERO2 = (0.0, 0.0)
 
 
 def _positive(v):
     return None if isinstance(v, (int, float)) and math.isfinite(v) and v > 0 else "must be a finite number > 0"
-_REF, _ODOM, _CMD, _COUPLING, _NE = range(5)  # cdr.RECORD_PARTS
 
 
 class RobotNode(GraphNode):
@@ -111,17 +112,22 @@ class RobotNode(GraphNode):
         # With jitter or loss: the sample each link holds at every k (the channel realisation's src table).
         self.src = ({j: sc.channels.realisation.src[sc.topology.link_index(i, j)] for j in self.neighbours}
                     if sc.channels.random else None)
-        self.checker = EntryChecker(sc, self.delay)
+        prefix = self.frame_prefix
+        self.checker = EntryChecker(sc, self.delay, prefix)
         self.inbox = Inbox(self.neighbours)
-        self.frame, self.frame_id = sent_frame(sc, i)
-        self.law_frame_id = own_frame(sc, i)[1]
+        self.frame, self.frame_id = sent_frame(sc, i, prefix)
+        self.law_frame_id = own_frame(sc, i, prefix)[1]
+        # the frame of the poses and the robot's body frame (a controller_node takes its driver's)
+        self.pose_frame_id = WORLD_FRAME
+        self.child_frame_id = body_frame(self.robot_id, prefix)
         self.enc_te = cdr.TrackingErrorEncoder(self.frame_id)
         self.enc_pose = cdr.PoseEncoder(WORLD_FRAME)
-        self.enc_odom = cdr.OdomEncoder(WORLD_FRAME, body_frame(self.robot_id))
+        self.enc_odom = cdr.OdomEncoder(WORLD_FRAME, self.child_frame_id)
         self.enc_coupling = cdr.Vector3StampedEncoder(self.law_frame_id)
-        self.enc_cmd = cdr.TwistStampedEncoder(body_frame(self.robot_id))
-        self.ref_cdr = None      # reference of the sample being worked on (it goes into the record)
-        self.received = []       # neighbour_errors messages (raw) not yet forwarded in a record
+        self.enc_cmd = cdr.TwistStampedEncoder(self.child_frame_id)
+        self._enc_record = None
+        self.ref_q = None        # reference pose of the sample being worked on (it goes into the record)
+        self.received = []       # deliveries (records.Delivery) not yet forwarded in a record
 
         own = self.own_topic
         self.pub_te = self.create_publisher(TrackingError, own("tracking_error"), HISTORY)
@@ -168,14 +174,15 @@ class RobotNode(GraphNode):
 
     def on_neighbours(self, raw) -> None:
         self.messages += 1
-        self.received.append((_NE, raw))  # forwarded to the supervisor's bag as received, whatever it holds
         now_k = self.current_k()
         try:
-            _stamp, receiver, k_msg, entries = cdr.neighbour_errors(raw)
+            delivery = records.Delivery.parse(raw)
         except (ValueError, struct.error, UnicodeDecodeError):
-            self.checker.count("malformed")
+            self.checker.count("malformed")  # not forwarded: a record holds only messages that decode
             self.inbox.reject()
             return
+        self.received.append(delivery)  # forwarded to the supervisor's bag as received, whatever it holds
+        _stamp, _frame, receiver, k_msg, entries = delivery.fields
         mine = receiver == self.robot_id
         for (_t, frame_id, sender, _seq, ks, ex, ey, eth, frame) in entries:
             if not mine:
@@ -271,15 +278,15 @@ class RobotNode(GraphNode):
         shared = a.shared(e)
         self.pub_te.publish(self.enc_te.encode(t_ns, r, self.seq, k, shared[0], shared[1], e[2], self.frame))
         self.seq += 1
-        self.ref_cdr = ref = self.enc_pose.encode(t_ns, *self._pose(a.reference_pose(k)))
-        if self._viz(k):
+        self.ref_q = ref = a.reference_pose(k)
+        viz = self._viz(k)
+        if viz:
             self.viz_samples += 1
-            self.pub_ref.publish(ref)
+            self.pub_ref.publish(self.enc_pose.encode(t_ns, *self._pose(ref)))
         if k == self.N:
-            odom = self.enc_odom.encode(t_ns, *self._pose(a.q), *ZERO_TWIST)
-            if self._viz(k):
-                self.pub_odom.publish(odom)
-            self._publish_record(k, [(_REF, ref), (_ODOM, odom)])
+            if viz:
+                self.pub_odom.publish(self.enc_odom.encode(t_ns, *self._pose(a.q), *ZERO_TWIST))
+            self._publish_record(k, t_ns, a.q, False, ZERO_TWIST, _ZERO2)
             self.publish_stats(k)
             self.k_next = k + 1
             self.done = True
@@ -312,11 +319,11 @@ class RobotNode(GraphNode):
         cmd = self._decide(k, e) if held is None else held
         t_ns = sample_time_ns(k, self.ts)
         u, sv, w = cmd.twist  # floats (RobotAgent works on Python floats)
-        twist = self.enc_cmd.encode(t_ns, u, sv, w)
-        coupling = self.enc_coupling.encode(t_ns, cmd.coupling[0], cmd.coupling[1], 0.0)
-        odom = self.enc_odom.encode(t_ns, *self._pose(a.q), u, sv, w)
+        q = a.q
         if self._viz(k):
-            self._publish_viz(twist, coupling, odom)
+            self._publish_viz(self.enc_cmd.encode(t_ns, u, sv, w),
+                              self.enc_coupling.encode(t_ns, cmd.coupling[0], cmd.coupling[1], 0.0),
+                              self.enc_odom.encode(t_ns, *self._pose(q), u, sv, w))
         self._actuate(k, cmd, held is not None)
         self.last_cmd = cmd
         self.pending = None
@@ -324,14 +331,21 @@ class RobotNode(GraphNode):
         if not self.realtime:
             self.markers = {n for n in self.markers if n > k}
         # the record is the lock-step acknowledgement of sample k: it comes after everything else of it
-        self._publish_record(k, [(_REF, self.ref_cdr), (_ODOM, odom), (_CMD, twist), (_COUPLING, coupling)])
+        self._publish_record(k, t_ns, q, True, cmd.twist, cmd.coupling)
 
-    def _publish_record(self, k: int, parts: list) -> None:
-        """Sample k's record for the supervisor, with the deliveries received since the previous one."""
-        if self.received:
-            parts += self.received
-            self.received = []
-        self.pub_record.publish(cdr.record_cdr(self.robot_id, k, parts))
+    def _record_encoder(self) -> records.RecordEncoder:
+        enc = self._enc_record
+        if enc is None or enc.frame_ids[:2] != (self.pose_frame_id, self.child_frame_id):
+            enc = self._enc_record = records.RecordEncoder(self.pose_frame_id, self.child_frame_id,
+                                                           self.law_frame_id)
+        return enc
+
+    def _publish_record(self, k: int, t_ns: int, q, commanded: bool, twist, coupling) -> None:
+        """Sample k's record for the supervisor (pose q at t_k, the reference, the command and coupling),
+        with the deliveries received since the previous one."""
+        received, self.received = self.received, []
+        self.pub_record.publish(self._record_encoder().encode(t_ns, self.robot_id, k, q, self.ref_q, commanded,
+                                                              twist, coupling[:2], received))
 
     # --- statistics --------------------------------------------------------
 

@@ -1,7 +1,7 @@
 """The supervisor's sample bookkeeping: what has arrived of each sample, and the rules that judge it (no rclpy).
 
 :class:`Sample` holds, for one sample k, a flag per noted topic and robot and
-the values the metrics need (poses, tracking errors, coupling). The functions
+the values the metrics and the view need (poses, references, tracking errors, coupling). The functions
 are the supervisor's decisions about a sample, kept apart from its ROS plumbing:
 :func:`blame` (lock-step: who stopped answering at an incomplete sample),
 :func:`settled` (real time: may sample k be finalised now) and
@@ -13,7 +13,9 @@ from __future__ import annotations
 import numpy as np
 
 from ..core.topics import RELAY_NODE, robot_node_name
-from .cdr import RECORD_PARTS
+
+#: what a robot's sample record stands for: the bag topics the supervisor writes from it
+RECORD_PARTS = ("reference", "odom", "cmd_vel", "coupling", "neighbour_errors")
 
 #: what the barrier needs of every robot at every sample: its tracking error and its sample record
 #: (reference, odom, cmd_vel, coupling and the relay's deliveries to it; at k = N reference and odom)
@@ -24,9 +26,9 @@ NOTED = PER_SAMPLE + RECORD_PARTS
 
 
 class Sample:
-    """What has arrived of one sample: flags per topic and robot, and the values the metrics need."""
+    """What has arrived of one sample: flags per topic and robot, and the values the metrics and the view need."""
 
-    __slots__ = ("need", "have", "missing", "q", "e", "c")
+    __slots__ = ("need", "have", "missing", "q", "r", "e", "c")
 
     def __init__(self, m: int, last: bool):
         self.need = LAST_SAMPLE if last else PER_SAMPLE
@@ -34,6 +36,7 @@ class Sample:
         self.missing = m * len(self.need)
         nan3 = (np.nan, np.nan, np.nan)
         self.q = [nan3] * m
+        self.r = [nan3] * m
         self.e = [nan3] * m
         self.c = [nan3[:2]] * m
 

@@ -2,11 +2,15 @@
 
 It subscribes, as raw CDR (``raw=True``, written into the bag unchanged), every robot's
 tracking_error and link_stats, the relay's link_stats and the robots' sample records
-(``/mixed_coord/sample_records``: each robot's reference, odom, cmd_vel and coupling of one sample and
-the neighbour_errors it received, as published, bytes unchanged); it publishes and records ``/clock``
-(rosgraph_msgs/Clock) and ``/formation/metrics`` (FormationMetrics, from the core
-:class:`~mixed_coord.core.metrics.MetricsAccumulator` once a sample is complete), and records the
-scenario YAML on ``/mixed_coord/scenario``. The bag's custom data name the engine, the final status and
+(``/mixed_coord/sample_records``, mixed_coord_msgs/SampleRecord: each robot's pose, reference, twist and
+coupling of one sample and the neighbour_errors it received, which go into the bag as the robot's odom,
+reference, cmd_vel, coupling and neighbour_errors); it publishes and records ``/clock``
+(rosgraph_msgs/Clock), ``/formation/metrics`` (FormationMetrics, from the core
+:class:`~mixed_coord.core.metrics.MetricsAccumulator` once a sample is complete), ``/tf``
+(tf2_msgs/TFMessage, every sample: ``map -> <prefix>robot_<i>/base_link`` and
+``map -> <prefix>robot_<i>/reference``) and the fleet's ``markers`` (visualization_msgs/MarkerArray at
+``viz_rate_hz``), both from :class:`~mixed_coord.nodes.view.FleetView` once a sample is finalised, and
+records the scenario YAML on ``/mixed_coord/scenario``. The bag's custom data name the engine, the final status and
 its message; ``status_path`` gets the same as JSON plus timing, gaps and the names of nodes that
 stopped answering. Taking one record per robot and sample instead of six messages is what keeps the
 supervisor off the graph's critical path.
@@ -62,18 +66,21 @@ from rclpy.serialization import serialize_message
 from ..core import topics as tp
 from ..core.errors import SimulationDiverged
 from ..core.io import atomic_write_text
+from ..core.markers import VIZ_RATE_HZ
 from ..core.metrics import MetricsAccumulator, gaps_text, settle_windows
 from ..core.topics import (FINISHED_TOPIC, LOCKSTEP_WINDOW, READY_TOPIC, RELAY_DONE_TOPIC, RELAY_ID,
                            RELAY_LINK_STATS_TOPIC, RELAY_NODE, ROBOT_NODE_PREFIX, SAMPLE_RECORD_TOPIC, SCENARIO_TOPIC,
                            SCENARIO_TYPE, SUPERVISOR_ID, SUPERVISOR_NODE, robot_link_stats_topic, robot_node_name,
                            sample_of_ns)
 from ..sim.engine import check_error
-from . import cdr
+from . import cdr, records
 from .base import EXIT_FAILED, EXIT_INTERRUPTED, EXIT_OK, BadParameter, GraphNode, run_node
-from .messages import Clock, FormationMetrics, LinkStats, SampleRecord, StepDone, TrackingError, step_done_msg
-from .qos import DATA, DATA_DEPTH, HISTORY, LATCHED, LATCHED_READER, STATS, history
+from .messages import (Clock, FormationMetrics, LinkStats, MarkerArray, SampleRecord, StepDone, TFMessage,
+                       TrackingError, step_done_msg)
+from .qos import DATA, DATA_DEPTH, HISTORY, LATCHED, LATCHED_READER, STATS, VIEW, VIEW_DEPTH, history
 from .recorder import open_recorder, qos_yaml
-from .samples import Sample, add_gap, blame, settled
+from .samples import RECORD_PARTS, Sample, add_gap, blame, settled
+from .view import FleetView
 
 #: topics the supervisor subscribes per robot (raw CDR, recorded unchanged)
 _MSG = {"tracking_error": TrackingError}
@@ -98,6 +105,9 @@ class Supervisor(GraphNode):
         for name in ("step_timeout_s", "startup_timeout_s"):
             if not getattr(self, name) > 0:
                 raise BadParameter(name, getattr(self, name), "must be > 0 s", "node supervisor")
+        self.viz_rate_hz = self.param("viz_rate_hz", VIZ_RATE_HZ, "markers (<fleet>/markers, and in the bag) at "
+                                      "this rate of the run's time, Hz (and at the last sample); 0: no markers. "
+                                      "/tf comes with every sample", lo=0.0)
         if not self.collect_lag_s > 0:
             raise BadParameter("collect_lag_s", self.collect_lag_s, "must be > 0 s", "node supervisor")
         if not self.status_path:
@@ -134,7 +144,14 @@ class Supervisor(GraphNode):
             h = self.bag.add_topic(topic, tp.LINK_STATS_TYPE, qos_yaml("transient_local", 100))
             self.loop.subscribe(LinkStats, ft(topic), self._stats_cb(h), STATS, raw=True)
         self.relay_done = -1       # lock-step: the newest sample whose deliveries the relay has all published
-        self.part_handles = [[self.handles[(i, name)] for name in cdr.RECORD_PARTS] for i in range(m)]
+        self.part_handles = [[self.handles[(i, name)] for name in RECORD_PARTS] for i in range(m)]
+        self.record_parts = [records.RecordParts() for _ in range(m)]   # per robot: its records' bag messages
+        self.view = FleetView(sc, self.frame_prefix, self.viz_rate_hz)
+        view_qos = qos_yaml(depth=VIEW_DEPTH)
+        self.h_tf = self.bag.add_topic(tp.TF_TOPIC, tp.TF_TYPE, view_qos)
+        self.h_markers = self.bag.add_topic(tp.MARKERS_TOPIC, tp.MARKERS_TYPE, view_qos) if self.view.every else None
+        self.pub_tf = self.create_publisher(TFMessage, tp.TF_TOPIC, VIEW)  # /tf is global: frames carry the prefix
+        self.pub_markers = self.create_publisher(MarkerArray, ft(tp.MARKERS_TOPIC), VIEW) if self.view.every else None
         h = self.bag.add_topic(RELAY_LINK_STATS_TOPIC, tp.LINK_STATS_TYPE, qos_yaml("transient_local", 100))
         self.loop.subscribe(LinkStats, ft(RELAY_LINK_STATS_TOPIC), self._stats_cb(h), STATS, raw=True)
         self.sub_record = self.loop.subscribe(SampleRecord, ft(SAMPLE_RECORD_TOPIC), self.on_record,
@@ -234,49 +251,54 @@ class Supervisor(GraphNode):
         s.mark(name, i)
 
     def on_record(self, raw) -> None:
-        """A robot's sample record: its reference, odom, cmd_vel and coupling of one sample, into the bag."""
+        """A robot's sample record: its reference, odom, cmd_vel, coupling and deliveries, into the bag."""
         try:
-            robot, k, parts = cdr.read_record(raw)
-        except (ValueError, struct.error):
+            rec = records.read_record(raw)
+        except (ValueError, struct.error, UnicodeDecodeError):
             self.bad_records += 1
             return
-        i = robot - 1
+        i, k = rec.robot_id - 1, rec.sample_index
         if not 0 <= i < self.m:
             self.bad_records += 1
             return
+        late = False
         if self.realtime:
             if k > self.newest_record[i]:
                 self.newest_record[i] = k
-            if k <= self.finalised:  # its deliveries are still recorded (at their own samples)
+            late = k <= self.finalised  # its deliveries are still recorded (at their own samples)
+            if late:
                 self.late += 1
-                parts = [p for p in parts if p[0] == 4]
-        handles = self.part_handles[i]
+        h_ref, h_odom, h_cmd, h_coupling, h_ne = self.part_handles[i]
         ne = []
-        for idx, data in parts:
-            if idx == 4:  # a delivery: recorded at its own sample, as if taken from its topic
-                try:
-                    kn = sample_of_ns(cdr.stamp_ns(data), self.ts)
-                except struct.error:
-                    continue
-                self.record(handles[idx], data, kn)
-                ne.append(kn)
-            else:
-                self.record(handles[idx], data, k)
+        for fields, own in rec.received:  # a delivery: recorded at its own sample, as if taken from its topic
+            kn = sample_of_ns(fields[0], self.ts)
+            self.record(h_ne, own, kn)
+            self.view.note_deliveries(i, kn, fields)
+            ne.append(kn)
         for kn in ne:
             sn = self.sample(kn)
             if sn is not None:
                 sn.mark("neighbour_errors", i)
+        if late:
+            return
+        ref, odom, cmd, coupling = self.record_parts[i].encode(rec)
+        self.view.set_frames(i, rec.frame_id, rec.child_frame_id)
+        self.record(h_ref, ref, k)
+        self.record(h_odom, odom, k)
+        if cmd is not None:
+            self.record(h_cmd, cmd, k)
+            self.record(h_coupling, coupling, k)
         s = self.sample(k)
         if s is None:
             self.off_sample += 1
             return
-        for idx, data in parts:
-            if idx == 1:
-                s.q[i] = cdr.odom_pose(data)
-            elif idx == 3:
-                s.c[i] = cdr.vector3_stamped(data)[:2]
-            if idx != 4:
-                s.mark(cdr.RECORD_PARTS[idx], i)
+        s.q[i], s.r[i] = rec.pose, rec.reference
+        s.mark("reference", i)
+        s.mark("odom", i)
+        if rec.commanded:
+            s.c[i] = rec.coupling
+            s.mark("cmd_vel", i)
+            s.mark("coupling", i)
         s.mark("record", i)
 
     def on_relay_done(self, raw) -> None:
@@ -308,6 +330,7 @@ class Supervisor(GraphNode):
                 c = None
             self.metrics.update(k, np.array(s.q), self.q_ref[k], np.array(s.e), c)
             self.publish_metrics(k)
+        self.publish_view(k, s)
         try:
             for i, good in enumerate(ok):
                 if good:
@@ -316,6 +339,15 @@ class Supervisor(GraphNode):
             self.status, self.message = "diverged", str(exc)
             return False
         return True
+
+    def publish_view(self, k: int, s: Sample) -> None:
+        """/tf of sample k and, at a visualised sample, the markers: published and recorded."""
+        tf_live, tf_bag, markers = self.view.sample(k, s.q, s.r, s.e)
+        self.pub_tf.publish(tf_live)
+        self.record(self.h_tf, tf_bag, k)
+        if markers is not None:
+            self.pub_markers.publish(markers)
+            self.record(self.h_markers, markers, k)
 
     def publish_metrics(self, k: int) -> None:
         a = self.metrics
@@ -536,7 +568,8 @@ class Supervisor(GraphNode):
         out = {"status": self.status, "message": self.message, "mode": self.mode, "engine": self.engine,
                "samples": done, "steps": self.N, "robots": self.m, "wall_s": wall,
                "samples_per_s": (done / wall) if wall and not self.realtime else None, "p_form": self.metrics.p_form(),
-               "missing_nodes": self.missing_nodes, "bag": str(self.bag_path)}
+               "missing_nodes": self.missing_nodes, "bag": str(self.bag_path),
+               "tf_messages": self.view.tf_count, "marker_arrays": self.view.marker_count}
         out["complete_samples"] = int(self.metrics.samples)
         if self.realtime:
             out.update(gaps={str(r): rs for r, rs in sorted(self.gaps.items())},

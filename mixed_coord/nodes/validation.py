@@ -14,7 +14,8 @@ law. The checks, in order:
 ``frame``
     ``frame`` / ``header.frame_id`` differ from what the scenario's sharing
     mode says the sender sends: with as-measured sharing a unicycle sends in
-    its body frame (FRAME_BODY, ``robot_<j>/base_link``), an omni robot in
+    its body frame (FRAME_BODY, ``robot_<j>/base_link``, with the fleet's
+    frame prefix in a namespace: ``fleet_a/robot_<j>/base_link``), an omni robot in
     the world frame (FRAME_WORLD, ``map``); with world-frame sharing every
     robot sends FRAME_WORLD / ``map``.
 ``future``
@@ -39,17 +40,18 @@ FRAME_WORLD = 1
 REASONS = ("non-finite", "foreign", "frame", "future", "malformed")
 
 
-def sent_frame(sc, sender: int) -> tuple[int, str]:
-    """(frame code, frame_id) in which robot ``sender`` (0-based) sends its (e_x, e_y)."""
+def sent_frame(sc, sender: int, prefix: str = "") -> tuple[int, str]:
+    """(frame code, frame_id) in which robot ``sender`` (0-based) sends its (e_x, e_y); ``prefix``: the
+    fleet's frame prefix (:func:`~mixed_coord.core.topics.frame_prefix`)."""
     if sc.sharing == "as-measured" and not sc.models[sender].holonomic:
-        return FRAME_BODY, body_frame(sender + 1)
+        return FRAME_BODY, body_frame(sender + 1, prefix)
     return FRAME_WORLD, WORLD_FRAME
 
 
-def own_frame(sc, robot: int) -> tuple[int, str]:
+def own_frame(sc, robot: int, prefix: str = "") -> tuple[int, str]:
     """(frame code, frame_id) of robot ``robot``'s (0-based) own error and coupling term."""
     if not sc.models[robot].holonomic:
-        return FRAME_BODY, body_frame(robot + 1)
+        return FRAME_BODY, body_frame(robot + 1, prefix)
     return FRAME_WORLD, WORLD_FRAME
 
 
@@ -62,11 +64,13 @@ class EntryChecker:
     accepted : dict of int to int
         Sender (0-based) -> link delay d in samples, for every sender this
         receiver accepts.
+    prefix : str
+        The fleet's frame prefix ('' for the fleet at '/'): senders name their body frames with it.
     """
 
-    def __init__(self, sc, accepted: dict):
+    def __init__(self, sc, accepted: dict, prefix: str = ""):
         self.accepted = dict(accepted)
-        self.frames = {j: sent_frame(sc, j) for j in self.accepted}
+        self.frames = {j: sent_frame(sc, j, prefix) for j in self.accepted}
         self.counts = {r: 0 for r in REASONS}
 
     def check(self, sender_id: int, sample_index: int, e_x: float, e_y: float, e_theta: float,

@@ -17,6 +17,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/LinkStats.msg"
   "msg/NeighbourErrors.msg"
   "msg/PlantState.msg"
+  "msg/SampleRecord.msg"
   DEPENDENCIES std_msgs builtin_interfaces
 )
 

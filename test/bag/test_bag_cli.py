@@ -25,7 +25,8 @@ def test_info_table_and_json(capsys, short_run, short_bag):
     code, out, _ = run_cli(capsys, "bag", "info", str(short_bag), "--json")
     info = json.loads(out)
     assert code == 0 and info["finished"] and info["message_count"] == sum(t["count"] for t in info["topics"])
-    assert info["message_count"] == 1 + 2 * 301 + 4 * (3 * 301 + 3 * 300)
+    # scenario, clock and metrics, 4 robots' 6 topics, /tf at every sample, /markers at 0, 10, ..., 300
+    assert info["message_count"] == 1 + 2 * 301 + 4 * (3 * 301 + 3 * 300) + 301 + 31
     assert info["custom_data"]["mixed_coord.engine"] == "reference"
 
 
@@ -61,7 +62,7 @@ def test_export_writes_the_bag_of_a_saved_result(capsys, short_run, tmp_path):
     sc, orig = short_run
     orig.save(tmp_path / "result.npz")
     code, out, err = run_cli(capsys, "bag", "export", str(tmp_path / "result.npz"), "--out", str(tmp_path / "bag"))
-    assert code == 0 and out.startswith(f"wrote {tmp_path / 'bag'}: 7815 messages on 27 topics"), out + err
+    assert code == 0 and out.startswith(f"wrote {tmp_path / 'bag'}: 8147 messages on 29 topics"), out + err
     back = bag_to_result(tmp_path / "bag")
     assert np.array_equal(back.e, orig.e) and np.array_equal(back.q[..., :2], orig.q[..., :2])
     code, _, err = run_cli(capsys, "bag", "export", str(tmp_path / "result.npz"), "--out", str(tmp_path / "bag"))

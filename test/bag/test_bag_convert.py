@@ -14,12 +14,13 @@ import numpy as np
 import pytest
 import yaml
 
-from mixed_coord.bag.convert import bag_to_result, recorded_topics, result_to_bag
+from mixed_coord.bag.convert import bag_markers, bag_to_result, recorded_topics, result_to_bag
 from mixed_coord.bag.reader import open_bag
 from mixed_coord.bag.writer import BagWriter
 from mixed_coord.core import topics as tp
 from mixed_coord.core.errors import ConfigError
 from mixed_coord.core.geometry import wrap_angle
+from mixed_coord.core.markers import DELAYED, LINK_COLOURS, LOST, VIZ_RATE_HZ, viz_every, viz_sample
 from mixed_coord.core.metrics import coupling_power, lyapunov, p_form, pair_distance_errors
 from mixed_coord.core.scenario import load_scenario, scenario_from_dict
 
@@ -72,6 +73,8 @@ def test_message_counts_and_stamps_with_rosbags(short_run, short_bag):
     for i in range(1, sc.m + 1):
         expected.update({tp.robot_topic(i, n): T for n in ("odom", "reference", "tracking_error")})
         expected.update({tp.robot_topic(i, n): T - 1 for n in ("cmd_vel", "coupling", "neighbour_errors")})
+    every = viz_every(sc.ts_s, VIZ_RATE_HZ)
+    expected.update({tp.TF_TOPIC: T, tp.MARKERS_TOPIC: len([k for k in range(T) if viz_sample(k, every, T - 1)])})
     with Reader(short_bag) as r:
         assert {c.topic: c.msgcount for c in r.connections} == expected
         assert {c.topic: c.msgtype for c in r.connections} == {k: v[0] for k, v in recorded_topics(sc.m).items()}
@@ -81,6 +84,47 @@ def test_message_counts_and_stamps_with_rosbags(short_run, short_bag):
     ts_ns = [round(k * sc.ts_s * 1e9) for k in range(T)]
     assert times["/robot_3/odom"] == ts_ns and times["/robot_3/cmd_vel"] == ts_ns[:-1]
     assert times["/mixed_coord/scenario"] == [0]
+
+
+def test_tf_and_markers_with_rosbags_anyreader(short_run, short_bag):
+    """The exported bag's /tf holds every robot's pose and reference at every sample, its markers the glyphs
+    at the poses and the links' states (d = 3: lost until sample 3, then delayed), read by rosbags alone."""
+    from rosbags.highlevel import AnyReader
+
+    sc, orig = short_run
+    T, m = orig.q.shape[0], sc.m
+    with AnyReader([Path(short_bag)]) as r:
+        conns = [c for c in r.connections if c.topic in (tp.TF_TOPIC, tp.MARKERS_TOPIC)]
+        got = {}
+        for c, t, raw in r.messages(connections=conns):
+            got.setdefault(c.topic, []).append((t, r.deserialize(raw, c.msgtype)))
+    assert [t for t, _ in got[tp.TF_TOPIC]] == [round(k * sc.ts_s * 1e9) for k in range(T)]
+    for k, (_, tf) in enumerate(got[tp.TF_TOPIC]):
+        assert [(x.header.frame_id, x.child_frame_id) for x in tf.transforms] == \
+            [("map", f"robot_{i}/base_link") for i in range(1, m + 1)] + [("map", f"robot_{i}/reference")
+                                                                         for i in range(1, m + 1)]
+        for i in range(m):
+            for x, q in ((tf.transforms[i], orig.q[k, i]), (tf.transforms[m + i], orig.q_ref[k, i])):
+                tr, rot = x.transform.translation, x.transform.rotation
+                assert (tr.x, tr.y, tr.z) == (q[0], q[1], 0.0)
+                assert (rot.x, rot.y, rot.z, rot.w) == (0.0, 0.0, math.sin(q[2] / 2), math.cos(q[2] / 2))
+    every = viz_every(sc.ts_s, VIZ_RATE_HZ)
+    marks = got[tp.MARKERS_TOPIC]
+    assert [t for t, _ in marks] == [round(k * sc.ts_s * 1e9) for k in range(T) if viz_sample(k, every, T - 1)]
+    for t, arr in marks:
+        k = round(t / (sc.ts_s * 1e9))
+        assert len(arr.markers) == 4 * m + 2
+        robots = [x for x in arr.markers if x.ns == "robots"]
+        for i, g in enumerate(robots):
+            assert g.id == i + 1 and g.header.frame_id == "map"
+            th = 2 * math.atan2(g.pose.orientation.z, g.pose.orientation.w)
+            cx = g.pose.position.x + (0.5 * g.scale.x * math.cos(th) if g.type == 0 else 0.0)
+            cy = g.pose.position.y + (0.5 * g.scale.x * math.sin(th) if g.type == 0 else 0.0)
+            assert (cx, cy) == pytest.approx(tuple(orig.q[k, i, :2]), abs=1e-12)
+        links = arr.markers[-1]
+        states = {(round(c.r, 2), round(c.g, 2)) for c in links.colors}
+        want = LINK_COLOURS[LOST] if k < 3 else LINK_COLOURS[DELAYED]
+        assert states == {(round(want[0], 2), round(want[1], 2))}, k
 
 
 def test_message_values_with_rosbags_anyreader(short_run, short_bag):
@@ -310,3 +354,31 @@ def test_world_frame_sharing_round_trip(tmp_path):
     back = bag_to_result(tmp_path / "b")
     np.testing.assert_allclose(back.e, r.e, rtol=0, atol=1e-12)
     np.testing.assert_array_equal(back.received, r.received)
+
+
+def test_bag_markers_give_back_the_view_and_draw(short_run, short_bag, tmp_path):
+    """bag_markers: the array at (or before) a sample as plain markers, equal to core.markers' own for the
+    Result's poses (from_message inverts the messages); plotting.scene_figure draws them."""
+    from mixed_coord.core import markers as mk
+    from mixed_coord.plotting import scene_figure
+
+    sc, orig = short_run
+    k, got = bag_markers(short_bag, 57)
+    assert k == 50
+    want = {(x.ns, x.id): x for x in mk.scene_markers(sc.models, orig.q[k], orig.q_ref[k], orig.e[k],
+                                                      [()] * sc.m, sc.topology.links,
+                                                      [mk.DELAYED] * len(sc.topology.links), 0.5)}
+    assert [(x.ns, x.id) for x in got] == list(want)
+    for x in got:
+        w = want[x.ns, x.id]
+        assert (x.type, x.text, x.lifetime_s) == (w.type, w.text, w.lifetime_s)
+        if x.ns in ("robots", "references", "errors"):
+            assert (x.x, x.y, x.z) == pytest.approx((w.x, w.y, w.z), abs=1e-12)
+            assert math.remainder(x.theta - w.theta, 2 * math.pi) == pytest.approx(0.0, abs=1e-12)
+        if x.ns == "links":
+            np.testing.assert_allclose(x.points, w.points, rtol=0, atol=1e-12)
+    assert bag_markers(short_bag)[0] == orig.q.shape[0] - 1
+    with pytest.raises(ConfigError):
+        bag_markers(short_bag, -1)
+    (png,) = scene_figure(got, tmp_path / "view.png", title="t = 0.5 s")
+    assert png.stat().st_size > 10_000

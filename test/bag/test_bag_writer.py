@@ -67,14 +67,17 @@ def installed_hash(msgtype):
     "mixed_coord_msgs/msg/TrackingError", "mixed_coord_msgs/msg/NeighbourErrors",
     "mixed_coord_msgs/msg/FormationMetrics", "mixed_coord_msgs/msg/StepDone", "mixed_coord_msgs/msg/LinkStats",
     "nav_msgs/msg/Odometry", "geometry_msgs/msg/Twist", "geometry_msgs/msg/PoseStamped",
-    "geometry_msgs/msg/Vector3Stamped", "rosgraph_msgs/msg/Clock", "std_msgs/msg/String"])
+    "geometry_msgs/msg/Vector3Stamped", "rosgraph_msgs/msg/Clock", "std_msgs/msg/String",
+    "mixed_coord_msgs/msg/SampleRecord", "mixed_coord_msgs/msg/PlantState", "tf2_msgs/msg/TFMessage",
+    "visualization_msgs/msg/MarkerArray"])
 def test_type_hash_equals_rosidl(msgtype):
     assert make_typestore().hash_rihs01(msgtype) == installed_hash(msgtype)
 
 
 def test_msg_dir_holds_every_interface():
     names = sorted(p.stem for p in msg_dir().glob("*.msg"))
-    assert names == ["FormationMetrics", "LinkStats", "NeighbourErrors", "StepDone", "TrackingError"]
+    assert names == ["FormationMetrics", "LinkStats", "NeighbourErrors", "PlantState", "SampleRecord", "StepDone",
+                     "TrackingError"]
 
 
 # --- metadata.yaml -----------------------------------------------------------

@@ -13,7 +13,8 @@ from mixed_coord.nodes.validation import FRAME_BODY, FRAME_WORLD, EntryChecker, 
 
 def test_ros_free_node_modules_import_no_rclpy():
     code = ("import sys\nimport mixed_coord.nodes, mixed_coord.core.topics, mixed_coord.nodes.validation, "
-            "mixed_coord.nodes.processes, mixed_coord.nodes.cdr, mixed_coord.nodes.samples, "
+            "mixed_coord.nodes.processes, mixed_coord.nodes.cdr, mixed_coord.nodes.samples, mixed_coord.nodes.view, "
+            "mixed_coord.nodes.cdr_view, mixed_coord.nodes.records, mixed_coord.core.markers, "
             "mixed_coord.commands.launch\n"
             "print(','.join(sorted(m for m in sys.modules if m.split('.')[0] in ('rclpy', 'rosidl_runtime_py'))))")
     p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
@@ -179,7 +180,6 @@ def test_cdr_writers_give_the_messages_rclpy_reads():
     """Every pre-serialised message the nodes publish deserialises to the message the rclpy objects hold
     (the bytes differ only in padding, which rclpy leaves uninitialised and these writers zero)."""
     from rclpy.serialization import deserialize_message, serialize_message
-    from std_msgs.msg import UInt8MultiArray
 
     from mixed_coord.nodes import cdr
     from mixed_coord.nodes.messages import (Clock, NeighbourErrors, Odometry, PoseStamped, StepDone, TrackingError,
@@ -234,14 +234,6 @@ def test_cdr_writers_give_the_messages_rclpy_reads():
         enc = cdr.FormationMetricsEncoder("map", [a for a, _ in pairs], [b for _, b in pairs])
         got = enc.encode(t_ns, k, 0.125, [0.5 * n - 0.3 for n in range(len(pairs))], 1e-3, -2.5, k + 1)
         assert deserialize_message(got, FormationMetrics) == fm and len(got) == len(serialize_message(fm))
-    # a sample record is a std_msgs/UInt8MultiArray whose parts come back byte for byte
-    parts = [(0, cdr.PoseEncoder("map").encode(t_ns, *pose)), (2, cdr.TwistStampedEncoder("robot_7/base_link").encode(t_ns, 1.0, 2.0, 3.0)), (4, b"\x00\x01\x00\x00")]
-    rec = cdr.record_cdr(7, k, parts)
-    assert len(deserialize_message(rec, UInt8MultiArray).data) == len(rec) - 16
-    robot, kk, back = cdr.read_record(rec)
-    assert (robot, kk) == (7, k) and [(i, bytes(b)) for i, b in back] == parts
-    with pytest.raises(ValueError):
-        cdr.read_record(rec[:-1])
 
 
 def test_discovery_profile_reaches_every_participant_port():

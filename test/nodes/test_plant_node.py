@@ -209,7 +209,8 @@ def test_lockstep_states_equal_the_in_process_step_bit_for_bit(graph_env, rclpy_
         assert twist_of(st) == tw, k     # the controller's twist, integrated unchanged
     odoms = drv.odoms
     assert len(odoms) == 51
-    assert odoms[-1].header.frame_id == "map" and odoms[-1].child_frame_id == f"robot_{robot}/base_link"
+    # in /fleet_t/robot_<i> the body frame carries the fleet's prefix
+    assert odoms[-1].header.frame_id == "map" and odoms[-1].child_frame_id == f"fleet_t/robot_{robot}/base_link"
     assert (odoms[-1].pose.pose.position.x, odoms[-1].pose.pose.position.y) == q[:2]
     yaw = 2.0 * math.atan2(odoms[-1].pose.pose.orientation.z, odoms[-1].pose.pose.orientation.w)
     assert abs(math.remainder(yaw - q[2], 2 * math.pi)) < 1e-12
