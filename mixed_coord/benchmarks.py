@@ -33,11 +33,22 @@ def fleet_scenario(m: int, topology: str, steps: int, pairs: str = "all"):
     from .core.scenario import load_scenario
 
     types = "-".join("uo"[i % 2] for i in range(m))
-    over = {"robots.types": types, "communication.topology": topology, "time.steps": steps,
-            "reference.formation": {"kind": "grid", "spacing_m": 0.5} if m != 4 else {"kind": "triangle"},
-            "robots.initial_offsets_m": [[0.1 * ((-1) ** i), -0.1 * ((-1) ** (i // 2))] for i in range(m)],
-            "perturbations": [{"kind": "drive-away", "robot": 2, "start_step": steps // 4,
-                               "stop_step": steps // 4 + steps // 30 + 1, "twist": [0.5, 0.0, 0.0]}]}
+    over = {
+        "robots.types": types,
+        "communication.topology": topology,
+        "time.steps": steps,
+        "reference.formation": {"kind": "grid", "spacing_m": 0.5} if m != 4 else {"kind": "triangle"},
+        "robots.initial_offsets_m": [[0.1 * ((-1) ** i), -0.1 * ((-1) ** (i // 2))] for i in range(m)],
+        "perturbations": [
+            {
+                "kind": "drive-away",
+                "robot": 2,
+                "start_step": steps // 4,
+                "stop_step": steps // 4 + steps // 30 + 1,
+                "twist": [0.5, 0.0, 0.0],
+            }
+        ],
+    }
     if pairs != "all":
         over["metrics.formation_pairs"] = pairs
     return load_scenario("paper", over)
@@ -49,24 +60,43 @@ def bench_reference(reps: int, steps: int) -> dict:
     sc = fleet_scenario(4, "complete", steps)
     times = _timed(lambda: simulate(sc), reps)
     med = statistics.median(times)
-    return {"engine": "reference", "B": 1, "m": 4, "topology": "complete", "steps": steps, "seconds": times,
-            "median_s": med, "robot_steps_per_s": 4 * steps / med}
+    return {
+        "engine": "reference",
+        "B": 1,
+        "m": 4,
+        "topology": "complete",
+        "steps": steps,
+        "seconds": times,
+        "median_s": med,
+        "robot_steps_per_s": 4 * steps / med,
+    }
 
 
-def bench_batched(B: int, m: int, topology: str, steps: int, reps: int, kernel: str = "numpy",
-                  pairs: str = "all") -> dict:
+def bench_batched(
+    B: int, m: int, topology: str, steps: int, reps: int, kernel: str = "numpy", pairs: str = "all"
+) -> dict:
     from .sim.batched import simulate_batch
 
     sc = fleet_scenario(m, topology, steps, pairs)
     scs = [sc] * B
     setup = time.perf_counter()
     if kernel == "numba":
-        simulate_batch(scs[:1], kernel="numba")   # compile (or load from the cache)
+        simulate_batch(scs[:1], kernel="numba")  # compile (or load from the cache)
     setup = time.perf_counter() - setup
     times = _timed(lambda: simulate_batch(scs, kernel=kernel), reps)
     med = statistics.median(times)
-    return {"engine": f"batched-{kernel}", "B": B, "m": m, "topology": topology, "pairs": pairs, "steps": steps,
-            "setup_s": setup, "seconds": times, "median_s": med, "robot_steps_per_s": B * m * steps / med}
+    return {
+        "engine": f"batched-{kernel}",
+        "B": B,
+        "m": m,
+        "topology": topology,
+        "pairs": pairs,
+        "steps": steps,
+        "setup_s": setup,
+        "seconds": times,
+        "median_s": med,
+        "robot_steps_per_s": B * m * steps / med,
+    }
 
 
 def bench_paper_study(reps: int, kernel: str = "numpy") -> dict:
@@ -81,9 +111,14 @@ def bench_paper_study(reps: int, kernel: str = "numpy") -> dict:
         simulate_batch(scs[:1], kernel="numba")
     times = _timed(lambda: simulate_batch(scs, kernel=kernel), reps)
     med = statistics.median(times)
-    return {"engine": f"batched-{kernel}", "what": "paper study, 196 runs x 6000 steps, metrics only",
-            "load_and_validate_s": load, "seconds": times, "median_s": med,
-            "robot_steps_per_s": 196 * 4 * 6000 / med}
+    return {
+        "engine": f"batched-{kernel}",
+        "what": "paper study, 196 runs x 6000 steps, metrics only",
+        "load_and_validate_s": load,
+        "seconds": times,
+        "median_s": med,
+        "robot_steps_per_s": 196 * 4 * 6000 / med,
+    }
 
 
 def peer_irsim(steps: int, reps: int) -> dict | None:
@@ -91,8 +126,9 @@ def peer_irsim(steps: int, reps: int) -> dict | None:
     script = Path(__file__).resolve().parents[1] / "bench" / "peers" / "run_irsim.sh"
     if not script.is_file():
         return None
-    p = subprocess.run(["bash", str(script), "--steps", str(steps), "--reps", str(reps)], capture_output=True,
-                       text=True, timeout=1800)
+    p = subprocess.run(
+        ["bash", str(script), "--steps", str(steps), "--reps", str(reps)], capture_output=True, text=True, timeout=1800
+    )
     if p.returncode != 0:
         return {"tool": "ir-sim", "error": (p.stderr or p.stdout).strip().splitlines()[-1:]}
     lines = [ln for ln in p.stdout.splitlines() if ln.startswith("{")]
@@ -100,12 +136,18 @@ def peer_irsim(steps: int, reps: int) -> dict | None:
 
 
 def machine() -> dict:
-    return {"python": platform.python_version(), "platform": platform.platform(), "cpus": os.cpu_count(),
-            "numpy": np.__version__, "processor": platform.processor() or platform.machine()}
+    return {
+        "python": platform.python_version(),
+        "platform": platform.platform(),
+        "cpus": os.cpu_count(),
+        "numpy": np.__version__,
+        "processor": platform.processor() or platform.machine(),
+    }
 
 
-def run_benchmarks(quick: bool = False, peers: bool = False, ros: bool = True, log=print,
-                   engines: bool = True) -> dict:
+def run_benchmarks(
+    quick: bool = False, peers: bool = False, ros: bool = True, log=print, engines: bool = True, cluster_studies=()
+) -> dict:
     """All measurements; ``quick`` shrinks sizes and repetitions (for a smoke run)."""
     from .sim.kernel import available as numba_available
 
@@ -120,8 +162,16 @@ def run_benchmarks(quick: bool = False, peers: bool = False, ros: bool = True, l
     kernels = (["numpy"] + (["numba"] if numba_available() else [])) if engines else []
     if engines:
         add(bench_reference(reps, steps))
-    sizes = [(1, 4, "complete"), (196, 4, "complete"), (10000, 4, "complete"), (1, 64, "ring"),
-             (196, 64, "ring"), (1, 64, "complete"), (1, 1024, "ring"), (1, 1024, "complete")]
+    sizes = [
+        (1, 4, "complete"),
+        (196, 4, "complete"),
+        (10000, 4, "complete"),
+        (1, 64, "ring"),
+        (196, 64, "ring"),
+        (1, 64, "complete"),
+        (1, 1024, "ring"),
+        (1, 1024, "complete"),
+    ]
     if quick:
         sizes = [(1, 4, "complete"), (196, 4, "complete"), (1, 64, "ring"), (1, 1024, "ring")]
     for kernel in kernels:
@@ -148,29 +198,84 @@ def run_benchmarks(quick: bool = False, peers: bool = False, ros: bool = True, l
         else:
             for r in ros_benchmarks(quick, reps, log):
                 add(r)
+    for spec in cluster_studies:
+        add(bench_cluster(spec, 1 if quick else 3, log=log))
     out["ratios"] = ratios(out["results"])
     for k, v in out["ratios"].items():
         log(f"ratio {k}: {v:.3g}")
     return out
 
 
+def bench_cluster(study_spec: str, reps: int, workers: int = 2, log=print) -> dict:
+    """A study's wall time with ``--jobs workers`` and with ``--cluster local:workers``, alternated run by run
+    (fresh output folders, the local cluster started inside each timed run), medians and their ratio."""
+    import shutil
+    import tempfile
+
+    from .study.runner import run_study
+    from .study.spec import load_study
+
+    study = load_study(study_spec)
+    times = {"jobs": [], "cluster": []}
+    tmp = Path(tempfile.mkdtemp(prefix="mixed-coord-bench-"))
+    try:
+        for n in range(reps):
+            for how in ("jobs", "cluster"):
+                out = tmp / f"{how}-{n}"
+                t0 = time.perf_counter()
+                if how == "jobs":
+                    run_study(study, out, jobs=workers, progress=False)
+                else:
+                    run_study(study, out, progress=False, cluster=f"local:{workers}")
+                times[how].append(time.perf_counter() - t0)
+                log(f"  {study.name} {how}: {times[how][-1]:.1f} s")
+                shutil.rmtree(out)
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+    mj, mc = statistics.median(times["jobs"]), statistics.median(times["cluster"])
+    return {
+        "engine": "study-cluster",
+        "study": study.name,
+        "runs": len(study.runs),
+        "workers": workers,
+        "jobs_s": times["jobs"],
+        "cluster_s": times["cluster"],
+        "median_jobs_s": mj,
+        "median_cluster_s": mc,
+        "cluster_overhead": mc / mj - 1.0,
+    }
+
+
 def _line(r: dict) -> str:
+    if r.get("engine") == "study-cluster":
+        return (
+            f"study {r['study']} ({r['runs']} runs): --jobs {r['workers']} median {r['median_jobs_s']:.1f} s, "
+            f"--cluster local:{r['workers']} median {r['median_cluster_s']:.1f} s, overhead "
+            f"{r['cluster_overhead']:+.1%}"
+        )
     if "error" in r:
         return f"{r.get('engine', r.get('tool'))}: error {r['error']}"
     if "robot_steps_per_s" in r:
         sz = f"B={r.get('B', '-')} m={r.get('m', 4)} {r.get('topology', '')} {r.get('pairs', '')}".rstrip()
         extra = f", setup {r['setup_s']:.2f} s" if r.get("setup_s") else ""
-        return (f"{r['engine']:<16} {sz:<34} {r['robot_steps_per_s'] / 1e6:9.3f} M robot-steps/s "
-                f"(median {r['median_s']:.3f} s of {len(r.get('seconds', []))}{extra})")
+        return (
+            f"{r['engine']:<16} {sz:<34} {r['robot_steps_per_s'] / 1e6:9.3f} M robot-steps/s "
+            f"(median {r['median_s']:.3f} s of {len(r.get('seconds', []))}{extra})"
+        )
     return f"{r.get('engine')}: {json.dumps({k: v for k, v in r.items() if k != 'engine'})}"
 
 
 def ratios(results: list[dict]) -> dict:
     def rate(engine, B=None, m=None, topo=None, pairs="all"):
         for r in results:
-            if r.get("engine") == engine and (B is None or r.get("B") == B) and (m is None or r.get("m") == m) \
-                    and (topo is None or r.get("topology") == topo) and r.get("pairs", "all") == pairs \
-                    and "robot_steps_per_s" in r:
+            if (
+                r.get("engine") == engine
+                and (B is None or r.get("B") == B)
+                and (m is None or r.get("m") == m)
+                and (topo is None or r.get("topology") == topo)
+                and r.get("pairs", "all") == pairs
+                and "robot_steps_per_s" in r
+            ):
                 return r["robot_steps_per_s"]
         return None
 
@@ -191,8 +296,9 @@ def ratios(results: list[dict]) -> dict:
         if b196 and peer:
             out[f"{e} B=196 / ir-sim"] = b196 / peer
     if rate("batched-numba", 196, 4, "complete") and rate("batched-numpy", 196, 4, "complete"):
-        out["numba / numpy (B=196 m=4)"] = rate("batched-numba", 196, 4, "complete") / rate("batched-numpy", 196, 4,
-                                                                                              "complete")
+        out["numba / numpy (B=196 m=4)"] = rate("batched-numba", 196, 4, "complete") / rate(
+            "batched-numpy", 196, 4, "complete"
+        )
     return out
 
 

@@ -29,7 +29,10 @@ COMMANDS = {
     "plot": ("mixed_coord.commands.plot", "plot a run (result.npz or bag)"),
     "animate": ("mixed_coord.commands.animate", "animate a run into a GIF or MP4"),
     "bench": ("mixed_coord.commands.bench", "measure engine and ROS graph speed (medians, side by side)"),
-    "analyze": ("mixed_coord.commands.analyze", "analyze a scenario: V and φ, linearised loop, delay margins, sensitivity"),
+    "analyze": (
+        "mixed_coord.commands.analyze",
+        "analyze a scenario: V and φ, linearised loop, delay margins, sensitivity",
+    ),
     "tune": ("mixed_coord.commands.tune", "choose coupling gains minimising mean P_T^form over perturbation cases"),
 }
 
@@ -41,8 +44,11 @@ class _Parser(argparse.ArgumentParser):
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = _Parser(prog="mixed-coord", description="Coordinated trajectory tracking of mixed wheeled-robot "
-                     "fleets: in-process simulation, ROS 2 graph, study and bag tools.")
+    parser = _Parser(
+        prog="mixed-coord",
+        description="Coordinated trajectory tracking of mixed wheeled-robot "
+        "fleets: in-process simulation, ROS 2 graph, study and bag tools.",
+    )
     parser.add_argument("--version", action="version", version=f"mixed-coord {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     sub.required = True

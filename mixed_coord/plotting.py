@@ -57,8 +57,15 @@ def draw_trajectories(ax, result, title=None, legend=True):
     for n, (i, a, z) in enumerate(_windows(result)):
         z = min(z, q.shape[0] - 1)
         if a < z:
-            ax.plot(q[a:z + 1, i, 0], q[a:z + 1, i, 1], "-", color="k", lw=3, alpha=0.45,
-                    label="perturbation (drive-away)" if n == 0 else None)
+            ax.plot(
+                q[a : z + 1, i, 0],
+                q[a : z + 1, i, 1],
+                "-",
+                color="k",
+                lw=3,
+                alpha=0.45,
+                label="perturbation (drive-away)" if n == 0 else None,
+            )
     ax.set_aspect("equal", adjustable="datalim")
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
@@ -116,8 +123,18 @@ def plot_trajectory_pair(left, right, titles, out, suptitle=None):
     return save(fig, out)
 
 
-def heatmaps(tables, row_labels, col_labels, titles, out, suptitle=None, cmap="viridis_r", fmt="{:.3f}",
-             diverging=False, cbar_label="P_T^form (m)"):
+def heatmaps(
+    tables,
+    row_labels,
+    col_labels,
+    titles,
+    out,
+    suptitle=None,
+    cmap="viridis_r",
+    fmt="{:.3f}",
+    diverging=False,
+    cbar_label="P_T^form (m)",
+):
     """Annotated heatmaps, one panel per table (rows: robot types, columns: topologies)."""
     plt = _plt()
     n = len(tables)
@@ -139,8 +156,15 @@ def heatmaps(tables, row_labels, col_labels, titles, out, suptitle=None, cmap="v
             for c in range(tab.shape[1]):
                 v = tab[r, c]
                 shade = abs(v) / span if diverging else (v - vmin) / span
-                ax.text(c, r, fmt.format(v), ha="center", va="center", fontsize=7,
-                        color="white" if (shade > 0.6 if diverging else shade > 0.55) else "black")
+                ax.text(
+                    c,
+                    r,
+                    fmt.format(v),
+                    ha="center",
+                    va="center",
+                    fontsize=7,
+                    color="white" if (shade > 0.6 if diverging else shade > 0.55) else "black",
+                )
         fig.colorbar(im, ax=ax, shrink=0.85, label=cbar_label)
     if suptitle:
         fig.suptitle(suptitle)
@@ -196,8 +220,9 @@ def time_series(result, out, title=None):
     return save(fig, out)
 
 
-def line_panels(panels, x, titles, out, xlabel, ylabel="P_T^form (m)", suptitle=None, logx=False, logy=False,
-                xticks=None):
+def line_panels(
+    panels, x, titles, out, xlabel, ylabel="P_T^form (m)", suptitle=None, logx=False, logy=False, xticks=None
+):
     """One panel per entry of ``panels`` (dicts label -> y over ``x``), lines with markers; NaN/inf gaps."""
     plt = _plt()
     n = len(panels)
@@ -278,8 +303,9 @@ def animate(result, out, fps: int = 25, speed: float = 4.0, progress=None, dpi: 
         glyphs.append(g)
     heads = [ax.plot([], [], "-", color="k", lw=1.2, zorder=4)[0] for _ in range(result.m)]
     clock = ax.text(0.02, 0.96, "", transform=ax.transAxes, va="top")
-    ax.set_title("mixed fleet: ▲ non-holonomic (unicycle, car-like), ● holonomic (omni, mecanum); "
-                 "x reference; grey: links")
+    ax.set_title(
+        "mixed fleet: ▲ non-holonomic (unicycle, car-like), ● holonomic (omni, mecanum); x reference; grey: links"
+    )
 
     def draw(n):
         k = frames[n]
@@ -288,7 +314,7 @@ def animate(result, out, fps: int = 25, speed: float = 4.0, progress=None, dpi: 
         for i in range(result.m):
             x, y, th = q[k, i]
             k0 = max(0, k - int(10 / ts))
-            trails[i].set_data(q[k0:k + 1, i, 0], q[k0:k + 1, i, 1])
+            trails[i].set_data(q[k0 : k + 1, i, 0], q[k0 : k + 1, i, 1])
             refs[i].set_data([qr[k, i, 0]], [qr[k, i, 1]])
             c, s = np.cos(th), np.sin(th)
             if not holonomic[i]:
@@ -312,8 +338,10 @@ def animate(result, out, fps: int = 25, speed: float = 4.0, progress=None, dpi: 
         try:
             import imageio_ffmpeg
         except ImportError as exc:
-            raise RuntimeError("MP4 output needs the optional 'video' extra (imageio-ffmpeg); "
-                               "write a .gif instead or install mixed_coord[video]") from exc
+            raise RuntimeError(
+                "MP4 output needs the optional 'video' extra (imageio-ffmpeg); "
+                "write a .gif instead or install mixed_coord[video]"
+            ) from exc
         mpl.rcParams["animation.ffmpeg_path"] = imageio_ffmpeg.get_ffmpeg_exe()
         writer = animation.FFMpegWriter(fps=fps)
     anim.save(str(out), writer=writer, dpi=dpi)
@@ -345,7 +373,7 @@ def analysis_figures(a: dict, out) -> list:
         fig, axes = plt.subplots(2, 1, figsize=(9, 6), sharex=True)
         for key, label in (("theorem1", "no delay"), ("theorem2", "uniform delay")):
             s = series[key]
-            axes[0].semilogy(s["t"], s["V"][:len(s["t"])], label=label)
+            axes[0].semilogy(s["t"], s["V"][: len(s["t"])], label=label)
             axes[1].plot(s["t"], s["phi"], label=label)
         axes[0].set_ylabel("V(t) = Σ eᵀe")
         axes[1].set_ylabel("φ(t) = −Σ eᵀc")
@@ -390,9 +418,21 @@ def scene_figure(markers, out=None, title=None, ax=None):
     for x in markers:
         if x.type == mk.ARROW:
             length, width = x.scale[0], x.scale[1]
-            ax.add_patch(FancyArrow(x.x, x.y, length * np.cos(x.theta), length * np.sin(x.theta), width=0.45 * width,
-                                    head_width=width, head_length=0.4 * length, length_includes_head=True,
-                                    color=x.color, zorder=3 if x.ns == mk.NS_ROBOTS else 2, lw=0))
+            ax.add_patch(
+                FancyArrow(
+                    x.x,
+                    x.y,
+                    length * np.cos(x.theta),
+                    length * np.sin(x.theta),
+                    width=0.45 * width,
+                    head_width=width,
+                    head_length=0.4 * length,
+                    length_includes_head=True,
+                    color=x.color,
+                    zorder=3 if x.ns == mk.NS_ROBOTS else 2,
+                    lw=0,
+                )
+            )
             xs.append(x.x)
             ys.append(x.y)
         elif x.type == mk.CYLINDER:
@@ -403,8 +443,9 @@ def scene_figure(markers, out=None, title=None, ax=None):
             c, s = np.cos(x.theta), np.sin(x.theta)
             hl, hw = 0.5 * x.scale[0], 0.5 * x.scale[1]
             corner = (x.x - c * hl + s * hw, x.y - s * hl - c * hw)
-            ax.add_patch(Rectangle(corner, x.scale[0], x.scale[1], angle=np.degrees(x.theta), color=x.color,
-                                   zorder=3, lw=0))
+            ax.add_patch(
+                Rectangle(corner, x.scale[0], x.scale[1], angle=np.degrees(x.theta), color=x.color, zorder=3, lw=0)
+            )
             xs.append(x.x)
             ys.append(x.y)
         elif x.type == mk.LINE_STRIP and x.points:
@@ -414,13 +455,25 @@ def scene_figure(markers, out=None, title=None, ax=None):
             p = np.asarray(x.points)[:, :2]
             cols = x.colors[::2] if x.colors else [x.color] * (len(p) // 2)
             lw = 1.6 if x.ns == mk.NS_LINKS else 1.4
-            ax.add_collection(LineCollection(p.reshape(-1, 2, 2), colors=cols, linewidths=lw,
-                                             zorder=4 if x.ns == mk.NS_HEADINGS else 2))
+            ax.add_collection(
+                LineCollection(
+                    p.reshape(-1, 2, 2), colors=cols, linewidths=lw, zorder=4 if x.ns == mk.NS_HEADINGS else 2
+                )
+            )
         elif x.type == mk.TEXT_VIEW_FACING:  # above the robot, as a 3D view shows it; on two lines here
             text = " ".join(x.text.split()).replace(", ", "\n")
-            ax.annotate(text, (x.x, x.y), xytext=(0, 14), textcoords="offset points", fontsize=6.5, ha="center",
-                        va="bottom", color=tuple(0.6 * v for v in x.color[:3]), zorder=5,
-                        bbox={"boxstyle": "round,pad=0.2", "fc": "white", "ec": "none", "alpha": 0.75})
+            ax.annotate(
+                text,
+                (x.x, x.y),
+                xytext=(0, 14),
+                textcoords="offset points",
+                fontsize=6.5,
+                ha="center",
+                va="bottom",
+                color=tuple(0.6 * v for v in x.color[:3]),
+                zorder=5,
+                bbox={"boxstyle": "round,pad=0.2", "fc": "white", "ec": "none", "alpha": 0.75},
+            )
     if xs:
         pad = 0.4
         ax.set_xlim(min(xs) - pad, max(xs) + pad)
@@ -429,10 +482,13 @@ def scene_figure(markers, out=None, title=None, ax=None):
     ax.set_xlabel("x (m), frame map")
     ax.set_ylabel("y (m)")
     ax.grid(True, alpha=0.3)
-    handles = [Line2D([], [], color=c[:3], lw=2, label=f"link {name}") for name, c in zip(mk.LINK_STATES,
-                                                                                        mk.LINK_COLOURS)]
-    handles += [Patch(color=(0.5, 0.5, 0.5, 0.35), label="reference (translucent arrow)"),
-                Line2D([], [], color="0.4", lw=1.2, label=f"trail ({mk.TRAIL_S:g} s)")]
+    handles = [
+        Line2D([], [], color=c[:3], lw=2, label=f"link {name}") for name, c in zip(mk.LINK_STATES, mk.LINK_COLOURS)
+    ]
+    handles += [
+        Patch(color=(0.5, 0.5, 0.5, 0.35), label="reference (translucent arrow)"),
+        Line2D([], [], color="0.4", lw=1.2, label=f"trail ({mk.TRAIL_S:g} s)"),
+    ]
     ax.legend(handles=handles, fontsize=7, loc="best")
     if title:
         ax.set_title(title, fontsize=10)

@@ -121,7 +121,7 @@ class FoxgloveClient:
             text = str(msg.get("message", ""))
             if text.startswith(UNKNOWN_CHANNEL):
                 try:
-                    cid = int(text[len(UNKNOWN_CHANNEL):])
+                    cid = int(text[len(UNKNOWN_CHANNEL) :])
                 except ValueError:
                     return
                 self.refused.append(cid)
@@ -138,9 +138,16 @@ class FoxgloveClient:
             self.times.append(struct.unpack_from("<Q", data, 1)[0])
         elif op == OP_PLAYBACK_STATE:
             status, current, speed, did_seek, n = struct.unpack_from("<BQfBI", data, 1)
-            rid = data[19:19 + n].decode()
-            self.states.append({"status": STATUS.get(status, status), "current_time": current, "speed": speed,
-                                "did_seek": bool(did_seek), "request_id": rid})
+            rid = data[19 : 19 + n].decode()
+            self.states.append(
+                {
+                    "status": STATUS.get(status, status),
+                    "current_time": current,
+                    "speed": speed,
+                    "did_seek": bool(did_seek),
+                    "request_id": rid,
+                }
+            )
 
     def wait_for(self, predicate, timeout_s: float) -> bool:
         """Receive frames until ``predicate()`` is true or ``timeout_s`` has passed; returns its last value."""
@@ -192,8 +199,11 @@ class FoxgloveClient:
     def playback(self, command: int, speed: float = 1.0, seek_ns: int | None = None, request_id: str = "") -> None:
         """Send a playback control request (play or pause, speed, optional seek to ``seek_ns``)."""
         rid = request_id.encode()
-        self.ws.send(bytes([OP_PLAYBACK_CONTROL]) + struct.pack("<BfBQI", command, speed, seek_ns is not None,
-                                                                seek_ns or 0, len(rid)) + rid)
+        self.ws.send(
+            bytes([OP_PLAYBACK_CONTROL])
+            + struct.pack("<BfBQI", command, speed, seek_ns is not None, seek_ns or 0, len(rid))
+            + rid
+        )
 
     def state_for(self, request_id: str) -> dict | None:
         return next((s for s in self.states if s["request_id"] == request_id), None)
@@ -237,8 +247,14 @@ class FoxgloveClient:
 # --- assertions shared by the live-view tests ---------------------------------------------------------------------
 
 
-def assert_tf_and_markers(c: FoxgloveClient, markers, exact_odom: bool, odom_topic: str = "/robot_1/odom",
-                          body_frame: str = "robot_1/base_link", world_frame: str = "map") -> None:
+def assert_tf_and_markers(
+    c: FoxgloveClient,
+    markers,
+    exact_odom: bool,
+    odom_topic: str = "/robot_1/odom",
+    body_frame: str = "robot_1/base_link",
+    world_frame: str = "map",
+) -> None:
     """/tf holds robot 1's body frame in the world frame; each MarkerArray decodes to stamped, framed markers.
     With ``exact_odom`` (a bag), the transform of robot 1 equals its odometry pose at the same stamp."""
     odom = {}
@@ -254,7 +270,7 @@ def assert_tf_and_markers(c: FoxgloveClient, markers, exact_odom: bool, odom_top
             tr = tf.transform.translation
             assert all(math.isfinite(v) for v in (tr.x, tr.y, tr.z))
             q = tf.transform.rotation
-            assert math.isclose(q.x ** 2 + q.y ** 2 + q.z ** 2 + q.w ** 2, 1.0, rel_tol=1e-9)
+            assert math.isclose(q.x**2 + q.y**2 + q.z**2 + q.w**2, 1.0, rel_tol=1e-9)
             p = odom.get((tf.header.stamp.sec, tf.header.stamp.nanosec))
             if exact_odom and p is not None:
                 assert (tr.x, tr.y) == (p.x, p.y)

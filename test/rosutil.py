@@ -30,8 +30,8 @@ class ChildProcess:
         self._out = tempfile.TemporaryFile(mode="w+", encoding="utf-8", errors="replace")
         self._err = tempfile.TemporaryFile(mode="w+", encoding="utf-8", errors="replace")
         self.proc = subprocess.Popen(
-            argv, env=env, stdin=subprocess.DEVNULL, stdout=self._out, stderr=self._err,
-            cwd=TEST_DIR)
+            argv, env=env, stdin=subprocess.DEVNULL, stdout=self._out, stderr=self._err, cwd=TEST_DIR
+        )
 
     @property
     def pid(self):
@@ -48,8 +48,8 @@ class ChildProcess:
         except subprocess.TimeoutExpired:
             self.stop()
             raise TimeoutError(
-                f"{self.name} (pid {self.pid}) did not exit within {timeout_s} s\n"
-                + self.describe()) from None
+                f"{self.name} (pid {self.pid}) did not exit within {timeout_s} s\n" + self.describe()
+            ) from None
 
     def stop(self, grace_s=5.0):
         """Stop the child: SIGINT, then SIGKILL after ``grace_s`` seconds."""
@@ -76,8 +76,10 @@ class ChildProcess:
 
     def describe(self):
         """Exit status and captured output, for assertion messages."""
-        return (f"--- {self.name} (pid {self.pid}) returncode={self.proc.returncode}\n"
-                f"--- stdout:\n{self.stdout()}\n--- stderr:\n{self.stderr()}")
+        return (
+            f"--- {self.name} (pid {self.pid}) returncode={self.proc.returncode}\n"
+            f"--- stdout:\n{self.stdout()}\n--- stderr:\n{self.stderr()}"
+        )
 
     def close(self):
         self.stop()
@@ -124,8 +126,10 @@ def message_to_dict(msg):
         if hasattr(value, "get_fields_and_field_types"):
             value = message_to_dict(value)
         elif isinstance(value, (list, tuple, array.array)) or hasattr(value, "tolist"):
-            value = [message_to_dict(v) if hasattr(v, "get_fields_and_field_types") else v
-                     for v in (value.tolist() if hasattr(value, "tolist") else value)]
+            value = [
+                message_to_dict(v) if hasattr(v, "get_fields_and_field_types") else v
+                for v in (value.tolist() if hasattr(value, "tolist") else value)
+            ]
         out[name] = value
     return out
 

@@ -33,9 +33,14 @@ def wrap(a):
 
 
 def centre(t):
-    return (A_ * math.sin(OM * t), B_ * math.sin(2 * OM * t),
-            A_ * OM * math.cos(OM * t), 2 * B_ * OM * math.cos(2 * OM * t),
-            -A_ * OM ** 2 * math.sin(OM * t), -4 * B_ * OM ** 2 * math.sin(2 * OM * t))
+    return (
+        A_ * math.sin(OM * t),
+        B_ * math.sin(2 * OM * t),
+        A_ * OM * math.cos(OM * t),
+        2 * B_ * OM * math.cos(2 * OM * t),
+        -A_ * OM**2 * math.sin(OM * t),
+        -4 * B_ * OM**2 * math.sin(2 * OM * t),
+    )
 
 
 def ref(i, t, formation):
@@ -103,7 +108,7 @@ def run(types, topology, formation, tau, steps=N):
                     u, s, r = 0.5, 0.0, 0.0
                 else:
                     vr = math.hypot(xd, yd)
-                    wr = (xd * ydd - yd * xdd) / vr ** 2
+                    wr = (xd * ydd - yd * xdd) / vr**2
                     sinc = math.sin(e[2]) / e[2] if e[2] != 0 else 1.0
                     u = vr * math.cos(e[2]) + KXU * e[0] + c[0]
                     r = wr + KYU * vr * e[1] * sinc + KTU * e[2] + c[1]
@@ -119,11 +124,14 @@ def run(types, topology, formation, tau, steps=N):
             z = r * h / 2
             sc = math.sin(z) / z if z != 0 else 1.0
             mid = TH + z
-            st[i] = [X + h * sc * (math.cos(mid) * u - math.sin(mid) * s),
-                     Y + h * sc * (math.sin(mid) * u + math.cos(mid) * s), TH + r * h]
+            st[i] = [
+                X + h * sc * (math.cos(mid) * u - math.sin(mid) * s),
+                Y + h * sc * (math.sin(mid) * u + math.cos(mid) * s),
+                TH + r * h,
+            ]
     pf = 0.0
     for i in range(m):
         for j in range(i + 1, m):
             dl = np.linalg.norm(rpos[:, i] - rpos[:, j], axis=1) - np.linalg.norm(pos[:, i] - pos[:, j], axis=1)
-            pf += math.sqrt(np.sum(dl ** 2) / (steps + 1))
+            pf += math.sqrt(np.sum(dl**2) / (steps + 1))
     return pf, pos

@@ -28,28 +28,48 @@ HEADER = {"stamp": {"sec": 12, "nanosec": 345_678_901}, "frame_id": "robot_2/bas
 # Non-default, non-round values so that a dropped or swapped field shows.
 SAMPLES = {
     "TrackingError": {
-        "header": HEADER, "robot_id": 2, "sequence": 2**40 + 7,
-        "sample_index": 123_456_789_012, "e_x": 0.125, "e_y": -3.5e-3,
-        "e_theta": 0.9 * math.pi, "frame": 1,
+        "header": HEADER,
+        "robot_id": 2,
+        "sequence": 2**40 + 7,
+        "sample_index": 123_456_789_012,
+        "e_x": 0.125,
+        "e_y": -3.5e-3,
+        "e_theta": 0.9 * math.pi,
+        "frame": 1,
     },
     "FormationMetrics": {
         "header": {"stamp": {"sec": 3, "nanosec": 250_000_000}, "frame_id": "map"},
-        "sample_index": 77, "p_form": 0.0421, "pair_i": [1, 1, 2], "pair_j": [2, 3, 3],
-        "pair_distance_errors": [0.01, -0.2, 3.5e-4], "lyapunov_v": 1.25,
-        "coupling_power": -0.03125, "samples": 78,
+        "sample_index": 77,
+        "p_form": 0.0421,
+        "pair_i": [1, 1, 2],
+        "pair_j": [2, 3, 3],
+        "pair_distance_errors": [0.01, -0.2, 3.5e-4],
+        "lyapunov_v": 1.25,
+        "coupling_power": -0.03125,
+        "samples": 78,
     },
     "StepDone": {
         "header": {"stamp": {"sec": 4, "nanosec": 5}, "frame_id": ""},
-        "node_id": 3, "node_name": "robot_3", "sample_index": 2**33 + 1,
+        "node_id": 3,
+        "node_name": "robot_3",
+        "sample_index": 2**33 + 1,
     },
     "LinkStats": {
         "header": {"stamp": {"sec": 9, "nanosec": 900}, "frame_id": ""},
-        "receiver": 2, "sender": 1, "delivered": 1000, "dropped": 7, "rejected": 1,
+        "receiver": 2,
+        "sender": 1,
+        "delivered": 1000,
+        "dropped": 7,
+        "rejected": 1,
         "last_delay_s": 0.15,
     },
     "PlantState": {
         "header": {"stamp": {"sec": 6, "nanosec": 123}, "frame_id": "map"},
-        "robot_id": 4, "sample_index": 2**35 + 3, "x": 1.25, "y": -0.375, "theta": 7.5,
+        "robot_id": 4,
+        "sample_index": 2**35 + 3,
+        "x": 1.25,
+        "y": -0.375,
+        "theta": 7.5,
         "twist": [0.5, -0.125, 0.0625],
     },
 }
@@ -57,28 +77,49 @@ SAMPLES = {
 # Field order matters: it is the CDR layout and part of the type hash.
 EXPECTED_FIELDS = {
     "TrackingError": [
-        ("header", "std_msgs/Header"), ("robot_id", "uint32"), ("sequence", "uint64"),
-        ("sample_index", "uint64"), ("e_x", "double"), ("e_y", "double"),
-        ("e_theta", "double"), ("frame", "uint8"),
+        ("header", "std_msgs/Header"),
+        ("robot_id", "uint32"),
+        ("sequence", "uint64"),
+        ("sample_index", "uint64"),
+        ("e_x", "double"),
+        ("e_y", "double"),
+        ("e_theta", "double"),
+        ("frame", "uint8"),
     ],
     "FormationMetrics": [
-        ("header", "std_msgs/Header"), ("sample_index", "uint64"), ("p_form", "double"),
-        ("pair_i", "sequence<uint32>"), ("pair_j", "sequence<uint32>"),
-        ("pair_distance_errors", "sequence<double>"), ("lyapunov_v", "double"),
-        ("coupling_power", "double"), ("samples", "uint32"),
+        ("header", "std_msgs/Header"),
+        ("sample_index", "uint64"),
+        ("p_form", "double"),
+        ("pair_i", "sequence<uint32>"),
+        ("pair_j", "sequence<uint32>"),
+        ("pair_distance_errors", "sequence<double>"),
+        ("lyapunov_v", "double"),
+        ("coupling_power", "double"),
+        ("samples", "uint32"),
     ],
     "StepDone": [
-        ("header", "std_msgs/Header"), ("node_id", "uint32"), ("node_name", "string"),
+        ("header", "std_msgs/Header"),
+        ("node_id", "uint32"),
+        ("node_name", "string"),
         ("sample_index", "uint64"),
     ],
     "LinkStats": [
-        ("header", "std_msgs/Header"), ("receiver", "uint32"), ("sender", "uint32"),
-        ("delivered", "uint64"), ("dropped", "uint64"), ("rejected", "uint64"),
+        ("header", "std_msgs/Header"),
+        ("receiver", "uint32"),
+        ("sender", "uint32"),
+        ("delivered", "uint64"),
+        ("dropped", "uint64"),
+        ("rejected", "uint64"),
         ("last_delay_s", "double"),
     ],
     "PlantState": [
-        ("header", "std_msgs/Header"), ("robot_id", "uint32"), ("sample_index", "uint64"), ("x", "double"),
-        ("y", "double"), ("theta", "double"), ("twist", "double[3]"),
+        ("header", "std_msgs/Header"),
+        ("robot_id", "uint32"),
+        ("sample_index", "uint64"),
+        ("x", "double"),
+        ("y", "double"),
+        ("theta", "double"),
+        ("twist", "double[3]"),
     ],
 }
 
@@ -193,14 +234,23 @@ def test_tracking_error_bytes_equal_rosbags(frame_id):
 
     typestore = rosbags_typestore()
     types = typestore.types
-    theirs = bytes(typestore.serialize_cdr(
-        types["mixed_coord_msgs/msg/TrackingError"](
-            header=types["std_msgs/msg/Header"](
-                stamp=types["builtin_interfaces/msg/Time"](sec=12, nanosec=345_678_901),
-                frame_id=frame_id),
-            robot_id=2, sequence=2**40 + 7, sample_index=123_456_789_012,
-            e_x=0.125, e_y=-3.5e-3, e_theta=0.9 * math.pi, frame=1),
-        "mixed_coord_msgs/msg/TrackingError"))
+    theirs = bytes(
+        typestore.serialize_cdr(
+            types["mixed_coord_msgs/msg/TrackingError"](
+                header=types["std_msgs/msg/Header"](
+                    stamp=types["builtin_interfaces/msg/Time"](sec=12, nanosec=345_678_901), frame_id=frame_id
+                ),
+                robot_id=2,
+                sequence=2**40 + 7,
+                sample_index=123_456_789_012,
+                e_x=0.125,
+                e_y=-3.5e-3,
+                e_theta=0.9 * math.pi,
+                frame=1,
+            ),
+            "mixed_coord_msgs/msg/TrackingError",
+        )
+    )
 
     assert len(ours) == len(theirs)
     assert ours[:4] == theirs[:4] == b"\x00\x01\x00\x00"  # CDR little endian
@@ -210,12 +260,10 @@ def test_tracking_error_bytes_equal_rosbags(frame_id):
     if frame_id == "robot_2/gps_ant":
         assert not padding
     assert all(theirs[i] == 0 for i in padding)
-    assert [b for i, b in enumerate(ours) if i not in padding] == \
-        [b for i, b in enumerate(theirs) if i not in padding]
+    assert [b for i, b in enumerate(ours) if i not in padding] == [b for i, b in enumerate(theirs) if i not in padding]
 
     # Each side decodes the other's bytes to the same values.
-    assert rosbags_to_dict(
-        typestore.deserialize_cdr(ours, "mixed_coord_msgs/msg/TrackingError"), values) == values
+    assert rosbags_to_dict(typestore.deserialize_cdr(ours, "mixed_coord_msgs/msg/TrackingError"), values) == values
     assert deserialize_message(theirs, msg_class("TrackingError")) == filled("TrackingError", values)
 
 
@@ -238,14 +286,14 @@ def test_type_hash_matches_rosidl(name):
     """
     # A venv with the PyPI wheels has no AMENT_PREFIX_PATH: it is its own prefix.
     prefixes = os.environ.get("AMENT_PREFIX_PATH") or sys.prefix
-    found = [Path(prefix) / "share" / "mixed_coord_msgs" / "msg" / f"{name}.json"
-             for prefix in prefixes.split(os.pathsep)]
+    found = [
+        Path(prefix) / "share" / "mixed_coord_msgs" / "msg" / f"{name}.json" for prefix in prefixes.split(os.pathsep)
+    ]
     found = [path for path in found if path.is_file()]
     assert found, f"{name}.json not installed under {prefixes}"
     description = json.loads(found[0].read_text())
     hashes = {entry["type_name"]: entry["hash_string"] for entry in description["type_hashes"]}
-    assert rosbags_typestore().hash_rihs01(f"mixed_coord_msgs/msg/{name}") == \
-        hashes[f"mixed_coord_msgs/msg/{name}"]
+    assert rosbags_typestore().hash_rihs01(f"mixed_coord_msgs/msg/{name}") == hashes[f"mixed_coord_msgs/msg/{name}"]
 
 
 # --- (c) on the wire ---------------------------------------------------------
@@ -254,13 +302,21 @@ def test_type_hash_matches_rosidl(name):
 def test_tracking_error_between_two_processes(ros_env):
     values = SAMPLES["TrackingError"]
     topic = "/robot_2/tracking_error"
-    with start_python("msg_peer.py", "sub", "mixed_coord_msgs/msg/TrackingError", topic, 30,
-                      env=ros_env, name="subscriber") as sub:
-        assert wait_until(lambda: "READY" in sub.stdout() or sub.proc.poll() is not None, 30), \
-            sub.describe()
+    with start_python(
+        "msg_peer.py", "sub", "mixed_coord_msgs/msg/TrackingError", topic, 30, env=ros_env, name="subscriber"
+    ) as sub:
+        assert wait_until(lambda: "READY" in sub.stdout() or sub.proc.poll() is not None, 30), sub.describe()
         assert sub.proc.poll() is None, sub.describe()
-        with start_python("msg_peer.py", "pub", "mixed_coord_msgs/msg/TrackingError", topic,
-                          json.dumps(values), 60, env=ros_env, name="publisher") as pub:
+        with start_python(
+            "msg_peer.py",
+            "pub",
+            "mixed_coord_msgs/msg/TrackingError",
+            topic,
+            json.dumps(values),
+            60,
+            env=ros_env,
+            name="publisher",
+        ) as pub:
             returncode = sub.wait(timeout_s=40)
             assert returncode == 0, sub.describe() + "\n" + pub.describe()
         received = json.loads(sub.stdout().strip().splitlines()[-1])

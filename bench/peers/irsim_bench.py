@@ -64,9 +64,7 @@ def centre(t: float):
     """c(t), ċ(t), c̈(t) of the lemniscate of Gerono."""
     s1, c1 = math.sin(OMEGA * t), math.cos(OMEGA * t)
     s2, c2 = math.sin(2 * OMEGA * t), math.cos(2 * OMEGA * t)
-    return ((A * s1, B * s2),
-            (A * OMEGA * c1, 2 * B * OMEGA * c2),
-            (-A * OMEGA**2 * s1, -4 * B * OMEGA**2 * s2))
+    return ((A * s1, B * s2), (A * OMEGA * c1, 2 * B * OMEGA * c2), (-A * OMEGA**2 * s1, -4 * B * OMEGA**2 * s2))
 
 
 def reference(t: float):
@@ -109,7 +107,9 @@ def world_config() -> dict:
     """The IR-SIM world as a YAML document (written as JSON, which YAML reads)."""
     return {
         "world": {
-            "height": 10, "width": 10, "offset": [-5, -5],
+            "height": 10,
+            "width": 10,
+            "offset": [-5, -5],
             "step_time": TS,
             "sample_time": TS,
             "collision_mode": "unobstructed",  # the paper study has no collisions
@@ -161,8 +161,12 @@ def run_loop(env, robots, steps: int, record: bool = False):
             if record:
                 max_v, max_w = max(max_v, abs(v)), max(max_w, abs(w))
         if record:
-            errs.append(max(math.hypot(cx + d[0] - r.state[0, 0], cy + d[1] - r.state[1, 0])
-                            for r, d in zip(robots, OFFSETS, strict=True)))
+            errs.append(
+                max(
+                    math.hypot(cx + d[0] - r.state[0, 0], cy + d[1] - r.state[1, 0])
+                    for r, d in zip(robots, OFFSETS, strict=True)
+                )
+            )
             track.append([(r.state[0, 0], r.state[1, 0]) for r in robots])
         step(actions)
     if record:
@@ -172,8 +176,9 @@ def run_loop(env, robots, steps: int, record: bool = False):
 
 def position_errors(robots, t: float):
     cx, cy, _, _, _ = reference(t)
-    return [math.hypot(cx + d[0] - r.state[0, 0], cy + d[1] - r.state[1, 0])
-            for r, d in zip(robots, OFFSETS, strict=True)]
+    return [
+        math.hypot(cx + d[0] - r.state[0, 0], cy + d[1] - r.state[1, 0]) for r, d in zip(robots, OFFSETS, strict=True)
+    ]
 
 
 def exact_zoh_errors(steps: int):
@@ -205,6 +210,7 @@ def irsim_version() -> str:
     if v:
         return str(v)
     from importlib.metadata import version
+
     return version("ir-sim")
 
 
@@ -244,8 +250,11 @@ def main(argv=None) -> int:
         env.end(0)
 
     exact, exact_track = exact_zoh_errors(args.steps)
-    deviation = max(math.hypot(a[0] - b[0], a[1] - b[1])
-                    for ra, rb in zip(track, exact_track, strict=True) for a, b in zip(ra, rb, strict=True))
+    deviation = max(
+        math.hypot(a[0] - b[0], a[1] - b[1])
+        for ra, rb in zip(track, exact_track, strict=True)
+        for a, b in zip(ra, rb, strict=True)
+    )
     after = int(round(5.0 / TS))  # "after the start": from t = 5 s on
     med = statistics.median(seconds)
     out = {

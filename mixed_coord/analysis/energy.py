@@ -22,7 +22,7 @@ def quiet_mask(sc: Scenario, n: int) -> np.ndarray:
     """(n,) True at samples k < n where no perturbation is active."""
     mask = np.ones(n, dtype=bool)
     for p in sc.perturbations:
-        mask[p.start_step:min(p.stop_step, n)] = False
+        mask[p.start_step : min(p.stop_step, n)] = False
     return mask
 
 
@@ -47,7 +47,9 @@ def energy_of(sc: Scenario, result) -> dict:
     quiet = quiet_mask(sc, n)
     aq = np.abs(phi[quiet])
     out = {
-        "t": result.t[:n], "V": V, "phi": phi,
+        "t": result.t[:n],
+        "V": V,
+        "phi": phi,
         "max_abs_phi": float(np.abs(phi).max()) if n else 0.0,
         "int_abs_phi": float(np.abs(phi).sum() * sc.ts_s),
         "quiet_samples": int(quiet.sum()),
@@ -55,7 +57,8 @@ def energy_of(sc: Scenario, result) -> dict:
         "quiet_int_abs_phi": float(aq.sum() * sc.ts_s),
         "V_max": float(V.max()) if V.size else 0.0,
         "V_end": float(V[-1]) if V.size else 0.0,
-        "scale": scale, "rounding": float(rounding),
+        "scale": scale,
+        "rounding": float(rounding),
         "status": result.meta.get("status", "completed"),
     }
     out["holds"] = bool(out["quiet_max_abs_phi"] <= rounding)
@@ -72,8 +75,10 @@ def theorem_runs(sc: Scenario, simulate=None) -> dict:
         from ..sim.engine import simulate
     own = set(sc.link_delay_steps)
     d2 = next(iter(own)) if len(own) == 1 and next(iter(own)) > 0 and not sc.channels.random else 1
-    cases = {"theorem1": (0, variant(sc, uniform_delay_overrides(sc, 0))),
-             "theorem2": (d2, variant(sc, uniform_delay_overrides(sc, d2)))}
+    cases = {
+        "theorem1": (0, variant(sc, uniform_delay_overrides(sc, 0))),
+        "theorem2": (d2, variant(sc, uniform_delay_overrides(sc, d2))),
+    }
     out = {}
     for key, (d, s) in cases.items():
         r = simulate(s)
@@ -83,29 +88,44 @@ def theorem_runs(sc: Scenario, simulate=None) -> dict:
         out[key] = en
     out["symmetric_gains"] = bool(sc.topology.is_symmetric)
     out["law"] = sc.coupling_law
-    out["scenario_is"] = ("theorem1" if set(sc.link_delay_steps) <= {0} and not sc.channels.random else
-                          "theorem2" if len(own) == 1 and not sc.channels.random else "neither")
+    out["scenario_is"] = (
+        "theorem1"
+        if set(sc.link_delay_steps) <= {0} and not sc.channels.random
+        else "theorem2"
+        if len(own) == 1 and not sc.channels.random
+        else "neither"
+    )
     return out
 
 
 def theorem_statement(th: dict) -> list[str]:
     """Plain sentences: does φ ≡ 0 hold, and by how much does it fail."""
     lines = []
-    for key, name, cond in (("theorem1", "Theorem 1", "without delay"),
-                            ("theorem2", "Theorem 2", "with a uniform delay")):
+    for key, name, cond in (
+        ("theorem1", "Theorem 1", "without delay"),
+        ("theorem2", "Theorem 2", "with a uniform delay"),
+    ):
         en = th[key]
-        what = (f"{name}'s identity φ ≡ 0 ({cond}, τ = {en['tau_s']:g} s = {en['delay_samples']} samples, "
-                f"law {th['law']}): ")
+        what = (
+            f"{name}'s identity φ ≡ 0 ({cond}, τ = {en['tau_s']:g} s = {en['delay_samples']} samples, "
+            f"law {th['law']}): "
+        )
         if en["holds"]:
-            what += (f"HOLDS to rounding on the {en['quiet_samples']} samples with no perturbation active "
-                     f"(max |φ| = {en['quiet_max_abs_phi']:.3g} <= {en['rounding']:.3g}, 1000 eps x the largest "
-                     f"|e c| product)")
+            what += (
+                f"HOLDS to rounding on the {en['quiet_samples']} samples with no perturbation active "
+                f"(max |φ| = {en['quiet_max_abs_phi']:.3g} <= {en['rounding']:.3g}, 1000 eps x the largest "
+                f"|e c| product)"
+            )
         else:
-            what += (f"FAILS: max |φ| = {en['quiet_max_abs_phi']:.4g}, ∫|φ| dt = {en['quiet_int_abs_phi']:.4g} "
-                     f"over the samples with no perturbation active (rounding would be {en['rounding']:.3g})")
-        what += (f"; over the whole run (perturbations included) max |φ| = {en['max_abs_phi']:.4g}, "
-                 f"∫|φ| dt = {en['int_abs_phi']:.4g}; V from {en['V'][0]:.4g} to {en['V_end']:.4g} "
-                 f"(max {en['V_max']:.4g}); run {en['status']}")
+            what += (
+                f"FAILS: max |φ| = {en['quiet_max_abs_phi']:.4g}, ∫|φ| dt = {en['quiet_int_abs_phi']:.4g} "
+                f"over the samples with no perturbation active (rounding would be {en['rounding']:.3g})"
+            )
+        what += (
+            f"; over the whole run (perturbations included) max |φ| = {en['max_abs_phi']:.4g}, "
+            f"∫|φ| dt = {en['int_abs_phi']:.4g}; V from {en['V'][0]:.4g} to {en['V_end']:.4g} "
+            f"(max {en['V_max']:.4g}); run {en['status']}"
+        )
         lines.append(what)
     if not th["symmetric_gains"]:
         lines.append("The gains are not symmetric: the theorems' premise k^ij = k^ji does not hold here.")

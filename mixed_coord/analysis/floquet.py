@@ -91,8 +91,9 @@ def horizon(sc: Scenario) -> dict:
     dq = ref.q_ref[H] - ref.q_ref[0]
     dq[:, 2] = np.angle(np.exp(1j * dq[:, 2]))
     scale = 1.0 + float(np.max(np.abs(ref.q_ref[: H + 1, :, :2])))
-    if (np.max(np.abs(dq)) > 1e-9 * scale
-            or np.max(np.abs(ref.qdot_ref[H] - ref.qdot_ref[0])) > 1e-9 * (1.0 + np.max(np.abs(ref.qdot_ref)))):
+    if np.max(np.abs(dq)) > 1e-9 * scale or np.max(np.abs(ref.qdot_ref[H] - ref.qdot_ref[0])) > 1e-9 * (
+        1.0 + np.max(np.abs(ref.qdot_ref))
+    ):
         out["note"] = "the fleet reference does not repeat after the path period: the horizon is the run"
         return out
     out.update(H=H, periodic=True, scenario=cover)
@@ -118,18 +119,18 @@ def blocks_at_all_samples(step: StepMap, ks, eps: float = 1e-5, chunk: int = 500
     E = np.empty((K, nq, ne))
     S = np.empty((K, 2 * m, nq))
     for a in range(0, K, chunk):
-        kk = ks[a:a + chunk]
+        kk = ks[a : a + chunk]
         c = kk.size
         dq = np.broadcast_to(P[:, :nq].reshape(1, 2 * n, m, 3), (c, 2 * n, m, 3))
         enb = np.broadcast_to(P[:, nq:].reshape(1, 2 * n, L, 2), (c, 2 * n, L, 2))
         nxt, sh = step(kk, dq, enb)
         F = nxt.reshape(c, 2 * n, nq)
         G = sh.reshape(c, 2 * n, 2 * m)
-        J = np.swapaxes(F[:, :n] - F[:, n:], 1, 2) / (2 * eps)      # (c, 3m, n)
-        Sd = np.swapaxes(G[:, :n] - G[:, n:], 1, 2) / (2 * eps)     # (c, 2m, n)
-        A[a:a + c] = J[:, :, :nq]
-        E[a:a + c] = J[:, :, nq:]
-        S[a:a + c] = Sd[:, :, :nq]
+        J = np.swapaxes(F[:, :n] - F[:, n:], 1, 2) / (2 * eps)  # (c, 3m, n)
+        Sd = np.swapaxes(G[:, :n] - G[:, n:], 1, 2) / (2 * eps)  # (c, 2m, n)
+        A[a : a + c] = J[:, :, :nq]
+        E[a : a + c] = J[:, :, nq:]
+        S[a : a + c] = Sd[:, :, :nq]
     return A, E, S
 
 
@@ -148,7 +149,7 @@ def predict_rotations_all(sc: Scenario, ks, delays):
         ok = ks - d >= 0
         a = np.where(ok, th[ks, j] - th[np.maximum(ks - d, 0), j], 0.0)
         c, s = np.cos(a), np.sin(a)
-        out[:, l] = np.stack([np.stack([c, s], -1), np.stack([-s, c], -1)], -2)   # R(a)ᵀ, as rotate_inv
+        out[:, l] = np.stack([np.stack([c, s], -1), np.stack([-s, c], -1)], -2)  # R(a)ᵀ, as rotate_inv
     return out
 
 
@@ -163,16 +164,16 @@ def structured_maps(A, E, S, links, delays, rotations=None):
     m2 = S.shape[1]
     B: dict[int, np.ndarray] = {}
     for l, ((_, j), d) in enumerate(zip(links, delays)):
-        El = E[:, :, 2 * l:2 * l + 2]
+        El = E[:, :, 2 * l : 2 * l + 2]
         if rotations is not None:
             El = El @ rotations[:, l]
         d = int(d)
         if d == 0:
-            A1 += El @ S[:, 2 * j:2 * j + 2]
+            A1 += El @ S[:, 2 * j : 2 * j + 2]
         else:
             if d not in B:
                 B[d] = np.zeros((K, nq, m2))
-            B[d][:, :, 2 * j:2 * j + 2] += El
+            B[d][:, :, 2 * j : 2 * j + 2] += El
     return A1, B, S
 
 
@@ -207,10 +208,14 @@ def _openblas():
             import os
 
             here = os.path.dirname(np.__file__)
-            for f in sorted(glob.glob(os.path.join(here, os.pardir, "numpy.libs", "libscipy_openblas*"))
-                            + glob.glob(os.path.join(here, ".dylibs", "libscipy_openblas*"))):
+            for f in sorted(
+                glob.glob(os.path.join(here, os.pardir, "numpy.libs", "libscipy_openblas*"))
+                + glob.glob(os.path.join(here, ".dylibs", "libscipy_openblas*"))
+            ):
                 cand = ctypes.CDLL(f)
-                if hasattr(cand, "scipy_openblas_set_num_threads64_") and hasattr(cand, "scipy_openblas_get_num_threads64_"):
+                if hasattr(cand, "scipy_openblas_set_num_threads64_") and hasattr(
+                    cand, "scipy_openblas_get_num_threads64_"
+                ):
                     lib = cand
                     break
         except OSError:  # pragma: no cover - no such library: leave BLAS alone
@@ -227,10 +232,16 @@ def _spectrum(Phi, log_scale: float, K: int) -> dict:
         logs = np.log(amu) + log_scale
     log_rho = float(logs[0]) if n else -math.inf
     top = mu[np.argsort(-np.abs(mu))][:1]
-    return {"states": int(n), "samples": int(K), "log_rho": log_rho, "lambda_max": log_rho / K,
-            "rho_bar": math.exp(log_rho / K), "rho": math.exp(log_rho) if log_rho < 700 else math.inf,
-            "dominant_is_real": bool(top.size and abs(top[0].imag) <= 1e-12 * abs(top[0])),
-            "log_multipliers": [float(v) for v in logs[:8]]}
+    return {
+        "states": int(n),
+        "samples": int(K),
+        "log_rho": log_rho,
+        "lambda_max": log_rho / K,
+        "rho_bar": math.exp(log_rho / K),
+        "rho": math.exp(log_rho) if log_rho < 700 else math.inf,
+        "dominant_is_real": bool(top.size and abs(top[0].imag) <= 1e-12 * abs(top[0])),
+        "log_multipliers": [float(v) for v in logs[:8]],
+    }
 
 
 class _Basis:
@@ -297,9 +308,9 @@ def monodromy(A1, B: dict, C, rescale: int = RESCALE, reorth: int | None = None,
     q = Z[0, :nq]
     q[:, :nq] = np.eye(nq)
     buf = Z[0, nq:].reshape(D, m2, n) if D else None
-    for d in range(1, D + 1):                     # canonical order (δq_0, s_{−1}, …, s_{−D}); slot of s_k: k mod D
+    for d in range(1, D + 1):  # canonical order (δq_0, s_{−1}, …, s_{−D}); slot of s_k: k mod D
         c0 = nq + (d - 1) * m2
-        buf[(-d) % D][:, c0:c0 + m2] = np.eye(m2)
+        buf[(-d) % D][:, c0 : c0 + m2] = np.eye(m2)
     basis = _Basis(Z, rescale, reorth)
     items = sorted(B.items())
     qn = np.empty((nq, n))
@@ -351,7 +362,7 @@ def uniform_delay_rates(A, Bs, C, delays, rescale: int = RESCALE, reorth: int | 
     ring = Z[:, nq:].reshape(G, R, m2, n)
     for d in range(1, R + 1):
         c0 = nq + (d - 1) * m2
-        ring[:, (-d) % R, :, c0:c0 + m2] = np.eye(m2)
+        ring[:, (-d) % R, :, c0 : c0 + m2] = np.eye(m2)
     basis = _Basis(Z, rescale, reorth)
     gi = np.arange(G)
     with single_thread_blas():
@@ -381,10 +392,10 @@ def sender_sum(E, links, m: int, rotations=None):
     K, nq, _ = E.shape
     Bs = np.zeros((K, nq, 2 * m))
     for l, (_, j) in enumerate(links):
-        El = E[:, :, 2 * l:2 * l + 2]
+        El = E[:, :, 2 * l : 2 * l + 2]
         if rotations is not None:
             El = El @ rotations[:, l]
-        Bs[:, :, 2 * j:2 * j + 2] += El
+        Bs[:, :, 2 * j : 2 * j + 2] += El
     return Bs
 
 
@@ -428,8 +439,9 @@ class PeriodicLoop:
         return self._blocks[key]
 
     def _rotations(self, delays):
-        return (predict_rotations_all(self.cover, self.ks, delays)
-                if self.sc.channels.stale_policy == "predict" else None)
+        return (
+            predict_rotations_all(self.cover, self.ks, delays) if self.sc.channels.stale_policy == "predict" else None
+        )
 
     def rate(self, delays) -> dict:
         """:func:`monodromy` for these link delays (one per link), cached."""
@@ -453,7 +465,7 @@ class PeriodicLoop:
             groups: dict = {}
             for d in todo:
                 groups.setdefault(tuple(bool(b) for b in self.present([d] * L)), []).append(d)
-            for key, group in groups.items():
+            for group in groups.values():
                 A, E, S = self.blocks([group[0]] * L)
                 Bs = sender_sum(E, self.sc.topology.links, self.sc.m)
                 for r in uniform_delay_rates(A, Bs, S, group, self.rescale, self.reorth):

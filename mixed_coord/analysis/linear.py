@@ -131,9 +131,13 @@ class StepMap:
                 if not self.present[l]:
                     continue
                 i = r[l]
-                cx, cy = step.coupling(self.fn, ex[..., i], ey[..., i],
-                                       [(nx_[..., l], ny_[..., l], self.gains[l, 0], self.gains[l, 1])],
-                                       sc.coupling_saturation_m)
+                cx, cy = step.coupling(
+                    self.fn,
+                    ex[..., i],
+                    ey[..., i],
+                    [(nx_[..., l], ny_[..., l], self.gains[l, 0], self.gains[l, 1])],
+                    sc.coupling_saturation_m,
+                )
                 c[..., i, 0] += cx
                 c[..., i, 1] += cy
         out = np.empty_like(np.asarray(dq, float))
@@ -146,8 +150,18 @@ class StepMap:
             # the previous input of a stateful model (a steering-rate limit): the reference's own input at t_k,
             # so the limit does not bind for small deviations
             prev = model.input_of(ref[0], 0.0 * ref[0], ref[1]) if model.stateful else model.initial_input()
-            inp = step.command(model, e, ref, sc.law_gains(i), (c[..., i, 0], c[..., i, 1]), th[..., i], wheel,
-                               prev, sc.ts_s, model.has_limits)
+            inp = step.command(
+                model,
+                e,
+                ref,
+                sc.law_gains(i),
+                (c[..., i, 0], c[..., i, 1]),
+                th[..., i],
+                wheel,
+                prev,
+                sc.ts_s,
+                model.has_limits,
+            )
             twist = model.twist_of(inp)
             nx, ny, nth = step.advance(x[..., i], y[..., i], th[..., i], twist, sc.ts_s)
             out[..., i, 0] = nx - qn[..., i, 0]
@@ -180,8 +194,8 @@ def frozen_blocks(step: StepMap, k: int, eps: float = 1e-5) -> Blocks:
     nxt, sh = step(k, dq, enb)
     F = nxt.reshape(2 * n, nq)
     G = sh.reshape(2 * n, 2 * m)
-    J = (F[:n] - F[n:]).T / (2 * eps)            # (3m, n)
-    Sd = (G[:n] - G[n:]).T / (2 * eps)           # (2m, n)
+    J = (F[:n] - F[n:]).T / (2 * eps)  # (3m, n)
+    Sd = (G[:n] - G[n:]).T / (2 * eps)  # (2m, n)
     return Blocks(k, J[:, :nq], J[:, nq:], Sd[:, :nq], step.links)
 
 
@@ -189,15 +203,20 @@ def predict_rotations(sc: Scenario, k: int, delays) -> list:
     """Per link, the 2×2 matrix the 'predict' stale policy applies to a value d_l samples old (else I)."""
     out = []
     th = sc.reference.q_ref[:, :, 2]
-    for (r, j), d in zip(sc.topology.links, delays):
-        turn = (sc.channels.stale_policy == "predict" and d > 0 and not sc.models[j].holonomic
-                and sc.sharing == "as-measured" and k - d >= 0)
+    for (_, j), d in zip(sc.topology.links, delays):
+        turn = (
+            sc.channels.stale_policy == "predict"
+            and d > 0
+            and not sc.models[j].holonomic
+            and sc.sharing == "as-measured"
+            and k - d >= 0
+        )
         if not turn:
             out.append(np.eye(2))
             continue
         a = th[k, j] - th[k - d, j]
         c, s = np.cos(a), np.sin(a)
-        out.append(np.array([[c, s], [-s, c]]))           # R(a)ᵀ, as rotate_inv
+        out.append(np.array([[c, s], [-s, c]]))  # R(a)ᵀ, as rotate_inv
     return out
 
 
@@ -206,10 +225,10 @@ def delay_polynomial(blocks: Blocks, delays, rotations=None):
     A1 = blocks.A.copy()
     Ms: dict[int, np.ndarray] = {}
     for l, ((_, j), d) in enumerate(zip(blocks.links, delays)):
-        El = blocks.E[:, 2 * l:2 * l + 2]
+        El = blocks.E[:, 2 * l : 2 * l + 2]
         if rotations is not None:
             El = El @ rotations[l]
-        term = El @ blocks.S[2 * j:2 * j + 2]
+        term = El @ blocks.S[2 * j : 2 * j + 2]
         if d == 0:
             A1 += term
         else:
@@ -227,19 +246,19 @@ def augmented(blocks: Blocks, delays, rotations=None) -> np.ndarray:
     J = np.zeros((n, n))
     J[:nq, :nq] = blocks.A
     for l, ((_, j), d) in enumerate(zip(blocks.links, used)):
-        El = blocks.E[:, 2 * l:2 * l + 2]
+        El = blocks.E[:, 2 * l : 2 * l + 2]
         if rotations is not None:
             El = El @ rotations[l]
         if d == 0:
-            J[:nq, :nq] += El @ blocks.S[2 * j:2 * j + 2]
+            J[:nq, :nq] += El @ blocks.S[2 * j : 2 * j + 2]
         else:
             c0 = nq + (d - 1) * m2 + 2 * j
-            J[:nq, c0:c0 + 2] += El
+            J[:nq, c0 : c0 + 2] += El
     if D:
-        J[nq:nq + m2, :nq] = blocks.S
+        J[nq : nq + m2, :nq] = blocks.S
         for b in range(1, D):
             r0 = nq + b * m2
-            J[r0:r0 + m2, r0 - m2:r0] = np.eye(m2)
+            J[r0 : r0 + m2, r0 - m2 : r0] = np.eye(m2)
     return J
 
 
@@ -289,8 +308,11 @@ def count_outside(A1, Ms, radius: float = 1.0, max_points: int = 4_000_000) -> i
         s2, l2, v2 = _phase_and_speed(A1, Ms, rad * np.exp(1j * mids))
         order = np.argsort(np.concatenate([om, mids]), kind="stable")
         om = np.concatenate([om, mids])[order]
-        sign, logabs, speed = (np.concatenate([sign, s2])[order], np.concatenate([logabs, l2])[order],
-                               np.concatenate([speed, v2])[order])
+        sign, logabs, speed = (
+            np.concatenate([sign, s2])[order],
+            np.concatenate([logabs, l2])[order],
+            np.concatenate([speed, v2])[order],
+        )
     raise RuntimeError("the argument-principle count did not resolve (a root lies within rounding of the circle)")
 
 

@@ -30,10 +30,17 @@ import numpy as np
 
 from ..core.scenario import Scenario
 from .floquet import PeriodicLoop, single_thread_blas
-from .linear import (DENSE_MAX_STATES, StepMap, delay_independent_bound, frozen_blocks, is_stable,
-                     predict_rotations, sample_grid, spectral_radius)
+from .linear import (
+    DENSE_MAX_STATES,
+    StepMap,
+    delay_independent_bound,
+    frozen_blocks,
+    is_stable,
+    predict_rotations,
+    sample_grid,
+    spectral_radius,
+)
 from .variants import uniform_delay_overrides, variant
-
 
 #: Angles on |z| = 1 of the small-gain bound's first grid (refined around its largest values).
 SMALL_GAIN_POINTS = 1024
@@ -98,35 +105,66 @@ def frozen_delay_margin(loop: FrozenLoop, max_delay: int = 200) -> dict:
     out = {"law": loop.law, "max_delay": int(max_delay), "grid_samples": int(loop.times.size)}
     if L == 0:
         rho = float(loop.radii([]).max())
-        out.update(found=False, margin_samples=None, margin_s=None, first_unstable=None, rho_at_margin=rho,
-                   rho_at_next=None, scanned_to=None, rho_by_delay={},
-                   reason="the graph has no links: there is no delay to destabilise")
+        out.update(
+            found=False,
+            margin_samples=None,
+            margin_s=None,
+            first_unstable=None,
+            rho_at_margin=rho,
+            rho_at_next=None,
+            scanned_to=None,
+            rho_by_delay={},
+            reason="the graph has no links: there is no delay to destabilise",
+        )
         return out
     rho0 = loop.radii([0] * L)
     by_d = {0: float(rho0.max())}
     if rho0.max() >= 1.0:
-        out.update(found=True, margin_samples=None, margin_s=None, first_unstable=0, rho_at_margin=None,
-                   rho_at_next=float(rho0.max()), scanned_to=0, rho_by_delay=by_d,
-                   reason=f"the linearisation is unstable already without delay (largest frozen-time ρ = "
-                          f"{rho0.max():.6f} at t = {loop.times[int(np.argmax(rho0))] * sc.ts_s:g} s)")
+        out.update(
+            found=True,
+            margin_samples=None,
+            margin_s=None,
+            first_unstable=0,
+            rho_at_margin=None,
+            rho_at_next=float(rho0.max()),
+            scanned_to=0,
+            rho_by_delay=by_d,
+            reason=f"the linearisation is unstable already without delay (largest frozen-time ρ = "
+            f"{rho0.max():.6f} at t = {loop.times[int(np.argmax(rho0))] * sc.ts_s:g} s)",
+        )
         return out
     if loop.coupling_first_order_zero() and sc.channels.stale_policy != "drop-after-age":
-        out.update(found=False, margin_samples=None, margin_s=None, first_unstable=None,
-                   rho_at_margin=float(rho0.max()), rho_at_next=None, scanned_to=int(max_delay),
-                   rho_by_delay=by_d,
-                   reason=f"none found up to {max_delay} samples: the coupling law vanishes to first order "
-                          "(∂c/∂e = 0 at zero error), so the linearisation is the uncoupled loop whatever the "
-                          f"delay (largest frozen-time ρ = {rho0.max():.6f} for every d)")
+        out.update(
+            found=False,
+            margin_samples=None,
+            margin_s=None,
+            first_unstable=None,
+            rho_at_margin=float(rho0.max()),
+            rho_at_next=None,
+            scanned_to=int(max_delay),
+            rho_by_delay=by_d,
+            reason=f"none found up to {max_delay} samples: the coupling law vanishes to first order "
+            "(∂c/∂e = 0 at zero error), so the linearisation is the uncoupled loop whatever the "
+            f"delay (largest frozen-time ρ = {rho0.max():.6f} for every d)",
+        )
         return out
     if sc.channels.stale_policy != "drop-after-age":
         bound = max(delay_independent_bound(b, SMALL_GAIN_POINTS) for b in loop.blocks([1] * L))
         out["small_gain_bound"] = float(bound)
         if bound < 1.0:
-            out.update(found=False, margin_samples=None, margin_s=None, first_unstable=None,
-                       rho_at_margin=None, rho_at_next=None, scanned_to=int(max_delay), rho_by_delay=by_d,
-                       reason=f"none found up to {max_delay} samples, and none exists: stable for every uniform "
-                              f"delay (ρ(A) < 1 and max over |z| = 1 of ρ((zI − A)⁻¹M) = {bound:.4f} < 1 at every "
-                              "grid sample)")
+            out.update(
+                found=False,
+                margin_samples=None,
+                margin_s=None,
+                first_unstable=None,
+                rho_at_margin=None,
+                rho_at_next=None,
+                scanned_to=int(max_delay),
+                rho_by_delay=by_d,
+                reason=f"none found up to {max_delay} samples, and none exists: stable for every uniform "
+                f"delay (ρ(A) < 1 and max over |z| = 1 of ρ((zI − A)⁻¹M) = {bound:.4f} < 1 at every "
+                "grid sample)",
+            )
             return out
     order = list(np.argsort(-rho0))
     prev_ok = 0
@@ -149,18 +187,33 @@ def frozen_delay_margin(loop: FrozenLoop, max_delay: int = 200) -> dict:
             order.insert(0, bad)
             nxt = _rho_report(loop, delays, [bad])
             at_m = _rho_report(loop, [prev_ok] * L, None if _dense(sc, prev_ok) else [bad])
-            out.update(found=True, margin_samples=prev_ok, margin_s=prev_ok * sc.ts_s, first_unstable=d,
-                       rho_at_margin=at_m, rho_at_next=nxt, scanned_to=d, rho_by_delay=by_d,
-                       unstable_at_t_s=float(loop.times[bad] * sc.ts_s),
-                       reason=f"stable for d = 0..{prev_ok}, unstable at d = {d} samples "
-                              f"(first at t = {loop.times[bad] * sc.ts_s:g} s)")
+            out.update(
+                found=True,
+                margin_samples=prev_ok,
+                margin_s=prev_ok * sc.ts_s,
+                first_unstable=d,
+                rho_at_margin=at_m,
+                rho_at_next=nxt,
+                scanned_to=d,
+                rho_by_delay=by_d,
+                unstable_at_t_s=float(loop.times[bad] * sc.ts_s),
+                reason=f"stable for d = 0..{prev_ok}, unstable at d = {d} samples "
+                f"(first at t = {loop.times[bad] * sc.ts_s:g} s)",
+            )
             return out
         prev_ok = d
-    out.update(found=False, margin_samples=None, margin_s=None, first_unstable=None,
-               rho_at_margin=_rho_report(loop, [int(max_delay)] * L, None if _dense(sc, max_delay) else [0]),
-               rho_at_next=None, scanned_to=int(max_delay), rho_by_delay=by_d,
-               reason=f"none found up to {max_delay} samples ({max_delay * sc.ts_s:g} s): every scanned delay "
-                      "is stable at every grid sample")
+    out.update(
+        found=False,
+        margin_samples=None,
+        margin_s=None,
+        first_unstable=None,
+        rho_at_margin=_rho_report(loop, [int(max_delay)] * L, None if _dense(sc, max_delay) else [0]),
+        rho_at_next=None,
+        scanned_to=int(max_delay),
+        rho_by_delay=by_d,
+        reason=f"none found up to {max_delay} samples ({max_delay * sc.ts_s:g} s): every scanned delay "
+        "is stable at every grid sample",
+    )
     return out
 
 
@@ -185,8 +238,9 @@ CHECK_OFFSET = 1e-5
 CHECK_FLOOR = 1e-13
 
 
-def nonlinear_check(sc: Scenario, law: str, d: int, steps: int, offset_m: float = CHECK_OFFSET,
-                    period: int | None = None) -> dict:
+def nonlinear_check(
+    sc: Scenario, law: str, d: int, steps: int, offset_m: float = CHECK_OFFSET, period: int | None = None
+) -> dict:
     """Growth rate of a small deviation in the nonlinear closed loop at a uniform delay of d samples.
 
     Two reference-engine runs of the scenario (law ``law``, delay d on every link, no jitter or loss,
@@ -211,21 +265,28 @@ def nonlinear_check(sc: Scenario, law: str, d: int, steps: int, offset_m: float 
     from ..sim.engine import simulate
 
     m = sc.m
-    ang = 2.399963 * np.arange(m) + 0.3          # golden-angle directions: no mode of the fleet is missed
+    ang = 2.399963 * np.arange(m) + 0.3  # golden-angle directions: no mode of the fleet is missed
     dirs = np.stack([np.cos(ang), np.sin(ang)], -1)
     th0 = sc.reference.q_ref[0, :, 2]
     base = {**uniform_delay_overrides(sc, d), "coupling.law": law, "perturbations": [], "time.steps": int(steps)}
-    s_off = variant(sc, {**base, "robots.initial_offsets_m": (offset_m * dirs).tolist(),
-                         "robots.initial_heading": (th0 + offset_m * np.cos(1.7 * np.arange(m) + 0.5)).tolist()})
-    s_nom = variant(sc, {**base, "robots.initial_offsets_m": np.zeros((m, 2)).tolist(),
-                         "robots.initial_heading": th0.tolist()})
+    s_off = variant(
+        sc,
+        {
+            **base,
+            "robots.initial_offsets_m": (offset_m * dirs).tolist(),
+            "robots.initial_heading": (th0 + offset_m * np.cos(1.7 * np.arange(m) + 0.5)).tolist(),
+        },
+    )
+    s_nom = variant(
+        sc, {**base, "robots.initial_offsets_m": np.zeros((m, 2)).tolist(), "robots.initial_heading": th0.tolist()}
+    )
     r1, r0 = simulate(s_off), simulate(s_nom)
     n = min(r1.q.shape[0], r0.q.shape[0])
     diff = np.max(np.linalg.norm(r1.q[:n, :, :2] - r0.q[:n, :, :2], axis=-1), axis=-1)
     keep = np.nonzero((diff > 0.1) | (diff < CHECK_FLOOR) | ~np.isfinite(diff))[0]
     stop = int(keep[0]) if keep.size else n
     stop = max(stop, 4)
-    seg = diff[stop // 2:stop]
+    seg = diff[stop // 2 : stop]
     seg = seg[np.isfinite(seg) & (seg > 0)]
     slope_half = _fit_slope(np.log(seg)) if seg.size >= 3 else float("nan")
     method, window, fit_n = "slope", [int(stop // 2), int(stop)], int(seg.size)
@@ -233,16 +294,26 @@ def nonlinear_check(sc: Scenario, law: str, d: int, steps: int, offset_m: float 
     if period and stop // int(period) >= 3:
         H = int(period)
         P = stop // H
-        means = np.array([np.mean(np.log(diff[j * H:(j + 1) * H])) for j in range(1, P)])
+        means = np.array([np.mean(np.log(diff[j * H : (j + 1) * H])) for j in range(1, P)])
         slope = _fit_slope(means) / H
         method, window, fit_n = "period means", [H, P * H], (P - 1) * H
     status = [r1.meta.get("status", "completed"), r0.meta.get("status", "completed")]
     diverging = (slope > 0) or ("diverged" in status) or (diff[min(stop, n - 1)] > 0.1)
-    return {"delay_samples": int(d), "tau_s": d * sc.ts_s, "steps": int(steps), "offset_m": offset_m,
-            "growth_per_sample": slope, "method": method, "slope_second_half": slope_half,
-            "verdict": "diverging" if diverging else "converging", "status": status,
-            "final_difference_m": float(diff[n - 1]), "fit_samples": fit_n, "fit_window": window,
-            "period_samples": int(period) if period else None}
+    return {
+        "delay_samples": int(d),
+        "tau_s": d * sc.ts_s,
+        "steps": int(steps),
+        "offset_m": offset_m,
+        "growth_per_sample": slope,
+        "method": method,
+        "slope_second_half": slope_half,
+        "verdict": "diverging" if diverging else "converging",
+        "status": status,
+        "final_difference_m": float(diff[n - 1]),
+        "fit_samples": fit_n,
+        "fit_window": window,
+        "period_samples": int(period) if period else None,
+    }
 
 
 #: Nonlinear check length: at least this many periods of a periodic reference ...
@@ -265,8 +336,13 @@ def check_steps_for(lambdas, period: int | None = None, minimum: int = 1000, max
     return int(min(maximum, max(minimum, want)))
 
 
-def check_margin(sc: Scenario, margin: dict, steps: int | None = None, offset_m: float = CHECK_OFFSET,
-                 max_steps: int = CHECK_MAX_STEPS) -> dict | None:
+def check_margin(
+    sc: Scenario,
+    margin: dict,
+    steps: int | None = None,
+    offset_m: float = CHECK_OFFSET,
+    max_steps: int = CHECK_MAX_STEPS,
+) -> dict | None:
     """Nonlinear runs at the margin and one sample beyond it; None where there is no margin to check.
 
     Each run's measured growth per sample is set beside λ_max of the linearised loop at its delay
@@ -283,11 +359,11 @@ def check_margin(sc: Scenario, margin: dict, steps: int | None = None, offset_m:
     nxt = nonlinear_check(sc, margin["law"], d + 1, n, offset_m, H)
     for run, x in ((at, lam[0]), (nxt, lam[1])):
         run["lambda"] = x
-        run["log_rho"] = x            # the name of the older reports: log of the mean growth per sample
+        run["log_rho"] = x  # the name of the older reports: log of the mean growth per sample
         run["predicted_log_growth"] = x * run["fit_samples"] if x is not None else None
         run["resolvable"] = run["predicted_log_growth"] is not None and abs(run["predicted_log_growth"]) >= 0.5
         g = run["growth_per_sample"]
-        run["relative_difference"] = (abs(g - x) / abs(x) if x and g is not None and math.isfinite(g) else None)
+        run["relative_difference"] = abs(g - x) / abs(x) if x and g is not None and math.isfinite(g) else None
     sep = at["verdict"] == "converging" and nxt["verdict"] == "diverging"
     return {"at_margin": at, "beyond": nxt, "separates": sep, "steps": n}
 
@@ -309,9 +385,17 @@ def _time_invariant(blocks) -> bool:
     return True
 
 
-def delay_margin(target, law: str | None = None, max_delay: int = 200, grid: int = 60, check: bool = True,
-                 check_steps: int | None = None, frozen: bool = True, max_states: int = MAX_STATES,
-                 check_max_steps: int | None = None) -> dict:
+def delay_margin(
+    target,
+    law: str | None = None,
+    max_delay: int = 200,
+    grid: int = 60,
+    check: bool = True,
+    check_steps: int | None = None,
+    frozen: bool = True,
+    max_states: int = MAX_STATES,
+    check_max_steps: int | None = None,
+) -> dict:
     """The largest uniform delay for which the time-varying linearisation has λ_max < 0 for every 0..d.
 
     Parameters
@@ -358,12 +442,28 @@ def delay_margin(target, law: str | None = None, max_delay: int = 200, grid: int
         floop = FrozenLoop(sc, law, grid=grid)
     pl = PeriodicLoop(sc, law)
     L = len(sc.topology.links)
-    out = {"law": law, "method": "monodromy (Floquet) of the time-varying linearisation", "max_delay": int(max_delay),
-           "horizon_samples": pl.H, "periodic": pl.periodic, "period_s": pl.period_s, "horizon_note": pl.note,
-           "found": False, "margin_samples": None, "margin_s": None, "first_unstable": None,
-           "lambda_at_margin": None, "lambda_beyond": None, "searched_up_to": None, "lambda_by_delay": {}}
-    horizon_txt = (f"monodromy over one reference period ({pl.H} samples)" if pl.periodic
-                   else f"monodromy over the run ({pl.H} samples; {pl.note})")
+    out = {
+        "law": law,
+        "method": "monodromy (Floquet) of the time-varying linearisation",
+        "max_delay": int(max_delay),
+        "horizon_samples": pl.H,
+        "periodic": pl.periodic,
+        "period_s": pl.period_s,
+        "horizon_note": pl.note,
+        "found": False,
+        "margin_samples": None,
+        "margin_s": None,
+        "first_unstable": None,
+        "lambda_at_margin": None,
+        "lambda_beyond": None,
+        "searched_up_to": None,
+        "lambda_by_delay": {},
+    }
+    horizon_txt = (
+        f"monodromy over one reference period ({pl.H} samples)"
+        if pl.periodic
+        else f"monodromy over the run ({pl.H} samples; {pl.note})"
+    )
     with single_thread_blas():
         lam_by = out["lambda_by_delay"]
 
@@ -375,47 +475,73 @@ def delay_margin(target, law: str | None = None, max_delay: int = 200, grid: int
 
         if frozen:
             fr = frozen_delay_margin(floop, max_delay)
-            out["frozen"] = {k: fr.get(k) for k in ("margin_samples", "margin_s", "first_unstable", "rho_at_margin",
-                                                     "rho_at_next", "reason", "small_gain_bound", "unstable_at_t_s",
-                                                     "grid_samples")}
+            out["frozen"] = {
+                k: fr.get(k)
+                for k in (
+                    "margin_samples",
+                    "margin_s",
+                    "first_unstable",
+                    "rho_at_margin",
+                    "rho_at_next",
+                    "reason",
+                    "small_gain_bound",
+                    "unstable_at_t_s",
+                    "grid_samples",
+                )
+            }
             out["frozen"]["rho_d0"] = fr["rho_by_delay"].get(0)
         if L == 0:
             r = pl.rate([])
-            out.update(lambda_at_margin=r["lambda_max"], searched_up_to=None,
-                       reason="the graph has no links: there is no delay to destabilise")
+            out.update(
+                lambda_at_margin=r["lambda_max"],
+                searched_up_to=None,
+                reason="the graph has no links: there is no delay to destabilise",
+            )
             return _finish(out, sc, check, check_steps, t0, check_max_steps)
         l0 = lam([0])[0]
         if l0 >= 0.0:
-            out.update(found=True, first_unstable=0, lambda_beyond=l0, searched_up_to=0,
-                       reason=f"the linearisation is unstable already without delay (λ_max = {l0:.4g} per sample, "
-                              f"{horizon_txt})")
+            out.update(
+                found=True,
+                first_unstable=0,
+                lambda_beyond=l0,
+                searched_up_to=0,
+                reason=f"the linearisation is unstable already without delay (λ_max = {l0:.4g} per sample, "
+                f"{horizon_txt})",
+            )
             return _finish(out, sc, check, check_steps, t0, check_max_steps)
         A, E, S = pl.blocks([0] * L)
         if not np.any(E) and sc.channels.stale_policy != "drop-after-age":
-            out.update(lambda_at_margin=l0, searched_up_to=int(max_delay),
-                       reason=f"none found up to {max_delay} samples: the coupling law vanishes to first order "
-                              "(∂c/∂e = 0 at zero error at every sample), so the linearisation is the uncoupled "
-                              f"loop whatever the delay (λ_max = {l0:.4g} per sample for every d)")
+            out.update(
+                lambda_at_margin=l0,
+                searched_up_to=int(max_delay),
+                reason=f"none found up to {max_delay} samples: the coupling law vanishes to first order "
+                "(∂c/∂e = 0 at zero error at every sample), so the linearisation is the uncoupled "
+                f"loop whatever the delay (λ_max = {l0:.4g} per sample for every d)",
+            )
             return _finish(out, sc, check, check_steps, t0, check_max_steps)
         if sc.channels.stale_policy != "drop-after-age":
-            bound = (out["frozen"].get("small_gain_bound") if frozen else None)
+            bound = out["frozen"].get("small_gain_bound") if frozen else None
             if bound is None:
                 bound = max(delay_independent_bound(b, SMALL_GAIN_POINTS) for b in floop.blocks([1] * L))
             out["small_gain_bound"] = float(bound)
             if bound < 1.0:
                 if _time_invariant((A, E, S)):
-                    out.update(searched_up_to=int(max_delay),
-                               reason=f"none found up to {max_delay} samples, and none exists: a time-invariant loop, "
-                                      f"stable for every uniform delay (ρ(A) < 1 and max over |z| = 1 of "
-                                      f"ρ((zI − A)⁻¹M) = {bound:.4f} < 1)")
+                    out.update(
+                        searched_up_to=int(max_delay),
+                        reason=f"none found up to {max_delay} samples, and none exists: a time-invariant loop, "
+                        f"stable for every uniform delay (ρ(A) < 1 and max over |z| = 1 of "
+                        f"ρ((zI − A)⁻¹M) = {bound:.4f} < 1)",
+                    )
                     return _finish(out, sc, check, check_steps, t0, check_max_steps)
                 spots = [d for d in (1, 2, 4, 8, 16, 32, 64, 128) if d <= max_delay and _states(sc, d) <= max_states]
                 sl = lam(spots)
                 if all(v < 0 for v in sl.values()):
-                    out.update(searched_up_to=int(max(spots + [0])),
-                               reason=f"none found: the frozen-time small-gain bound is {bound:.4f} < 1 at every grid "
-                                      "sample (stable for every uniform delay if the loop were time invariant; it is "
-                                      f"not) and λ_max < 0 at the spot-checked delays {spots}")
+                    out.update(
+                        searched_up_to=int(max(spots + [0])),
+                        reason=f"none found: the frozen-time small-gain bound is {bound:.4f} < 1 at every grid "
+                        "sample (stable for every uniform delay if the loop were time invariant; it is "
+                        f"not) and λ_max < 0 at the spot-checked delays {spots}",
+                    )
                     return _finish(out, sc, check, check_steps, t0, check_max_steps)
         d = 1
         last = 0
@@ -425,18 +551,29 @@ def delay_margin(target, law: str | None = None, max_delay: int = 200, grid: int
             bad = [x for x in batch if lb[x] >= 0.0]
             if bad:
                 f = bad[0]
-                out.update(found=True, margin_samples=f - 1, margin_s=(f - 1) * sc.ts_s, first_unstable=f,
-                           lambda_at_margin=lam_by[f - 1], lambda_beyond=lb[f], searched_up_to=f,
-                           reason=f"λ_max < 0 for d = 0..{f - 1}, λ_max = {lb[f]:.3g} >= 0 at d = {f} samples "
-                                  f"({horizon_txt})")
+                out.update(
+                    found=True,
+                    margin_samples=f - 1,
+                    margin_s=(f - 1) * sc.ts_s,
+                    first_unstable=f,
+                    lambda_at_margin=lam_by[f - 1],
+                    lambda_beyond=lb[f],
+                    searched_up_to=f,
+                    reason=f"λ_max < 0 for d = 0..{f - 1}, λ_max = {lb[f]:.3g} >= 0 at d = {f} samples ({horizon_txt})",
+                )
                 return _finish(out, sc, check, check_steps, t0, check_max_steps)
             last = batch[-1]
             d = last + 1
         capped = d <= max_delay
-        out.update(lambda_at_margin=lam_by[last], searched_up_to=int(last),
-                   reason=(f"none found up to {last} samples ({last * sc.ts_s:g} s): λ_max < 0 for every scanned delay"
-                           + (f"; the scan stops there (a longer buffer would exceed {max_states} states)" if capped
-                              else "") + f" ({horizon_txt})"))
+        out.update(
+            lambda_at_margin=lam_by[last],
+            searched_up_to=int(last),
+            reason=(
+                f"none found up to {last} samples ({last * sc.ts_s:g} s): λ_max < 0 for every scanned delay"
+                + (f"; the scan stops there (a longer buffer would exceed {max_states} states)" if capped else "")
+                + f" ({horizon_txt})"
+            ),
+        )
         return _finish(out, sc, check, check_steps, t0, check_max_steps)
 
 
@@ -458,10 +595,14 @@ def _finish(out: dict, sc: Scenario, check: bool, check_steps, t0, check_max_ste
         if chk is None:
             out.update(nonlinear_at_margin="-", nonlinear_beyond="-", separates=None)
         else:
+
             def txt(r):
                 return f"{r['verdict']} ({r['growth_per_sample']:.3g}/sample vs λ_max {r['lambda']:.3g})"
 
-            out.update(nonlinear_at_margin=txt(chk["at_margin"]), nonlinear_beyond=txt(chk["beyond"]),
-                       separates=bool(chk["separates"]))
+            out.update(
+                nonlinear_at_margin=txt(chk["at_margin"]),
+                nonlinear_beyond=txt(chk["beyond"]),
+                separates=bool(chk["separates"]),
+            )
     out["seconds"] = time.perf_counter() - t0
     return out

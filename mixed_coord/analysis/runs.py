@@ -1,13 +1,11 @@
-"""Metrics of many scenario variants at once: the batched engine (every coupling law and channel), or the
-reference engine on request."""
+"""Metrics of many scenario variants at once, through an engine of :data:`mixed_coord.sim.engines.ENGINES` (the
+batched one by default: every model, coupling law and channel; the reference engine on request)."""
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 
 import numpy as np
-
-from ..core.metrics import p_form
 
 
 @dataclass(frozen=True)
@@ -24,30 +22,31 @@ class Batch:
 RUN_CHUNK = 4096
 
 
-def p_form_batch(scenarios, engine: str = "batched", chunk: int = RUN_CHUNK) -> Batch:
+def _chunk(args):
+    scenarios, name = args
+    from ..sim.engines import engine as named_engine
+
+    bm = named_engine(name)(scenarios)
+    return np.where(np.array(bm.status) == "completed", bm.p_form, np.inf), list(bm.status)
+
+
+def p_form_batch(scenarios, engine: str = "batched", chunk: int = RUN_CHUNK, pool=None) -> Batch:
     """P_T^form and status of each scenario (same m and N), as one :class:`Batch`; no other metric.
 
     (:func:`mixed_coord.study.runner.metric_rows` gives every metric of a study's runs, one dict per run.)
 
-    ``engine='batched'`` (or ``'auto'``) uses :func:`~mixed_coord.sim.batched.simulate_batch`, every
-    member in one call per ``chunk`` members; ``'reference'`` runs the reference engine one run at a time.
+    ``engine``: a name of :data:`mixed_coord.sim.engines.ENGINES` (``'auto'`` is ``'batched'``), called once
+    per ``chunk`` members (the reference engine runs them one at a time).
     """
+    from ..sim.engines import engine as named_engine
+
+    name = "batched" if engine == "auto" else engine
+    named_engine(name)  # an unknown name is refused here, before any work is sent anywhere
     scs = list(scenarios)
-    if engine in ("auto", "batched"):
-        from ..sim.batched import simulate_batch
-
-        pf, st = [], []
-        for a in range(0, len(scs), chunk):
-            bm = simulate_batch(scs[a:a + chunk], histories=False)
-            pf.append(np.where(np.array(bm.status) == "completed", bm.p_form, np.inf))
-            st += list(bm.status)
-        return Batch(np.concatenate(pf) if pf else np.zeros(0), st, "batched")
-    from ..sim.engine import simulate
-
-    pf, st = [], []
-    for sc in scs:
-        r = simulate(sc)
-        status = r.meta.get("status", "completed")
-        st.append(status)
-        pf.append(p_form(r.q, r.q_ref, sc.metric_pairs) if status == "completed" else np.inf)
-    return Batch(np.array(pf, dtype=float), st, "reference")
+    if pool is not None and pool.workers > 1:  # spread over the pool's workers, a few chunks each
+        chunk = max(1, min(chunk, -(-len(scs) // (4 * pool.workers))))
+    parts = [(scs[a : a + chunk], name) for a in range(0, len(scs), chunk)]
+    done = pool.map(_chunk, parts) if pool is not None else [_chunk(p) for p in parts]
+    pf = [d[0] for d in done]
+    st = [s for d in done for s in d[1]]
+    return Batch(np.concatenate(pf) if pf else np.zeros(0), st, name)

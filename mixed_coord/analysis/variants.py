@@ -7,10 +7,10 @@ variant is exactly what a scenario file with those fields would give.
 
 from __future__ import annotations
 
-import numpy as np
-
 import copy
 from pathlib import Path
+
+import numpy as np
 
 from ..core.scenario import Scenario, scenario_from_dict, set_dotted
 
@@ -39,15 +39,23 @@ def topology_with_gains(sc: Scenario, k_x: float, k_y: float) -> dict:
 
 def with_gains(sc: Scenario, k_x: float, k_y: float, extra: dict | None = None) -> Scenario:
     """Every link of the scenario's graph with coupling gains (k_x, k_y); k = 0 switches coupling off."""
-    over = {"communication.topology": topology_with_gains(sc, k_x, k_y), "coupling.k_x": float(k_x),
-            "coupling.k_y": float(k_y)}
+    over = {
+        "communication.topology": topology_with_gains(sc, k_x, k_y),
+        "coupling.k_x": float(k_x),
+        "coupling.k_y": float(k_y),
+    }
     return variant(sc, {**over, **(extra or {})})
 
 
 def uniform_delay_overrides(sc: Scenario, d: int) -> dict:
     """Overrides giving every link the same constant delay of d samples (no jitter, no loss)."""
-    return {"communication.tau_s": float(d) * sc.ts_s, "communication.link_tau_s": [],
-            "communication.jitter": None, "communication.loss": None, "communication.link_channels": []}
+    return {
+        "communication.tau_s": float(d) * sc.ts_s,
+        "communication.link_tau_s": [],
+        "communication.jitter": None,
+        "communication.loss": None,
+        "communication.link_channels": [],
+    }
 
 
 def with_uniform_delay(sc: Scenario, d: int, extra: dict | None = None) -> Scenario:
@@ -95,9 +103,19 @@ def push_cases(sc: Scenario, speed_mps: float | None = None, window: tuple | Non
     out = []
     for i in range(sc.m):
         for label, (ux, uy) in dirs:
-            out.append((i + 1, label, {"kind": "push", "robot": i + 1, "start_step": int(window[0]),
-                                       "stop_step": int(window[1]),
-                                       "velocity_mps": [speed_mps * ux, speed_mps * uy]}))
+            out.append(
+                (
+                    i + 1,
+                    label,
+                    {
+                        "kind": "push",
+                        "robot": i + 1,
+                        "start_step": int(window[0]),
+                        "stop_step": int(window[1]),
+                        "velocity_mps": [speed_mps * ux, speed_mps * uy],
+                    },
+                )
+            )
     return out
 
 
@@ -121,8 +139,19 @@ def drive_away_cases(sc: Scenario, speed_mps: float | None = None, window: tuple
         for label, (u, s_) in dirs:
             if s_ != 0.0 and not sc.models[i].holonomic:
                 continue
-            out.append((i + 1, label, {"kind": "drive-away", "robot": i + 1, "start_step": int(a),
-                                       "stop_step": int(z), "twist": [u, s_, 0.0]}))
+            out.append(
+                (
+                    i + 1,
+                    label,
+                    {
+                        "kind": "drive-away",
+                        "robot": i + 1,
+                        "start_step": int(a),
+                        "stop_step": int(z),
+                        "twist": [u, s_, 0.0],
+                    },
+                )
+            )
     return out
 
 

@@ -14,8 +14,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..core import topics as tp
-from ..core.metrics import (complete_samples, coupling_power, lyapunov, pair_distance_errors, robot_table,
-                            summarize)
+from ..core.metrics import complete_samples, coupling_power, lyapunov, pair_distance_errors, robot_table, summarize
 from ..core.scenario import Scenario, scenario_from_dict
 from .convert import bag_to_result
 from .reader import open_bag
@@ -41,8 +40,15 @@ def series_stats(t, x) -> dict | None:
         return None
     xs, ts = x[ok], np.asarray(t, float)[ok]
     n = int(np.argmax(np.abs(xs)))
-    return {"min": float(xs.min()), "max": float(xs.max()), "mean": float(xs.mean()), "final": float(xs[-1]),
-            "max_abs": float(abs(xs[n])), "t_max_abs_s": float(ts[n]), "samples": int(ok.sum())}
+    return {
+        "min": float(xs.min()),
+        "max": float(xs.max()),
+        "mean": float(xs.mean()),
+        "final": float(xs[-1]),
+        "max_abs": float(abs(xs[n])),
+        "t_max_abs_s": float(ts[n]),
+        "samples": int(ok.sum()),
+    }
 
 
 def running_p_form(q, q_ref, complete=None) -> np.ndarray:
@@ -64,15 +70,21 @@ def running_p_form(q, q_ref, complete=None) -> np.ndarray:
 
 def recorded_metrics(path) -> dict | None:
     """The bag's ``/formation/metrics`` as arrays: sample_index, p_form, lyapunov_v, coupling_power, samples."""
-    rows = [(m.message.sample_index, m.message.p_form, m.message.lyapunov_v, m.message.coupling_power,
-             m.message.samples) for m in open_bag(path, topics=[tp.METRICS_TOPIC])]
+    rows = [
+        (m.message.sample_index, m.message.p_form, m.message.lyapunov_v, m.message.coupling_power, m.message.samples)
+        for m in open_bag(path, topics=[tp.METRICS_TOPIC])
+    ]
     if not rows:
         return None
     rows.sort(key=lambda r: r[0])
     cols = list(zip(*rows))
-    return {"sample_index": np.array(cols[0], dtype=np.int64), "p_form": np.array(cols[1], float),
-            "lyapunov_v": np.array(cols[2], float), "coupling_power": np.array(cols[3], float),
-            "samples": np.array(cols[4], dtype=np.int64)}
+    return {
+        "sample_index": np.array(cols[0], dtype=np.int64),
+        "p_form": np.array(cols[1], float),
+        "lyapunov_v": np.array(cols[2], float),
+        "coupling_power": np.array(cols[3], float),
+        "samples": np.array(cols[4], dtype=np.int64),
+    }
 
 
 def _max_abs_diff(a, b) -> float | None:
@@ -109,24 +121,35 @@ def analyze_bag(path, scenario: Scenario | None = None) -> dict:
     result = bag_to_result(path, scenario)
     sc = scenario if scenario is not None else scenario_from_dict(result.meta["scenario"])
     T = result.q.shape[0]
-    out = {"bag": str(path), "scenario": sc.name, "types": sc.type_string, "topology": sc.topology.name,
-           "formation": sc.formation.name, "tau_s": sc.tau_s, "engine": result.meta.get("engine")}
+    out = {
+        "bag": str(path),
+        "scenario": sc.name,
+        "types": sc.type_string,
+        "topology": sc.topology.name,
+        "formation": sc.formation.name,
+        "tau_s": sc.tau_s,
+        "engine": result.meta.get("engine"),
+    }
     out.update(summarize(result, sc.perturbations, sc.ts_s))
     out["gaps"] = result.meta.get("gaps", {})
     out["p_form_complete_samples"] = out["p_form"]
     V = lyapunov(result.e)
-    phi = coupling_power(result.e[:T - 1], result.coupling)
+    phi = coupling_power(result.e[: T - 1], result.coupling)
     out["lyapunov"] = series_stats(result.t, V)
-    out["coupling_power"] = series_stats(result.t[:T - 1], phi)
+    out["coupling_power"] = series_stats(result.t[: T - 1], phi)
     rec = recorded_metrics(path)
     if rec is None:
         out["recorded"] = None
         out["difference"] = None
         return out
     last = int(np.argmax(rec["sample_index"]))
-    out["recorded"] = {"p_form": float(rec["p_form"][last]), "sample_index": int(rec["sample_index"][last]),
-                       "samples": int(rec["samples"][last]), "lyapunov_v": float(rec["lyapunov_v"][last]),
-                       "coupling_power": float(rec["coupling_power"][last])}
+    out["recorded"] = {
+        "p_form": float(rec["p_form"][last]),
+        "sample_index": int(rec["sample_index"][last]),
+        "samples": int(rec["samples"][last]),
+        "lyapunov_v": float(rec["lyapunov_v"][last]),
+        "coupling_power": float(rec["coupling_power"][last]),
+    }
     k = rec["sample_index"]
     inside = k < T
     complete = complete_samples(result)
@@ -158,23 +181,31 @@ def _over(a: dict) -> str:
 
 def format_analysis(a: dict) -> str:
     """``analyze_bag``'s report as the text ``mixed-coord bag analyze`` prints."""
-    lines = [f"bag {a['bag']}: scenario {a['scenario']}, types {a['types']}, topology {a['topology']}, "
-             f"formation {a['formation']}, tau {a['tau_s']:g} s, engine {a['engine']}",
-             f"P_T^form = {a['p_form']:.12g} m recomputed over {_over(a)} ({a['status']})"]
+    lines = [
+        f"bag {a['bag']}: scenario {a['scenario']}, types {a['types']}, topology {a['topology']}, "
+        f"formation {a['formation']}, tau {a['tau_s']:g} s, engine {a['engine']}",
+        f"P_T^form = {a['p_form']:.12g} m recomputed over {_over(a)} ({a['status']})",
+    ]
     if a.get("message"):
         lines.append(f"  {a['message']}")
     rec, diff = a.get("recorded"), a.get("difference")
     if rec is not None:
-        lines.append(f"P_T^form = {rec['p_form']:.12g} m recorded on {tp.METRICS_TOPIC} at sample "
-                     f"{rec['sample_index']} ({rec['samples']} samples); recomputed - recorded = {diff['p_form']:.3g} m")
-        lines.append(f"  largest deviation over all samples: running p_form {_fmt(diff['running_p_form_max_abs'], '.3g')}, "
-                     f"V {_fmt(diff['lyapunov_max_abs'], '.3g')}, phi {_fmt(diff['coupling_power_max_abs'], '.3g')}")
+        lines.append(
+            f"P_T^form = {rec['p_form']:.12g} m recorded on {tp.METRICS_TOPIC} at sample "
+            f"{rec['sample_index']} ({rec['samples']} samples); recomputed - recorded = {diff['p_form']:.3g} m"
+        )
+        lines.append(
+            f"  largest deviation over all samples: running p_form {_fmt(diff['running_p_form_max_abs'], '.3g')}, "
+            f"V {_fmt(diff['lyapunov_max_abs'], '.3g')}, phi {_fmt(diff['coupling_power_max_abs'], '.3g')}"
+        )
     else:
         lines.append(f"the bag has no {tp.METRICS_TOPIC} to compare with")
     for name, label in (("lyapunov", "V(t)"), ("coupling_power", "phi(t)")):
         s = a.get(name)
         if s:
-            lines.append(f"{label:>7}: min {s['min']:.6g}, max {s['max']:.6g}, mean {s['mean']:.6g}, final "
-                         f"{s['final']:.6g}, max |.| {s['max_abs']:.6g} at t = {s['t_max_abs_s']:.4g} s")
+            lines.append(
+                f"{label:>7}: min {s['min']:.6g}, max {s['max']:.6g}, mean {s['mean']:.6g}, final "
+                f"{s['final']:.6g}, max |.| {s['max_abs']:.6g} at t = {s['t_max_abs_s']:.4g} s"
+            )
     lines += robot_table(a, a["types"].split("-"), label_width=5)
     return "\n".join(lines)

@@ -38,9 +38,9 @@ import yaml
 from ..core import topics as tp
 from ..core.errors import ConfigError
 from ..core.io import load_yaml
-from ..core.step import received_values, shared_errors
 from ..core.metrics import MetricsAccumulator, gaps_text, pair_indices, settle_windows
 from ..core.scenario import Scenario, scenario_from_dict
+from ..core.step import received_values, shared_errors
 from ..sim.result import Result
 from .reader import is_finished, open_bag, resolve_bag
 from .writer import BagWriter, qos_profiles_yaml
@@ -56,8 +56,10 @@ def recorded_topics(m: int) -> dict:
     subscriber of a replay still gets it; all others reliable, volatile, keep last 10.
     """
     reliable = qos_profiles_yaml()
-    out = {tp.SCENARIO_TOPIC: (tp.SCENARIO_TYPE, qos_profiles_yaml(durability="transient_local", depth=1)),
-           tp.CLOCK_TOPIC: (tp.CLOCK_TYPE, reliable)}
+    out = {
+        tp.SCENARIO_TOPIC: (tp.SCENARIO_TYPE, qos_profiles_yaml(durability="transient_local", depth=1)),
+        tp.CLOCK_TOPIC: (tp.CLOCK_TYPE, reliable),
+    }
     for i in range(1, m + 1):
         for name in ("odom", "reference", "tracking_error", "cmd_vel", "coupling", "neighbour_errors"):
             out[tp.robot_topic(i, name)] = (tp.ROBOT_TOPICS[name], reliable)
@@ -104,8 +106,11 @@ def result_to_bag(result: Result, scenario: Scenario, path, **writer_options):
     if m != sc.m:
         raise ConfigError("scenario", sc.name, f"has {sc.m} robots but the Result has {m}")
     if T > sc.steps + 1 or not np.allclose(result.t, sc.times[:T], rtol=0, atol=1e-9 * max(1.0, sc.ts_s)):
-        raise ConfigError("scenario", sc.name, f"its time grid (Ts = {sc.ts_s} s, {sc.steps} steps) does not "
-                          f"match the Result's {T} samples")
+        raise ConfigError(
+            "scenario",
+            sc.name,
+            f"its time grid (Ts = {sc.ts_s} s, {sc.steps} steps) does not match the Result's {T} samples",
+        )
     links = [tuple(int(v) for v in lk) for lk in np.asarray(result.links).reshape(-1, 2)]
     if links != [tuple(lk) for lk in sc.topology.links]:
         raise ConfigError("scenario", sc.name, "its topology links differ from the Result's")
@@ -121,7 +126,11 @@ def result_to_bag(result: Result, scenario: Scenario, path, **writer_options):
 def _write_result(w: BagWriter, result: Result, sc: Scenario, T: int, m: int, links, uni) -> None:
     ty = w.typestore.types
     Time, Header = ty["builtin_interfaces/msg/Time"], ty["std_msgs/msg/Header"]
-    Vec3, Point, Quat = ty["geometry_msgs/msg/Vector3"], ty["geometry_msgs/msg/Point"], ty["geometry_msgs/msg/Quaternion"]
+    Vec3, Point, Quat = (
+        ty["geometry_msgs/msg/Vector3"],
+        ty["geometry_msgs/msg/Point"],
+        ty["geometry_msgs/msg/Quaternion"],
+    )
     Pose, Twist = ty["geometry_msgs/msg/Pose"], ty["geometry_msgs/msg/Twist"]
     TwistSt = ty[tp.CMD_VEL_TYPE]
     PoseCov, TwistCov = ty["geometry_msgs/msg/PoseWithCovariance"], ty["geometry_msgs/msg/TwistWithCovariance"]
@@ -165,26 +174,56 @@ def _write_result(w: BagWriter, result: Result, sc: Scenario, T: int, m: int, li
         w.write_msg(h[tp.CLOCK_TOPIC], Clock(clock=stamps[k]), t_ns)
         for i in range(m):
             x, y, th = q[k][i]
-            twist = (Twist(linear=Vec3(x=tw[k][i][0], y=tw[k][i][1], z=0.0),
-                           angular=Vec3(x=0.0, y=0.0, z=tw[k][i][2])) if has_cmd else zero_tw)
-            w.write_msg(topic[i, "odom"], Odom(
-                header=header(k, tp.WORLD_FRAME), child_frame_id=tp.body_frame(i + 1),
-                pose=PoseCov(pose=Pose(position=Point(x=x, y=y, z=0.0), orientation=_quat(Quat, th)),
-                             covariance=zero36),
-                twist=TwistCov(twist=twist, covariance=zero36)), t_ns)
+            twist = (
+                Twist(linear=Vec3(x=tw[k][i][0], y=tw[k][i][1], z=0.0), angular=Vec3(x=0.0, y=0.0, z=tw[k][i][2]))
+                if has_cmd
+                else zero_tw
+            )
+            w.write_msg(
+                topic[i, "odom"],
+                Odom(
+                    header=header(k, tp.WORLD_FRAME),
+                    child_frame_id=tp.body_frame(i + 1),
+                    pose=PoseCov(
+                        pose=Pose(position=Point(x=x, y=y, z=0.0), orientation=_quat(Quat, th)), covariance=zero36
+                    ),
+                    twist=TwistCov(twist=twist, covariance=zero36),
+                ),
+                t_ns,
+            )
             xr, yr, thr = qr[k][i]
-            w.write_msg(topic[i, "reference"], PoseSt(header=header(k, tp.WORLD_FRAME), pose=Pose(
-                position=Point(x=xr, y=yr, z=0.0), orientation=_quat(Quat, thr))), t_ns)
+            w.write_msg(
+                topic[i, "reference"],
+                PoseSt(
+                    header=header(k, tp.WORLD_FRAME),
+                    pose=Pose(position=Point(x=xr, y=yr, z=0.0), orientation=_quat(Quat, thr)),
+                ),
+                t_ns,
+            )
             fr, fid = frames[i]
             tfr, tfid = shared_frame[i]
-            w.write_msg(topic[i, "tracking_error"], TE(
-                header=header(k, tfid), robot_id=i + 1, sequence=k, sample_index=k,
-                e_x=sent[k][i][0], e_y=sent[k][i][1], e_theta=e[k][i][2], frame=tfr), t_ns)
+            w.write_msg(
+                topic[i, "tracking_error"],
+                TE(
+                    header=header(k, tfid),
+                    robot_id=i + 1,
+                    sequence=k,
+                    sample_index=k,
+                    e_x=sent[k][i][0],
+                    e_y=sent[k][i][1],
+                    e_theta=e[k][i][2],
+                    frame=tfr,
+                ),
+                t_ns,
+            )
             if not has_cmd:
                 continue
             w.write_msg(topic[i, "cmd_vel"], TwistSt(header=header(k, tp.body_frame(i + 1)), twist=twist), t_ns)
-            w.write_msg(topic[i, "coupling"], Vec3St(header=header(k, fid), vector=Vec3(
-                x=cp[k][i][0], y=cp[k][i][1], z=0.0)), t_ns)
+            w.write_msg(
+                topic[i, "coupling"],
+                Vec3St(header=header(k, fid), vector=Vec3(x=cp[k][i][0], y=cp[k][i][1], z=0.0)),
+                t_ns,
+            )
             entries = []
             for n, s in by_receiver[i]:
                 ex, ey = rc[k][n]
@@ -192,13 +231,30 @@ def _write_result(w: BagWriter, result: Result, sc: Scenario, T: int, m: int, li
                     continue
                 ks = k - delays[n] if src is None else int(src[n, k])
                 if ks < 0:
-                    raise ConfigError("scenario", sc.name, f"robot {i + 1} holds robot {s + 1}'s error at sample "
-                                      f"{k}, before anything can arrive with a delay of {delays[n]} samples")
+                    raise ConfigError(
+                        "scenario",
+                        sc.name,
+                        f"robot {i + 1} holds robot {s + 1}'s error at sample "
+                        f"{k}, before anything can arrive with a delay of {delays[n]} samples",
+                    )
                 sfr, sfid = shared_frame[s]
-                entries.append(TE(header=header(ks, sfid), robot_id=s + 1, sequence=ks, sample_index=ks,
-                                  e_x=ex, e_y=ey, e_theta=e[ks][s][2], frame=sfr))
-            w.write_msg(topic[i, "neighbour_errors"], NE(header=header(k, ""), receiver=i + 1, sample_index=k,
-                                                         errors=entries), t_ns)
+                entries.append(
+                    TE(
+                        header=header(ks, sfid),
+                        robot_id=s + 1,
+                        sequence=ks,
+                        sample_index=ks,
+                        e_x=ex,
+                        e_y=ey,
+                        e_theta=e[ks][s][2],
+                        frame=sfr,
+                    )
+                )
+            w.write_msg(
+                topic[i, "neighbour_errors"],
+                NE(header=header(k, ""), receiver=i + 1, sample_index=k, errors=entries),
+                t_ns,
+            )
         if has_cmd:
             for n in range(len(links)):
                 if math.isfinite(rc[k][n][0]):
@@ -209,10 +265,21 @@ def _write_result(w: BagWriter, result: Result, sc: Scenario, T: int, m: int, li
         if markers is not None:
             w.write(h[tp.MARKERS_TOPIC], markers, t_ns)
         acc.update(k, result.q[k], result.q_ref[k], result.e[k], result.coupling[k] if has_cmd else None)
-        w.write_msg(h[tp.METRICS_TOPIC], FM(
-            header=header(k, tp.WORLD_FRAME), sample_index=k, p_form=acc.p_form(), pair_i=pair_i, pair_j=pair_j,
-            pair_distance_errors=np.asarray(acc.last_delta, dtype=np.float64), lyapunov_v=acc.last_v,
-            coupling_power=acc.last_phi if has_cmd else math.nan, samples=acc.samples), t_ns)
+        w.write_msg(
+            h[tp.METRICS_TOPIC],
+            FM(
+                header=header(k, tp.WORLD_FRAME),
+                sample_index=k,
+                p_form=acc.p_form(),
+                pair_i=pair_i,
+                pair_j=pair_j,
+                pair_distance_errors=np.asarray(acc.last_delta, dtype=np.float64),
+                lyapunov_v=acc.last_v,
+                coupling_power=acc.last_phi if has_cmd else math.nan,
+                samples=acc.samples,
+            ),
+            t_ns,
+        )
 
 
 def _quat(Quat, theta: float):
@@ -315,8 +382,9 @@ def bag_to_result(path, scenario: Scenario | None = None) -> Result:
                 cmds[i].append((msg.log_time_ns, o.linear.x, o.linear.y, o.angular.z))
             continue
         if name == "neighbour_errors":
-            deliveries[i].append((int(o.sample_index), [(int(x.robot_id) - 1, int(x.sample_index), x.e_x, x.e_y)
-                                                        for x in o.errors]))
+            deliveries[i].append(
+                (int(o.sample_index), [(int(x.robot_id) - 1, int(x.sample_index), x.e_x, x.e_y) for x in o.errors])
+            )
             continue
         k = int(o.sample_index) if name == "tracking_error" else _sample(o.header.stamp, ts_ns)
         if not 0 <= k <= N:
@@ -346,7 +414,7 @@ def bag_to_result(path, scenario: Scenario | None = None) -> Result:
                 twists[k, i] = (u, s, r)
     received = _held_values(deliveries, link_of, T, L)
     q, qr, e = q[:T], qr[:T], e[:T]
-    twists, coupling = twists[:T - 1], coupling[:T - 1]
+    twists, coupling = twists[: T - 1], coupling[: T - 1]
     _unwrap_headings(q, sc)
     if sc.sharing != "as-measured":  # recorded: R(θ) e of unicycles; the Result holds the errors the laws used
         e[..., :2] = received_values(e[..., :2], q[..., 2], sc.body_frame[None, :], sc.sharing)
@@ -357,14 +425,31 @@ def bag_to_result(path, scenario: Scenario | None = None) -> Result:
     gaps = _gaps(q, qr, e, twists, coupling)
     for n, (r, _) in enumerate(sc.topology.links):
         for a, b in gaps.get(r + 1, []):
-            received[a:min(b + 1, T - 1), n] = np.nan
+            received[a : min(b + 1, T - 1), n] = np.nan
     finished = all(is_finished(f) for f in files.mcaps)
     custom = files.custom_data
     status, message = _status(custom, finished, T, N, gaps)
-    meta = {"scenario": sc.data, "types": list(sc.types), "status": status, "message": message,
-            "engine": custom.get("mixed_coord.engine") or "ros", "gaps": gaps, "bag": str(files.path)}
-    return Result(t=sc.times[:T].copy(), q=q, q_ref=qr, e=e, inputs=inputs, twists=twists, coupling=coupling,
-                  received=received, links=np.array(sc.topology.links, dtype=np.int64).reshape(-1, 2), meta=meta)
+    meta = {
+        "scenario": sc.data,
+        "types": list(sc.types),
+        "status": status,
+        "message": message,
+        "engine": custom.get("mixed_coord.engine") or "ros",
+        "gaps": gaps,
+        "bag": str(files.path),
+    }
+    return Result(
+        t=sc.times[:T].copy(),
+        q=q,
+        q_ref=qr,
+        e=e,
+        inputs=inputs,
+        twists=twists,
+        coupling=coupling,
+        received=received,
+        links=np.array(sc.topology.links, dtype=np.int64).reshape(-1, 2),
+        meta=meta,
+    )
 
 
 def bag_markers(path, k: int | None = None) -> tuple[int, list]:
@@ -391,8 +476,11 @@ def bag_markers(path, k: int | None = None) -> tuple[int, list]:
             break
         found = (kk, arr)
     if found is None:
-        raise ConfigError("BAG", str(path), f"the bag records no {tp.MARKERS_TOPIC}"
-                          + (f" at or before sample {k}" if k is not None else ""))
+        raise ConfigError(
+            "BAG",
+            str(path),
+            f"the bag records no {tp.MARKERS_TOPIC}" + (f" at or before sample {k}" if k is not None else ""),
+        )
     return found[0], [from_message(x) for x in found[1]]
 
 
@@ -439,7 +527,7 @@ def _inputs(sc: Scenario, twists: np.ndarray) -> np.ndarray:
         if ok.any():
             inp = np.asarray(model.input_for_twist(twists[ok, i]))
             vals = np.zeros((inp.shape[0], width))
-            vals[:, :inp.shape[-1]] = inp
+            vals[:, : inp.shape[-1]] = inp
             out[ok, i] = vals
     return out
 
@@ -460,7 +548,7 @@ def _gaps(q, qr, e, twists, coupling) -> dict:
     out = {}
     for i in range(q.shape[1]):
         miss = ~(np.isfinite(q[:, i, 0]) & np.isfinite(qr[:, i, 0]) & np.isfinite(e[:, i, 0]))
-        miss[:T - 1] |= ~(np.all(np.isfinite(twists[:, i]), -1) & np.isfinite(coupling[:, i, 0]))
+        miss[: T - 1] |= ~(np.all(np.isfinite(twists[:, i]), -1) & np.isfinite(coupling[:, i, 0]))
         rng = _ranges(miss)
         if rng:
             out[i + 1] = rng

@@ -21,9 +21,10 @@ from __future__ import annotations
 
 import math
 import struct
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Iterator, NamedTuple
+from typing import NamedTuple
 
 import yaml
 
@@ -167,7 +168,8 @@ class _Scan:
                 self.schemas.update(summary.schemas)
                 self.channels.update(summary.channels)
             for schema, channel, message in reader.iter_messages(
-                    topics=None if topics is None else sorted(topics), log_time_order=True):
+                topics=None if topics is None else sorted(topics), log_time_order=True
+            ):
                 self.channels.setdefault(channel.id, channel)
                 if schema is not None:
                     self.schemas.setdefault(schema.id, schema)
@@ -249,8 +251,7 @@ def open_bag(path, topics=None, *, raw: bool = False, typestore=None) -> Iterato
                 if msgtype not in registered:
                     register_definitions(store, msgtype, _schema_text(schema))
                     registered.add(msgtype)
-                yield BagMessage(channel.topic, msgtype, message.log_time,
-                                 store.deserialize_cdr(message.data, msgtype))
+                yield BagMessage(channel.topic, msgtype, message.log_time, store.deserialize_cdr(message.data, msgtype))
         except ConfigError:
             raise
         except (OSError, ValueError, KeyError, struct.error, McapError) as exc:
@@ -329,26 +330,43 @@ def bag_info(path) -> dict:
             scen = None
     total = sum(counts.values())
     return {
-        "path": str(files.path), "files": [f.name for f in files.mcaps], "finished": finished,
-        "truncated": truncated, "message_count": total, "start_ns": start, "end_ns": end,
+        "path": str(files.path),
+        "files": [f.name for f in files.mcaps],
+        "finished": finished,
+        "truncated": truncated,
+        "message_count": total,
+        "start_ns": start,
+        "end_ns": end,
         "duration_s": (end - start) * 1e-9 if start is not None else 0.0,
-        "topics": [{"name": t, "type": types[t], "count": counts[t], "type_hash": hashes[t],
-                    "offered_qos_profiles": qos[t]} for t in sorted(counts)],
-        "custom_data": files.custom_data, "rosbag2_version": info.get("version"),
-        "metadata_message_count": info.get("message_count"), "scenario": scen,
+        "topics": [
+            {"name": t, "type": types[t], "count": counts[t], "type_hash": hashes[t], "offered_qos_profiles": qos[t]}
+            for t in sorted(counts)
+        ],
+        "custom_data": files.custom_data,
+        "rosbag2_version": info.get("version"),
+        "metadata_message_count": info.get("message_count"),
+        "scenario": scen,
     }
 
 
 def format_info(info: dict) -> str:
     """``bag_info`` as the text ``mixed-coord bag info`` prints."""
-    state = "finished" if info["finished"] else (
-        "NOT finished (writer did not close it; recovered" + (", truncated tail ignored)" if info["truncated"] else ")"))
+    state = (
+        "finished"
+        if info["finished"]
+        else (
+            "NOT finished (writer did not close it; recovered"
+            + (", truncated tail ignored)" if info["truncated"] else ")")
+        )
+    )
     lines = [f"bag:       {info['path']}  ({', '.join(info['files'])}; {state})"]
     if info.get("scenario"):
         lines.append(f"scenario:  {info['scenario']}")
     if info["start_ns"] is not None:
-        lines.append(f"time:      {info['start_ns'] * 1e-9:.9f} s .. {info['end_ns'] * 1e-9:.9f} s  "
-                     f"(duration {info['duration_s']:.9g} s)")
+        lines.append(
+            f"time:      {info['start_ns'] * 1e-9:.9f} s .. {info['end_ns'] * 1e-9:.9f} s  "
+            f"(duration {info['duration_s']:.9g} s)"
+        )
     meta_n = info.get("metadata_message_count")
     lag = "" if meta_n is None or meta_n == info["message_count"] else f"  (metadata.yaml says {meta_n})"
     lines.append(f"messages:  {info['message_count']}{lag}")
@@ -360,6 +378,8 @@ def format_info(info: dict) -> str:
     for t in info["topics"]:
         dur = info["duration_s"]
         rate = (t["count"] - 1) / dur if t["count"] > 1 and dur > 0 else math.nan
-        lines.append(f"{t['name']:<{w}}  {t['type']:<{wt}}  {t['count']:>7}  "
-                     + (f"{rate:>9.2f}" if math.isfinite(rate) else f"{'-':>9}"))
+        lines.append(
+            f"{t['name']:<{w}}  {t['type']:<{wt}}  {t['count']:>7}  "
+            + (f"{rate:>9.2f}" if math.isfinite(rate) else f"{'-':>9}")
+        )
     return "\n".join(lines)

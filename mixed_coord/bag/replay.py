@@ -43,14 +43,23 @@ def qos_from_profiles(profiles):
     history = HistoryPolicy.KEEP_ALL if p.get("history") == "keep_all" else HistoryPolicy.KEEP_LAST
     depth = max(int(p.get("depth") or 0), 10)
     reliability = ReliabilityPolicy.BEST_EFFORT if p.get("reliability") == "best_effort" else ReliabilityPolicy.RELIABLE
-    durability = DurabilityPolicy.TRANSIENT_LOCAL if p.get("durability") == "transient_local" \
-        else DurabilityPolicy.VOLATILE
+    durability = (
+        DurabilityPolicy.TRANSIENT_LOCAL if p.get("durability") == "transient_local" else DurabilityPolicy.VOLATILE
+    )
     return QoSProfile(history=history, depth=depth, reliability=reliability, durability=durability)
 
 
-def replay(path, rate: float = 1.0, topics=None, *, start_delay_s: float = 0.5,
-           wait_for_subscribers_s: float = 0.0, node_name: str = "mixed_coord_bag_replay",
-           namespace: str | None = None, log=None) -> dict:
+def replay(
+    path,
+    rate: float = 1.0,
+    topics=None,
+    *,
+    start_delay_s: float = 0.5,
+    wait_for_subscribers_s: float = 0.0,
+    node_name: str = "mixed_coord_bag_replay",
+    namespace: str | None = None,
+    log=None,
+) -> dict:
     """Publish a bag's messages again, spaced by their log-time differences divided by ``rate``.
 
     Parameters
@@ -105,8 +114,12 @@ def replay(path, rate: float = 1.0, topics=None, *, start_delay_s: float = 0.5,
             classes[t] = message_class(known[t]["type"])
         except (ImportError, AttributeError, ValueError) as exc:
             if topics is not None:
-                raise ConfigError("--topics", t, f"its type {known[t]['type']} has no installed Python message "
-                                  f"class ({exc.__class__.__name__}: {exc})") from None
+                raise ConfigError(
+                    "--topics",
+                    t,
+                    f"its type {known[t]['type']} has no installed Python message "
+                    f"class ({exc.__class__.__name__}: {exc})",
+                ) from None
             skipped[t] = f"no Python message class for {known[t]['type']}"
 
     import rclpy
@@ -120,9 +133,12 @@ def replay(path, rate: float = 1.0, topics=None, *, start_delay_s: float = 0.5,
     first = last = None
     try:
         node = rclpy.create_node(node_name, context=context)
-        pubs = {t: node.create_publisher(cls, replayed_name(t, namespace),
-                                         qos_from_profiles(known[t]["offered_qos_profiles"]))
-                for t, cls in classes.items()}
+        pubs = {
+            t: node.create_publisher(
+                cls, replayed_name(t, namespace), qos_from_profiles(known[t]["offered_qos_profiles"])
+            )
+            for t, cls in classes.items()
+        }
         if wait_for_subscribers_s > 0:
             deadline = time.monotonic() + wait_for_subscribers_s
             while time.monotonic() < deadline and any(p.get_subscription_count() < 1 for p in pubs.values()):
@@ -146,5 +162,10 @@ def replay(path, rate: float = 1.0, topics=None, *, start_delay_s: float = 0.5,
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown(context=context)
-    return {"published": sum(counts.values()), "topics": counts, "skipped": skipped,
-            "publish_span_s": (last - first) if first is not None else 0.0, "bag_duration_s": info["duration_s"]}
+    return {
+        "published": sum(counts.values()),
+        "topics": counts,
+        "skipped": skipped,
+        "publish_span_s": (last - first) if first is not None else 0.0,
+        "bag_duration_s": info["duration_s"],
+    }

@@ -62,12 +62,19 @@ def delay_trace(path) -> dict:
         links.setdefault(f"{r}<-{j}", []).append(d)
         pooled.append(d)
     if not pooled:
-        raise ConfigError("BAG", str(path), "holds no neighbour-error delivery whose sent sample is recorded: "
-                          "no delays to measure")
+        raise ConfigError(
+            "BAG", str(path), "holds no neighbour-error delivery whose sent sample is recorded: no delays to measure"
+        )
     arr = np.asarray(pooled)
-    return {"delays_s": pooled, "links": dict(sorted(links.items())), "count": len(pooled),
-            "median_s": float(np.median(arr)), "p95_s": float(np.percentile(arr, 95)), "max_s": float(arr.max()),
-            "source": str(Path(path))}
+    return {
+        "delays_s": pooled,
+        "links": dict(sorted(links.items())),
+        "count": len(pooled),
+        "median_s": float(np.median(arr)),
+        "p95_s": float(np.percentile(arr, 95)),
+        "max_s": float(arr.max()),
+        "source": str(Path(path)),
+    }
 
 
 def write_trace(trace: dict, out) -> Path:
@@ -80,4 +87,3 @@ def write_trace(trace: dict, out) -> Path:
     out = Path(out)
     atomic_write_text(out, yaml.safe_dump(body, sort_keys=False, default_flow_style=True, width=100))
     return out
-

@@ -35,8 +35,7 @@ def msg_dir() -> Path:
         If none of them holds the .msg files.
     """
     rel = Path("msg_defs") / MSG_PACKAGE / "msg"
-    cands = [Path(__file__).resolve().parents[2] / rel,
-             Path(sys.prefix) / "share" / "mixed_coord" / rel]
+    cands = [Path(__file__).resolve().parents[2] / rel, Path(sys.prefix) / "share" / "mixed_coord" / rel]
     try:  # a colcon / system ROS install
         from ament_index_python.packages import get_package_share_directory
 
@@ -47,8 +46,9 @@ def msg_dir() -> Path:
     for c in cands:
         if (c / "TrackingError.msg").is_file():
             return c
-    raise FileNotFoundError(f"the {MSG_PACKAGE} .msg files were not found; looked in: "
-                            + ", ".join(str(c) for c in cands))
+    raise FileNotFoundError(
+        f"the {MSG_PACKAGE} .msg files were not found; looked in: " + ", ".join(str(c) for c in cands)
+    )
 
 
 def custom_msg_types(folder: Path | None = None) -> dict:

@@ -55,8 +55,9 @@ _HISTORY = ("keep_last", "keep_all", "system_default")
 _LIVELINESS = ("automatic", "manual_by_topic", "system_default", "best_available")
 
 
-def qos_profile(reliability: str = "reliable", durability: str = "volatile", history: str = "keep_last",
-                depth: int = 10) -> dict:
+def qos_profile(
+    reliability: str = "reliable", durability: str = "volatile", history: str = "keep_last", depth: int = 10
+) -> dict:
     """One offered QoS profile as rosbag2 (metadata version 9) writes it.
 
     Durations (deadline, lifespan, liveliness lease) are infinite, written as
@@ -68,20 +69,32 @@ def qos_profile(reliability: str = "reliable", durability: str = "volatile", his
         history, depth, reliability, durability, deadline, lifespan, liveliness,
         liveliness_lease_duration, avoid_ros_namespace_conventions.
     """
-    for name, value, allowed in (("reliability", reliability, _RELIABILITY),
-                                 ("durability", durability, _DURABILITY), ("history", history, _HISTORY)):
+    for name, value, allowed in (
+        ("reliability", reliability, _RELIABILITY),
+        ("durability", durability, _DURABILITY),
+        ("history", history, _HISTORY),
+    ):
         if value not in allowed:
             raise ValueError(f"QoS {name} {value!r}: must be one of {', '.join(allowed)}")
     if isinstance(depth, bool) or not isinstance(depth, int) or depth < 0:
         raise ValueError(f"QoS depth {depth!r}: must be an integer >= 0")
     inf = {"sec": 9223372036, "nsec": 854775807}
-    return {"history": history, "depth": depth, "reliability": reliability, "durability": durability,
-            "deadline": dict(inf), "lifespan": dict(inf), "liveliness": "automatic",
-            "liveliness_lease_duration": dict(inf), "avoid_ros_namespace_conventions": False}
+    return {
+        "history": history,
+        "depth": depth,
+        "reliability": reliability,
+        "durability": durability,
+        "deadline": dict(inf),
+        "lifespan": dict(inf),
+        "liveliness": "automatic",
+        "liveliness_lease_duration": dict(inf),
+        "avoid_ros_namespace_conventions": False,
+    }
 
 
-def qos_profiles_yaml(reliability: str = "reliable", durability: str = "volatile", history: str = "keep_last",
-                      depth: int = 10) -> str:
+def qos_profiles_yaml(
+    reliability: str = "reliable", durability: str = "volatile", history: str = "keep_last", depth: int = 10
+) -> str:
     """YAML text of a one-profile list (:func:`qos_profile`), for ``add_topic(qos_profile_yaml=...)``."""
     return _dump_qos([qos_profile(reliability, durability, history, depth)])
 
@@ -186,10 +199,20 @@ class BagWriter:
     itself; a node can call :meth:`maybe_flush` from a timer.
     """
 
-    def __init__(self, path, *, chunk_size_bytes: int = DEFAULT_CHUNK_SIZE_BYTES,
-                 flush_interval_s: float | None = DEFAULT_FLUSH_INTERVAL_S, flush_every_messages: int | None = None,
-                 metadata_interval_s: float | None = None, compression: str = "zstd", fsync: bool = False,
-                 custom_data: dict | None = None, typestore=None, clock=time.monotonic):
+    def __init__(
+        self,
+        path,
+        *,
+        chunk_size_bytes: int = DEFAULT_CHUNK_SIZE_BYTES,
+        flush_interval_s: float | None = DEFAULT_FLUSH_INTERVAL_S,
+        flush_every_messages: int | None = None,
+        metadata_interval_s: float | None = None,
+        compression: str = "zstd",
+        fsync: bool = False,
+        custom_data: dict | None = None,
+        typestore=None,
+        clock=time.monotonic,
+    ):
         from mcap.writer import CompressionType, Writer
 
         comp = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4, "none": CompressionType.NONE}
@@ -271,13 +294,15 @@ class BagWriter:
         try:
             msgdef, type_hash = message_definition(self._typestore, msgtype)
         except KeyError:
-            raise ValueError(f"unknown message type {msgtype!r} (not in the ROS 2 Jazzy typestore "
-                             "nor in mixed_coord_msgs)") from None
+            raise ValueError(
+                f"unknown message type {msgtype!r} (not in the ROS 2 Jazzy typestore nor in mixed_coord_msgs)"
+            ) from None
         qos_yaml = _dump_qos(_normalise_qos(qos_profile_yaml))
         if msgtype not in self._schemas:
             self._schemas[msgtype] = self._mcap.register_schema(msgtype, "ros2msg", msgdef.encode("utf-8"))
-        cid = self._mcap.register_channel(topic, "cdr", self._schemas[msgtype],
-                                          {"offered_qos_profiles": qos_yaml, "topic_type_hash": type_hash})
+        cid = self._mcap.register_channel(
+            topic, "cdr", self._schemas[msgtype], {"offered_qos_profiles": qos_yaml, "topic_type_hash": type_hash}
+        )
         h = TopicHandle(topic, msgtype, cid, type_hash, qos_yaml)
         self._topics[topic] = h
         self._counts[topic] = 0
@@ -327,8 +352,9 @@ class BagWriter:
         if len(data) < 4:
             raise ValueError(f"{h.topic}: {len(data)} bytes cannot be a CDR message (it has a 4-byte header)")
         seq = self._seq[h.channel_id]
-        self._mcap.add_message(h.channel_id, log_time_ns, data,
-                               log_time_ns if publish_time_ns is None else int(publish_time_ns), seq)
+        self._mcap.add_message(
+            h.channel_id, log_time_ns, data, log_time_ns if publish_time_ns is None else int(publish_time_ns), seq
+        )
         self._seq[h.channel_id] = seq + 1
         self._counts[h.topic] += 1
         self._start_ns = log_time_ns if self._start_ns is None else min(self._start_ns, log_time_ns)
@@ -398,8 +424,14 @@ class BagWriter:
         if self._closed:
             return
         try:
-            self._mcap.add_metadata("rosbag2", {"serialized_metadata": yaml.safe_dump(
-                self._metadata()["rosbag2_bagfile_information"], sort_keys=False)})
+            self._mcap.add_metadata(
+                "rosbag2",
+                {
+                    "serialized_metadata": yaml.safe_dump(
+                        self._metadata()["rosbag2_bagfile_information"], sort_keys=False
+                    )
+                },
+            )
             self._mcap.finish()
             self._file.flush()
             os.fsync(self._file.fileno())
@@ -413,7 +445,7 @@ class BagWriter:
     def closed(self) -> bool:
         return self._closed
 
-    def __enter__(self) -> "BagWriter":
+    def __enter__(self) -> BagWriter:
         return self
 
     def __exit__(self, *exc) -> bool:
@@ -431,18 +463,40 @@ class BagWriter:
         count = self.message_count
         start = self._start_ns if count else 0
         duration = (self._end_ns - self._start_ns) if count else 0
-        topics = [{"topic_metadata": {"name": h.topic, "type": h.msgtype, "serialization_format": "cdr",
-                                      "offered_qos_profiles": yaml.safe_load(h.qos_yaml) or [],
-                                      "type_description_hash": h.type_hash},
-                   "message_count": self._counts[h.topic]} for h in self._topics.values()]
-        info = {"version": ROSBAG2_VERSION, "storage_identifier": "mcap",
-                "duration": {"nanoseconds": duration}, "starting_time": {"nanoseconds_since_epoch": start},
-                "message_count": count, "topics_with_message_count": topics,
-                "compression_format": "", "compression_mode": "",
-                "relative_file_paths": [self.mcap_path.name],
-                "files": [{"path": self.mcap_path.name, "starting_time": {"nanoseconds_since_epoch": start},
-                           "duration": {"nanoseconds": duration}, "message_count": count}],
-                "custom_data": dict(self._custom), "ros_distro": ROS_DISTRO}
+        topics = [
+            {
+                "topic_metadata": {
+                    "name": h.topic,
+                    "type": h.msgtype,
+                    "serialization_format": "cdr",
+                    "offered_qos_profiles": yaml.safe_load(h.qos_yaml) or [],
+                    "type_description_hash": h.type_hash,
+                },
+                "message_count": self._counts[h.topic],
+            }
+            for h in self._topics.values()
+        ]
+        info = {
+            "version": ROSBAG2_VERSION,
+            "storage_identifier": "mcap",
+            "duration": {"nanoseconds": duration},
+            "starting_time": {"nanoseconds_since_epoch": start},
+            "message_count": count,
+            "topics_with_message_count": topics,
+            "compression_format": "",
+            "compression_mode": "",
+            "relative_file_paths": [self.mcap_path.name],
+            "files": [
+                {
+                    "path": self.mcap_path.name,
+                    "starting_time": {"nanoseconds_since_epoch": start},
+                    "duration": {"nanoseconds": duration},
+                    "message_count": count,
+                }
+            ],
+            "custom_data": dict(self._custom),
+            "ros_distro": ROS_DISTRO,
+        }
         return {"rosbag2_bagfile_information": info}
 
     def _write_metadata(self) -> None:

@@ -15,18 +15,38 @@ from .common import add_scenario_arguments, scenario_from_args
 
 def add_arguments(p) -> None:
     add_scenario_arguments(p)
-    p.add_argument("--max-delay", default="200", metavar="N",
-                   help="largest uniform delay (samples) the margin search scans (default 200)")
-    p.add_argument("--grid", default="60", metavar="N",
-                   help="sample times of the frozen-time numbers and the small-gain bound (default 60); the margin "
-                        "itself uses the Jacobians at every sample of the reference period")
-    p.add_argument("--laws", default="paper,consensus,consensus-saturated", metavar="LAW,...",
-                   help="coupling laws whose delay margin is computed (default: all three)")
-    p.add_argument("--skip", default="", metavar="PART,...",
-                   help="parts to leave out: theorems, linear, margin, check, sensitivity")
-    p.add_argument("--check-steps", default=None, metavar="N",
-                   help="samples of each nonlinear margin-check run (default: enough for e^8 growth or decay at "
-                        "lambda_max, in whole reference periods, at least 3, at most 36000 samples)")
+    p.add_argument(
+        "--max-delay",
+        default="200",
+        metavar="N",
+        help="largest uniform delay (samples) the margin search scans (default 200)",
+    )
+    p.add_argument(
+        "--grid",
+        default="60",
+        metavar="N",
+        help="sample times of the frozen-time numbers and the small-gain bound (default 60); the margin "
+        "itself uses the Jacobians at every sample of the reference period",
+    )
+    p.add_argument(
+        "--laws",
+        default="paper,consensus,consensus-saturated",
+        metavar="LAW,...",
+        help="coupling laws whose delay margin is computed (default: all three)",
+    )
+    p.add_argument(
+        "--skip",
+        default="",
+        metavar="PART,...",
+        help="parts to leave out: theorems, linear, margin, check, sensitivity",
+    )
+    p.add_argument(
+        "--check-steps",
+        default=None,
+        metavar="N",
+        help="samples of each nonlinear margin-check run (default: enough for e^8 growth or decay at "
+        "lambda_max, in whole reference periods, at least 3, at most 36000 samples)",
+    )
     p.add_argument("--json", type=Path, metavar="FILE", help="also write the analysis as JSON (atomically)")
     p.add_argument("--out", type=Path, metavar="DIR", help="folder for report.txt, analysis.json and figures")
 
@@ -47,8 +67,7 @@ def _names(text, field, allowed):
 
     for t in items:
         if t not in allowed:
-            raise ConfigError(field, t, f"allowed: {', '.join(allowed)} (comma-separated)",
-                              hint=suggest(t, allowed))
+            raise ConfigError(field, t, f"allowed: {', '.join(allowed)} (comma-separated)", hint=suggest(t, allowed))
     return items
 
 
@@ -59,9 +78,13 @@ def options(args) -> dict:
     laws = _names(args.laws, "--laws", COUPLINGS.names())
     if not laws and "margin" not in _names(args.skip, "--skip", SECTIONS):
         raise ConfigError("--laws", args.laws, f"name at least one law: {', '.join(COUPLINGS.names())}")
-    return {"max_delay": _int(args.max_delay, "--max-delay", 0), "grid": _int(args.grid, "--grid", 1),
-            "laws": laws, "skip": tuple(_names(args.skip, "--skip", SECTIONS)),
-            "check_steps": None if args.check_steps is None else _int(args.check_steps, "--check-steps", 8)}
+    return {
+        "max_delay": _int(args.max_delay, "--max-delay", 0),
+        "grid": _int(args.grid, "--grid", 1),
+        "laws": laws,
+        "skip": tuple(_names(args.skip, "--skip", SECTIONS)),
+        "check_steps": None if args.check_steps is None else _int(args.check_steps, "--check-steps", 8),
+    }
 
 
 def run(args) -> int:

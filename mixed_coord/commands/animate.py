@@ -28,15 +28,21 @@ def run(args) -> int:
         try:
             import imageio_ffmpeg  # noqa: F401
         except ImportError:
-            raise ConfigError("--out", str(args.out), "MP4 needs the optional 'video' extra "
-                              "(pip install 'mixed_coord[video]'); write a .gif instead", "--out") from None
+            raise ConfigError(
+                "--out",
+                str(args.out),
+                "MP4 needs the optional 'video' extra (pip install 'mixed_coord[video]'); write a .gif instead",
+                "--out",
+            ) from None
     result = load_run(args.run)
 
     def progress(done, total):
         if args.quiet:
             return
         w = 30
-        sys.stderr.write(f"\ranimate [{'#' * (w * done // total)}{'-' * (w - w * done // total)}] {done}/{total} frames")
+        sys.stderr.write(
+            f"\ranimate [{'#' * (w * done // total)}{'-' * (w - w * done // total)}] {done}/{total} frames"
+        )
         if done == total:
             sys.stderr.write("\n")
         sys.stderr.flush()

@@ -32,8 +32,9 @@ def add_arguments(p) -> None:
     info.add_argument("bag", metavar="BAG", help="a rosbag2 folder (metadata.yaml + .mcap) or an .mcap file")
     info.add_argument("--json", action="store_true", help="print JSON instead of a table")
 
-    an = sub.add_parser("analyze",
-                        help="recompute every metric from a bag and compare with its recorded /formation/metrics")
+    an = sub.add_parser(
+        "analyze", help="recompute every metric from a bag and compare with its recorded /formation/metrics"
+    )
     an.add_argument("bag", metavar="BAG")
     an.add_argument("--scenario", help="scenario name or file to use instead of the one the bag records")
     an.add_argument("--json", action="store_true", help="print JSON instead of a table")
@@ -42,12 +43,27 @@ def add_arguments(p) -> None:
     rp.add_argument("bag", metavar="BAG")
     rp.add_argument("--rate", type=_rate, default=1.0, help="playback speed factor (default 1; 2 is twice as fast)")
     rp.add_argument("--topics", nargs="+", metavar="TOPIC", help="only these topics (default: all)")
-    rp.add_argument("--start-delay", type=_seconds, default=0.5, metavar="S",
-                    help="pause for discovery after creating the publishers (default 0.5 s)")
-    rp.add_argument("--namespace", type=namespace_type, default=None, metavar="NS",
-                    help="publish under this fleet namespace (/NS/robot_1/odom ...; default: as recorded)")
-    rp.add_argument("--wait-for-subscribers", type=_seconds, default=0.0, metavar="S",
-                    help="first wait up to S seconds until every replayed topic has a subscriber")
+    rp.add_argument(
+        "--start-delay",
+        type=_seconds,
+        default=0.5,
+        metavar="S",
+        help="pause for discovery after creating the publishers (default 0.5 s)",
+    )
+    rp.add_argument(
+        "--namespace",
+        type=namespace_type,
+        default=None,
+        metavar="NS",
+        help="publish under this fleet namespace (/NS/robot_1/odom ...; default: as recorded)",
+    )
+    rp.add_argument(
+        "--wait-for-subscribers",
+        type=_seconds,
+        default=0.0,
+        metavar="S",
+        help="first wait up to S seconds until every replayed topic has a subscriber",
+    )
 
     ex = sub.add_parser("export", help="write an in-process Result (result.npz) as a bag")
     ex.add_argument("result", metavar="RESULT.npz", help="a Result written by `mixed-coord run --out`")
@@ -64,8 +80,9 @@ _seconds = number_type("a finite time in s >= 0")
 
 
 def run(args) -> int:
-    return {"info": _info, "analyze": _analyze, "replay": _replay,
-            "export": _export, "trace": _trace}[args.action](args)
+    return {"info": _info, "analyze": _analyze, "replay": _replay, "export": _export, "trace": _trace}[args.action](
+        args
+    )
 
 
 def _info(args) -> int:
@@ -89,12 +106,21 @@ def _analyze(args) -> int:
 def _replay(args) -> int:
     from ..bag.replay import replay
 
-    out = replay(args.bag, rate=args.rate, topics=args.topics, start_delay_s=args.start_delay, namespace=args.namespace,
-                 wait_for_subscribers_s=args.wait_for_subscribers, log=lambda s: print(s, flush=True))
+    out = replay(
+        args.bag,
+        rate=args.rate,
+        topics=args.topics,
+        start_delay_s=args.start_delay,
+        namespace=args.namespace,
+        wait_for_subscribers_s=args.wait_for_subscribers,
+        log=lambda s: print(s, flush=True),
+    )
     for topic, why in out["skipped"].items():
         print(f"skipped {topic}: {why}", file=sys.stderr)
-    print(f"published {out['published']} messages on {len(out['topics'])} topics over {out['publish_span_s']:.3f} s "
-          f"(bag duration {out['bag_duration_s']:.3f} s, rate {args.rate:g})")
+    print(
+        f"published {out['published']} messages on {len(out['topics'])} topics over {out['publish_span_s']:.3f} s "
+        f"(bag duration {out['bag_duration_s']:.3f} s, rate {args.rate:g})"
+    )
     return 0
 
 
@@ -108,8 +134,9 @@ def _export(args) -> int:
         sc = load_scenario(args.scenario)
     else:
         if "scenario" not in result.meta:
-            raise ConfigError("--scenario", None, "the Result stores no scenario: name it with --scenario",
-                              str(args.result))
+            raise ConfigError(
+                "--scenario", None, "the Result stores no scenario: name it with --scenario", str(args.result)
+            )
         sc = scenario_from_dict(result.meta["scenario"], source=f"{args.result} (meta.scenario)")
     out = Path(args.out)
     if out.exists() and (not out.is_dir() or any(out.iterdir())):
@@ -118,8 +145,7 @@ def _export(args) -> int:
     from ..bag.reader import bag_info
 
     info = bag_info(path)
-    print(f"wrote {path}: {info['message_count']} messages on {len(info['topics'])} topics, "
-          f"{info['duration_s']:.6g} s")
+    print(f"wrote {path}: {info['message_count']} messages on {len(info['topics'])} topics, {info['duration_s']:.6g} s")
     return 0
 
 
@@ -128,7 +154,9 @@ def _trace(args) -> int:
 
     trace = delay_trace(args.bag)
     path = write_trace(trace, args.out)
-    print(f"wrote {path}: {trace['count']} delays on {len(trace['links'])} links; median "
-          f"{trace['median_s'] * 1e3:.3f} ms, 95th percentile {trace['p95_s'] * 1e3:.3f} ms, "
-          f"max {trace['max_s'] * 1e3:.3f} ms")
+    print(
+        f"wrote {path}: {trace['count']} delays on {len(trace['links'])} links; median "
+        f"{trace['median_s'] * 1e3:.3f} ms, 95th percentile {trace['p95_s'] * 1e3:.3f} ms, "
+        f"max {trace['max_s'] * 1e3:.3f} ms"
+    )
     return 0

@@ -9,17 +9,33 @@ from pathlib import Path
 def add_arguments(p) -> None:
     p.add_argument("--quick", action="store_true", help="small sizes and 3 repetitions (a smoke run)")
     p.add_argument("--json", type=Path, help="also write every figure to this JSON file")
-    p.add_argument("--peers", action="store_true", help="also time IR-SIM on the same loop "
-                   "(bench/peers/run_irsim.sh: its own venv, installed from PyPI on first use)")
+    p.add_argument(
+        "--peers",
+        action="store_true",
+        help="also time IR-SIM on the same loop "
+        "(bench/peers/run_irsim.sh: its own venv, installed from PyPI on first use)",
+    )
     p.add_argument("--no-ros", action="store_true", help="skip the ROS 2 graph benchmarks")
     p.add_argument("--no-engines", action="store_true", help="skip the in-process engine benchmarks")
+    p.add_argument(
+        "--cluster",
+        nargs="*",
+        metavar="STUDY",
+        default=None,
+        help="also time these studies (default: paper and monte-carlo) with --jobs 2 and with "
+        "--cluster local:2, alternated, and report the cluster's overhead (needs the 'cluster' "
+        "extra; monte-carlo is 19 600 runs)",
+    )
 
 
 def run(args) -> int:
     from ..benchmarks import run_benchmarks
     from ..core.io import atomic_write_text
 
-    out = run_benchmarks(quick=args.quick, peers=args.peers, ros=not args.no_ros, engines=not args.no_engines)
+    studies = () if args.cluster is None else (args.cluster or ["paper", "monte-carlo"])
+    out = run_benchmarks(
+        quick=args.quick, peers=args.peers, ros=not args.no_ros, engines=not args.no_engines, cluster_studies=studies
+    )
     if args.json:
         atomic_write_text(args.json, json.dumps(out, indent=2) + "\n")
         print(f"wrote {args.json}")

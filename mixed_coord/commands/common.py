@@ -21,20 +21,28 @@ SCENARIO_OPTIONS = {
 
 
 def add_scenario_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("scenario", nargs="?", default="paper",
-                   help="built-in scenario name (default: paper) or a scenario YAML file")
+    p.add_argument(
+        "scenario", nargs="?", default="paper", help="built-in scenario name (default: paper) or a scenario YAML file"
+    )
     from ..core.models import type_letters
 
     letters = ", ".join(f"'{k}' {v}" for k, v in sorted(type_letters().items(), key=lambda kv: kv[1]))
     p.add_argument("--types", help=f"robot types, robot 1 first, e.g. u-o-m-c ({letters})")
-    p.add_argument("--topology", help="communication topology: complete, path, ring, star, pairs, cross-pairs, "
-                   "none, or a topology YAML file")
+    p.add_argument(
+        "--topology",
+        help="communication topology: complete, path, ring, star, pairs, cross-pairs, none, or a topology YAML file",
+    )
     p.add_argument("--formation", help="formation preset: triangle, platoon, line, wedge, circle, grid")
     p.add_argument("--tau", type=_tau, help="uniform communication delay tau in s (>= 0)")
     p.add_argument("--coupling", metavar="LAW", help="coupling law: paper, consensus, consensus-saturated")
     p.add_argument("--loss", type=_prob, metavar="P", help="Bernoulli message loss probability on every link")
-    p.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
-                   help="override any scenario field, e.g. --set time.steps=1000 (value parsed as YAML)")
+    p.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="FIELD=VALUE",
+        help="override any scenario field, e.g. --set time.steps=1000 (value parsed as YAML)",
+    )
 
 
 def number_type(what: str, minimum: float = 0.0, strict: bool = False, integer: bool = False):
@@ -56,9 +64,11 @@ def namespace_type(text: str) -> str:
     """--namespace: a ROS namespace (letters, digits, '_', segments joined by '/', no segment starting with a
     digit)."""
     if not re.fullmatch(r"/?[A-Za-z][A-Za-z0-9_]*(/[A-Za-z][A-Za-z0-9_]*)*", text):
-        raise argparse.ArgumentTypeError(f"invalid value {quote(text)}: must be a ROS namespace such as fleet_a "
-                                         "or site/fleet_a (letters, digits and '_', each part starting with a "
-                                         "letter)")
+        raise argparse.ArgumentTypeError(
+            f"invalid value {quote(text)}: must be a ROS namespace such as fleet_a "
+            "or site/fleet_a (letters, digits and '_', each part starting with a "
+            "letter)"
+        )
     return text
 
 

@@ -9,22 +9,34 @@ from ..core.io import atomic_write_text, jsonable
 from ..core.metrics import robot_table, summarize
 from .common import add_scenario_arguments, scenario_from_args
 
+#: the engines `run` offers (of mixed_coord.sim.engines.ENGINES; numba computes metrics only)
 ENGINES = ("batched", "reference")
 
 
 def add_arguments(p) -> None:
     add_scenario_arguments(p)
-    p.add_argument("--engine", choices=ENGINES, default="batched",
-                   help="in-process engine: batched (default, arrays) or reference (the readable oracle loop)")
+    p.add_argument(
+        "--engine",
+        choices=ENGINES,
+        default="batched",
+        help="in-process engine: batched (default, arrays) or reference (the readable oracle loop)",
+    )
     p.add_argument("--out", type=Path, help="folder for result.npz, summary.json and scenario.yaml")
     p.add_argument("--json", action="store_true", help="print the summary as JSON instead of a table")
 
 
 def summary_for(sc, result) -> dict:
     s = summarize(result, sc.perturbations, sc.ts_s, sc.metric_pairs)
-    head = {"scenario": sc.name, "types": sc.type_string, "topology": sc.topology.name,
-            "formation": sc.formation.name, "tau_s": sc.tau_s, "coupling_law": sc.coupling_law,
-            "channel": channel_text(sc), "engine": result.meta.get("engine")}
+    head = {
+        "scenario": sc.name,
+        "types": sc.type_string,
+        "topology": sc.topology.name,
+        "formation": sc.formation.name,
+        "tau_s": sc.tau_s,
+        "coupling_law": sc.coupling_law,
+        "channel": channel_text(sc),
+        "engine": result.meta.get("engine"),
+    }
     return {**head, **s}
 
 
@@ -43,9 +55,11 @@ def channel_text(sc) -> str:
 def format_table(sc, s: dict) -> str:
     law = f", coupling {s['coupling_law']}" if s.get("coupling_law", "paper") != "paper" else ""
     ch = f", {s['channel']}" if s.get("channel") else ""
-    lines = [f"scenario {s['scenario']}: types {s['types']}, topology {s['topology']}, formation {s['formation']}, "
-             f"tau {s['tau_s']:g} s{law}{ch}, {sc.steps} steps of {sc.ts_s:g} s",
-             f"P_T^form = {s['p_form']:.12g} m   ({s['status']})"]
+    lines = [
+        f"scenario {s['scenario']}: types {s['types']}, topology {s['topology']}, formation {s['formation']}, "
+        f"tau {s['tau_s']:g} s{law}{ch}, {sc.steps} steps of {sc.ts_s:g} s",
+        f"P_T^form = {s['p_form']:.12g} m   ({s['status']})",
+    ]
     if s.get("complete_samples", s.get("samples")) != s.get("samples"):
         lines.append(f"  over the {s['complete_samples']} of {s['samples']} samples where every robot is present")
     if s.get("message"):
@@ -55,14 +69,10 @@ def format_table(sc, s: dict) -> str:
 
 
 def simulate_with(sc, engine: str = "batched"):
-    """One scenario through the chosen in-process engine -> Result."""
-    if engine == "reference":
-        from ..sim.engine import simulate
+    """One scenario through the chosen in-process engine (:data:`mixed_coord.sim.engines.ENGINES`) -> Result."""
+    from ..sim.engines import engine as named_engine
 
-        return simulate(sc)
-    from ..sim.batched import simulate_batch
-
-    return simulate_batch([sc], histories=True)[0]
+    return named_engine(engine, "--engine")([sc], histories=True)[0]
 
 
 def run(args) -> int:

@@ -91,8 +91,10 @@ class RobotAgent:
         self.omega_ref = ref.omega_ref[:, index]
         # the same numbers as Python floats, read once per sample: (v_r, ω_r, ẋ_r, ẏ_r, θ̇_r)
         self._q_ref = self.q_ref.tolist()
-        self._ref = [(v, w, xd, yd, td) for v, w, (xd, yd, td) in
-                     zip(self.v_ref.tolist(), self.omega_ref.tolist(), self.qdot_ref.tolist())]
+        self._ref = [
+            (v, w, xd, yd, td)
+            for v, w, (xd, yd, td) in zip(self.v_ref.tolist(), self.omega_ref.tolist(), self.qdot_ref.tolist())
+        ]
         self.neighbours = scenario.topology.neighbours(index)
         topo = scenario.topology
         self.gains = {j: np.asarray(topo.gains[topo.link_index(index, j)], float) for j in self.neighbours}
@@ -100,7 +102,7 @@ class RobotAgent:
         self.coupling_fn = COUPLINGS.get(scenario.coupling_law)
         self.sat = scenario.coupling_saturation_m
         world = scenario.sharing == "world-frame"
-        self._turn = world and self.body            # sends R(θ) e, and turns what it receives
+        self._turn = world and self.body  # sends R(θ) e, and turns what it receives
         self.stale_policy = scenario.channels.stale_policy
         self.max_age = scenario.channels.max_age_samples
         # Neighbours whose shared values are body-frame numbers (body-frame senders sharing as measured):
@@ -219,8 +221,20 @@ class RobotAgent:
             inp = _floats(step.fixed_command(m, tuple(float(x) for x in fixed), self.prev, self.h, self._limits))
         else:
             c = self.coupling(e, received)
-            inp = _floats(step.command(m, (e[0], e[1], e[2]), self._ref[k], self._law_gains, c, self._th,
-                                       self._wheel, self.prev, self.h, self._limits))
+            inp = _floats(
+                step.command(
+                    m,
+                    (e[0], e[1], e[2]),
+                    self._ref[k],
+                    self._law_gains,
+                    c,
+                    self._th,
+                    self._wheel,
+                    self.prev,
+                    self.h,
+                    self._limits,
+                )
+            )
         self.prev = inp
         return Command(inp, self.twist(inp), c, push)
 

@@ -66,14 +66,15 @@ class Jitter:
     order: str = "sample"
     per_link_s: tuple = ()
 
-    def for_link(self, key: str, field: str) -> "Jitter":
+    def for_link(self, key: str, field: str) -> Jitter:
         """This jitter on link ``key`` ("i<-j", 1-based): its own measured delays with ``per_link``."""
         if not self.per_link_s:
             return self
         table = dict(self.per_link_s)
         if key not in table:
-            raise ConfigError(field, key, f"the trace file has no delays for link {key} (it has: "
-                                          f"{', '.join(sorted(table))})")
+            raise ConfigError(
+                field, key, f"the trace file has no delays for link {key} (it has: {', '.join(sorted(table))})"
+            )
         return Jitter(self.kind, delays_s=table[key], order=self.order)
 
     def draw(self, rng: np.random.Generator, n: int) -> np.ndarray:
@@ -248,6 +249,7 @@ class Channels:
 
 # ---------------------------------------------------------------- parsing
 
+
 def parse_jitter(cfg: Any, field: str, base_dir=None) -> Jitter:
     if cfg is None or cfg == "none":
         return Jitter()
@@ -262,12 +264,19 @@ def parse_jitter(cfg: Any, field: str, base_dir=None) -> Jitter:
         return Jitter(kind, max_s=number(cfg["max_s"], join(field, "max_s"), nonneg=True))
     if kind == "shifted-exponential":
         check_keys(cfg, ("kind", "shift_s", "mean_s"), field, required=("kind", "mean_s"))
-        return Jitter(kind, shift_s=number(cfg.get("shift_s", 0.0), join(field, "shift_s"), nonneg=True),
-                      mean_s=number(cfg["mean_s"], join(field, "mean_s"), nonneg=True))
+        return Jitter(
+            kind,
+            shift_s=number(cfg.get("shift_s", 0.0), join(field, "shift_s"), nonneg=True),
+            mean_s=number(cfg["mean_s"], join(field, "mean_s"), nonneg=True),
+        )
     check_keys(cfg, ("kind", "delays_s", "file", "order", "per_link"), field, required=("kind",))
     if ("delays_s" in cfg) == ("file" in cfg):
-        raise ConfigError(field, cfg, "a trace needs exactly one of delays_s (a list of delays in s) "
-                                      "or file (a trace file written by `mixed-coord bag trace`)")
+        raise ConfigError(
+            field,
+            cfg,
+            "a trace needs exactly one of delays_s (a list of delays in s) "
+            "or file (a trace file written by `mixed-coord bag trace`)",
+        )
     per_link = cfg.get("per_link", False)
     if not isinstance(per_link, bool) or (per_link and "file" not in cfg):
         raise ConfigError(join(field, "per_link"), per_link, "must be true or false; true needs a trace file")
@@ -307,8 +316,9 @@ def load_trace_file(path, field: str, base_dir=None) -> tuple[list, dict]:
     links = raw.get("links") or {}
     if not isinstance(links, dict) or not all(isinstance(v, list) and v for v in links.values()):
         raise ConfigError(field, str(path), "its links must map 'i<-j' to non-empty lists of delays in s")
-    table = {str(k): [number(x, f"{field}: links[{k}][{i}]", nonneg=True) for i, x in enumerate(v)]
-             for k, v in links.items()}
+    table = {
+        str(k): [number(x, f"{field}: links[{k}][{i}]", nonneg=True) for i, x in enumerate(v)] for k, v in links.items()
+    }
     return pooled, table
 
 
@@ -334,8 +344,13 @@ def parse_loss(cfg: Any, field: str) -> Loss:
         return Loss(kind, p=prob("p"))
     keys = ("kind", "p_good_bad", "p_bad_good", "loss_good", "loss_bad")
     check_keys(cfg, keys, field, required=("kind", "p_good_bad", "p_bad_good"))
-    return Loss(kind, p_good_bad=prob("p_good_bad"), p_bad_good=prob("p_bad_good"),
-                loss_good=prob("loss_good", 0.0), loss_bad=prob("loss_bad", 1.0))
+    return Loss(
+        kind,
+        p_good_bad=prob("p_good_bad"),
+        p_bad_good=prob("p_bad_good"),
+        loss_good=prob("loss_good", 0.0),
+        loss_bad=prob("loss_bad", 1.0),
+    )
 
 
 def parse_stale(cfg: Any, ts_s: float) -> tuple[str, float | None]:
@@ -352,6 +367,7 @@ def parse_stale(cfg: Any, ts_s: float) -> tuple[str, float | None]:
             raise ConfigError(join(field, "max_age_s"), age, "drop-after-age needs max_age_s (s, >= 0)")
         return policy, number(age, join(field, "max_age_s"), nonneg=True)
     if age is not None:
-        raise ConfigError(join(field, "max_age_s"), age,
-                          f"is only used by policy drop-after-age (policy is {quote(policy)})")
+        raise ConfigError(
+            join(field, "max_age_s"), age, f"is only used by policy drop-after-age (policy is {quote(policy)})"
+        )
     return policy, None

@@ -10,7 +10,8 @@ whole file, a long list).
 from __future__ import annotations
 
 import difflib
-from typing import Any, Iterable
+from collections.abc import Iterable
+from typing import Any
 
 #: Longest quoted value (characters) before :func:`quote` cuts it.
 QUOTE_LIMIT = 80
@@ -45,9 +46,10 @@ def quote(value: Any, limit: int = QUOTE_LIMIT) -> str:
             keep -= 1
         head = repr(value[:keep])
         return f"{head[:-1]}...{head[-1]} ({len(value)} characters)"
-    size = f"{len(value)} items" if isinstance(value, (list, tuple, dict, set, frozenset)) else \
-        f"{len(text)} characters"
-    return f"{text[:limit - 3]}... ({size})"
+    size = (
+        f"{len(value)} items" if isinstance(value, (list, tuple, dict, set, frozenset)) else f"{len(text)} characters"
+    )
+    return f"{text[: limit - 3]}... ({size})"
 
 
 class ConfigError(ValueError):
@@ -67,8 +69,7 @@ class ConfigError(ValueError):
         A suggestion, e.g. "did you mean 'tau_s'?".
     """
 
-    def __init__(self, field: str, value: Any, allowed: str, source: str | None = None,
-                 hint: str | None = None):
+    def __init__(self, field: str, value: Any, allowed: str, source: str | None = None, hint: str | None = None):
         self.field = field
         self.value = value
         self.allowed = allowed
@@ -80,13 +81,13 @@ class ConfigError(ValueError):
         where = f"{self.source}: " if self.source else ""
         field = self.field or "<top level>"
         if len(field) > QUOTE_LIMIT:  # a field path can hold a user's key
-            field = f"{field[:QUOTE_LIMIT - 3]}... ({len(field)} characters)"
+            field = f"{field[: QUOTE_LIMIT - 3]}... ({len(field)} characters)"
         msg = f"{where}{field}: invalid value {quote(self.value)}; {self.allowed}"
         if self.hint:
             msg += f" ({self.hint})"
         return msg
 
-    def with_source(self, source: str) -> "ConfigError":
+    def with_source(self, source: str) -> ConfigError:
         """Return the same error attributed to ``source`` (if it had none)."""
         if self.source:
             return self

@@ -19,58 +19,79 @@ from __future__ import annotations
 
 import dataclasses
 import re
-from dataclasses import dataclass
-from pathlib import Path as FsPath
 from typing import Any
 
-from .channels import (JITTER_KINDS, LOSS_KINDS, STALE_POLICIES, Channels, LinkChannel, parse_jitter, parse_loss,
-                       parse_stale)
+from .channels import (
+    JITTER_KINDS,
+    LOSS_KINDS,
+    STALE_POLICIES,
+)
 from .delay import delay_samples
 from .errors import ConfigError, quote, suggest
 from .formations import FORMATIONS, formation_from_config
 from .laws import COUPLINGS, OMNI_INJECTIONS, SHARING_MODES
 from .models import MODELS, type_letters
 from .references import PATHS, path_from_config
-from .resources import config_dir
-from .schema import (Check, Derived, Field, Resolution, assign, build_dataclass, check_keys, choice, defaults_of, join,
-                     lookup, markdown_table, nonneg, number, one_of, param_docs, positive, positive_int, to_plain,
-                     vector, yaml_inline)
-from .topology import TOPOLOGIES, Topology, generate, load_topology_file, topology_from_dict
+from .schema import (
+    Check,
+    Derived,
+    Field,
+    Resolution,
+    assign,
+    build_dataclass,
+    check_keys,
+    choice,
+    defaults_of,
+    join,
+    lookup,
+    markdown_table,
+    nonneg,
+    number,
+    one_of,
+    param_docs,
+    positive,
+    positive_int,
+    to_plain,
+    vector,
+    yaml_inline,
+)
+from .topology import TOPOLOGIES
 
 SCHEMA_VERSION = 1
 
 PAPER_OFFSETS_M = ((0.1, -0.1), (-0.1, 0.1), (0.1, 0.1), (-0.1, -0.1))
 
 #: The file's sections, in file order.
-SECTIONS = ("schema_version", "name", "robots", "models", "time", "reference", "gains", "coupling", "communication",
-            "perturbations", "safety", "metrics")
+SECTIONS = (
+    "schema_version",
+    "name",
+    "robots",
+    "models",
+    "time",
+    "reference",
+    "gains",
+    "coupling",
+    "communication",
+    "perturbations",
+    "safety",
+    "metrics",
+)
 
 
-@dataclass(frozen=True)
-class Perturbation:
-    """A disturbance of one robot over steps k ∈ [start_step, stop_step).
-
-    ``drive-away``: the robot ignores its law and applies the fixed body twist
-    ``twist`` = (u, s, r) (a unicycle's s must be 0); it keeps measuring and sharing.
-    ``push``: the world-frame velocity ``velocity_mps`` = (ẋ, ẏ) is added to its motion.
-    """
-
-    kind: str
-    robot: int  # 0-based
-    start_step: int
-    stop_step: int
-    twist: tuple = (0.0, 0.0, 0.0)
-    velocity_mps: tuple = (0.0, 0.0)
-
-    def active(self, k: int) -> bool:
-        return self.start_step <= k < self.stop_step
-
-
-def _m(res: Resolution) -> int:
-    return len(res.values["types"])
-
+from .derived import (  # noqa: E402, F401 (the scenario's derived parts; Perturbation is re-exported)
+    Perturbation,
+    _channels,
+    _link_keys,
+    _link_taus,
+    _m,
+    _perturbation,
+    _perturbations,
+    _resolve_topology,
+    _window_hint,
+)
 
 # ---------------------------------------------------------------- checks
+
 
 def _version(v, path, res):
     if v != SCHEMA_VERSION:
@@ -101,11 +122,19 @@ def parse_types(value, field: str = "robots.types") -> tuple:
         if name not in MODELS:
             allowed = sorted(set(letters) | set(MODELS.names()))
             if isinstance(value, str):
-                raise ConfigError(field, value, f"robot {n + 1}'s type {quote(it)} is unknown; allowed: "
-                                  f"{', '.join(allowed)}, joined by '-' (e.g. 'u-o-o-u')",
-                                  hint=suggest(str(it), allowed))
-            raise ConfigError(f"{field}[{n}]", it, f"unknown robot type; allowed: {', '.join(allowed)}",
-                              hint=suggest(str(it), allowed))
+                raise ConfigError(
+                    field,
+                    value,
+                    f"robot {n + 1}'s type {quote(it)} is unknown; allowed: "
+                    f"{', '.join(allowed)}, joined by '-' (e.g. 'u-o-o-u')",
+                    hint=suggest(str(it), allowed),
+                )
+            raise ConfigError(
+                f"{field}[{n}]",
+                it,
+                f"unknown robot type; allowed: {', '.join(allowed)}",
+                hint=suggest(str(it), allowed),
+            )
         out.append(name)
     return tuple(out)
 
@@ -155,150 +184,14 @@ def _injection(v, path, res):
     injection = choice(v, path, OMNI_INJECTIONS)
     for i, mo in enumerate(res.values["models"]):
         if mo.holonomic and injection not in mo.injections:
-            raise ConfigError(path, injection,
-                              f"robot {i + 1} is a {mo.name}, whose law takes: {', '.join(mo.injections)}")
+            raise ConfigError(
+                path, injection, f"robot {i + 1} is a {mo.name}, whose law takes: {', '.join(mo.injections)}"
+            )
     return injection
 
 
-def _resolve_topology(spec, m: int, default_gains, base_dir: FsPath | None) -> Topology:
-    field = "communication.topology"
-    if isinstance(spec, dict):
-        return topology_from_dict(spec, default_gains, m, field)
-    if not isinstance(spec, str) or not spec:
-        raise ConfigError(field, spec, "must be a topology name, a topology file path, or an inline mapping")
-    if spec in TOPOLOGIES:
-        return generate(spec, m, default_gains, field)
-    if spec.endswith((".yaml", ".yml")) or "/" in spec:
-        cands = [FsPath(spec)] if FsPath(spec).is_absolute() else \
-            [d / spec for d in ([base_dir] if base_dir else []) + [config_dir(), FsPath.cwd()]]
-        for c in cands:
-            if c.is_file():
-                return load_topology_file(c, default_gains, m)
-        raise ConfigError(field, spec, f"no such topology file (looked in: {', '.join(str(c.parent) for c in cands)})")
-    raise ConfigError(field, spec, f"unknown topology; named topologies: {', '.join(TOPOLOGIES.names())}, "
-                      "or give a path to a topology .yaml file", hint=suggest(spec, TOPOLOGIES.names()))
-
-
-def _link_taus(cfg, topo: Topology, tau_s: float) -> tuple:
-    taus = [tau_s] * len(topo.links)
-    entries = cfg if cfg is not None else []
-    if not isinstance(entries, list):
-        raise ConfigError("communication.link_tau_s", entries, "must be a list of {between: [i, j], tau_s: s} "
-                          "or {to: i, from: j, tau_s: s}")
-    for n, e in enumerate(entries):
-        f = join("communication.link_tau_s", n)
-        idx = _link_keys(e, f, topo, ("tau_s",), "{between: [i, j], tau_s: s} or {to: i, from: j, tau_s: s}")
-        tau = number(e["tau_s"], join(f, "tau_s"), nonneg=True)
-        for li in idx:
-            taus[li] = tau
-    return tuple(taus)
-
-
-def _link_keys(e, f: str, topo: Topology, extra: tuple, form: str | None = None) -> list:
-    """Directed links named by a per-link entry {between: [i, j]} or {to: i, from: j} (1-based) -> link indices.
-
-    ``extra``: the entry's other keys; all required when ``form`` (the entry's shape, for messages) is given.
-    """
-    if not isinstance(e, dict):
-        raise ConfigError(f, e, f"must be {form or '{between: [i, j], ...} or {to: i, from: j, ...}'}")
-    need = extra if form else ()
-    if "between" in e:
-        check_keys(e, ("between",) + extra, f, required=("between",) + need)
-        pair = e["between"]
-        if not isinstance(pair, (list, tuple)) or len(pair) != 2:
-            raise ConfigError(join(f, "between"), pair, "must be two robot numbers [i, j]")
-        dirs = [(pair[0], pair[1]), (pair[1], pair[0])]
-    else:
-        check_keys(e, ("to", "from") + extra, f, required=("to", "from") + need)
-        dirs = [(e["to"], e["from"])]
-    out = []
-    for r, s in dirs:
-        for v in (r, s):
-            number(v, f, integer=True)
-        key = (int(r) - 1, int(s) - 1)
-        if key not in topo.links:
-            raise ConfigError(f, [int(r), int(s)], f"there is no link {s} -> {r} in topology {quote(topo.name)}")
-        out.append(topo.link_index(*key))
-    return out
-
-
-def _channels(com: dict, topo: Topology, link_tau: tuple, ts: float, steps: int, base_dir) -> Channels:
-    jit = parse_jitter(com.get("jitter"), "communication.jitter", base_dir)
-    loss = parse_loss(com.get("loss"), "communication.loss")
-    per = [LinkChannel(t, jit.for_link(f"{r + 1}<-{s + 1}", "communication.jitter"), loss)
-           for t, (r, s) in zip(link_tau, topo.links)]
-    entries = com.get("link_channels") or []
-    if not isinstance(entries, list):
-        raise ConfigError("communication.link_channels", entries, "must be a list of {between: [i, j] | to: i, "
-                          "from: j, jitter: ..., loss: ...}")
-    for n, e in enumerate(entries):
-        f = join("communication.link_channels", n)
-        for idx in _link_keys(e, f, topo, ("jitter", "loss")):
-            lc = per[idx]
-            r, s = topo.links[idx]
-            per[idx] = LinkChannel(lc.tau_s, parse_jitter(e["jitter"], join(f, "jitter"), base_dir).for_link(
-                                       f"{r + 1}<-{s + 1}", join(f, "jitter")) if "jitter" in e else lc.jitter,
-                                   parse_loss(e["loss"], join(f, "loss")) if "loss" in e else lc.loss)
-    reorder = com.get("reordering", True)
-    if not isinstance(reorder, bool):
-        raise ConfigError("communication.reordering", reorder, "must be true or false")
-    seed = number(com.get("seed", 0), "communication.seed", integer=True, nonneg=True)
-    policy, age = parse_stale(com.get("stale"), ts)
-    return Channels(tuple(per), reorder, int(seed), policy, age, ts, steps)
-
-
-def _perturbations(perts, path, res):
-    perts = perts or []
-    if not isinstance(perts, list):
-        raise ConfigError(path, perts, "must be a list of perturbations")
-    v = res.values
-    return tuple(_perturbation(p, n, _m(res), v["steps"], v["models"]) for n, p in enumerate(perts))
-
-
-def _perturbation(p, n: int, m: int, steps: int, models) -> Perturbation:
-    f = join("perturbations", n)
-    kind = p.get("kind") if isinstance(p, dict) else None
-    choice(kind, join(f, "kind"), ("drive-away", "push"))
-    keys = ("kind", "robot", "start_step", "stop_step") + (("twist",) if kind == "drive-away" else ("velocity_mps",))
-    check_keys(p, keys, f, required=keys)
-    robot = number(p["robot"], join(f, "robot"), integer=True)
-    if not 1 <= robot <= m:
-        raise ConfigError(join(f, "robot"), robot, f"must name a robot 1..{m}")
-    start = number(p["start_step"], join(f, "start_step"), integer=True)
-    stop = number(p["stop_step"], join(f, "stop_step"), integer=True)
-    if kind == "drive-away":
-        key, motion = "twist", vector(p["twist"], join(f, "twist"), 3)
-        model = models[robot - 1]
-        try:
-            model.check_twist(motion, join(f, "twist"))
-        except ConfigError as exc:
-            raise ConfigError(exc.field, list(motion), f"robot {robot} is a {model.name}: {exc.allowed}") from None
-    else:
-        key, motion = "velocity_mps", vector(p["velocity_mps"], join(f, "velocity_mps"), 2)
-    if not (0 <= start < stop <= steps):
-        raise ConfigError(join(f, "start_step" if not 0 <= start < steps else "stop_step"), [start, stop],
-                          f"the window [start_step, stop_step) must lie inside the run, 0 <= start < stop <= {steps}",
-                          hint=_window_hint(kind, robot, key, motion, stop - start, steps))
-    if kind == "drive-away":
-        return Perturbation(kind, robot - 1, start, stop, twist=motion)
-    return Perturbation(kind, robot - 1, start, stop, velocity_mps=motion)
-
-
-def _window_hint(kind: str, robot: int, key: str, motion: tuple, length: int, steps: int) -> str:
-    """How to proceed when a perturbation lies outside the run (e.g. the paper's after ``time.steps=1000``).
-
-    ``--set`` replaces a whole value (it has no list indices), so the example gives
-    the whole list: this perturbation moved to start a quarter into the run.
-    """
-    start = steps // 4
-    stop = start + max(1, min(length, steps - start))
-    moved = (f"{{kind: {kind}, robot: {robot}, start_step: {start}, stop_step: {stop}, "
-             f"{key}: [{', '.join(repr(x) for x in motion)}]}}")
-    return (f"remove the perturbations with --set 'perturbations=[]', or replace the list with windows inside "
-            f"the run, e.g. --set 'perturbations=[{moved}]'")
-
-
 # ---------------------------------------------------------------- registry-derived documentation
+
 
 def _listed(names) -> str:
     return ", ".join(f"`{n}`" for n in names)
@@ -332,14 +225,22 @@ def _model_rows(f: Field) -> list:
         for p in dataclasses.fields(cls):
             if p.init:
                 doc = re.sub(r"\bNone\b", "null", docs.get(p.name) or _named(p.name))
-                rows.append((f"{f.path}.{name}.{p.name}", _yaml_type(p.type), p.default,
-                             f"checked by `{cls.__name__}` for robots of this model", doc))
+                rows.append(
+                    (
+                        f"{f.path}.{name}.{p.name}",
+                        _yaml_type(p.type),
+                        p.default,
+                        f"checked by `{cls.__name__}` for robots of this model",
+                        doc,
+                    )
+                )
     return rows
 
 
 def _path_kinds() -> str:
-    return "; ".join(f"`{k}` `{yaml_inline({p.name: p.default for p in dataclasses.fields(PATHS.get(k)) if p.init})}`"
-                     for k in PATHS)
+    return "; ".join(
+        f"`{k}` `{yaml_inline({p.name: p.default for p in dataclasses.fields(PATHS.get(k)) if p.init})}`" for k in PATHS
+    )
 
 
 def _model_defaults() -> dict:
@@ -350,138 +251,307 @@ def _model_defaults() -> dict:
 # ---------------------------------------------------------------- the fields, in the order they are checked
 
 SCHEMA = (
-    Field("schema_version", "integer", SCHEMA_VERSION, "The file format's version.",
-          Check(_version, str(SCHEMA_VERSION)), shown=lambda v, r: SCHEMA_VERSION),
-    Field("name", "string", "paper", "The scenario's name, in run summaries, result metadata and bags.",
-          Check(_name, "non-empty string"), attr="name"),
-    Field("robots.types", "string or list", "o-u-u-o",
-          "The model of each robot 1..m (the fleet size m is its length): letters joined by '-' or a list of "
-          "model names or letters; the normalised scenario writes letters.",
-          Check(lambda v, p, r: parse_types(v, p),
-                ", ".join(f"`{letter}` {name}" for letter, name in sorted(type_letters().items()))),
-          attr="types", shown=lambda v, r: "-".join(MODELS.get(t).type_letter for t in r.values["types"])),
+    Field(
+        "schema_version",
+        "integer",
+        SCHEMA_VERSION,
+        "The file format's version.",
+        Check(_version, str(SCHEMA_VERSION)),
+        shown=lambda v, r: SCHEMA_VERSION,
+    ),
+    Field(
+        "name",
+        "string",
+        "paper",
+        "The scenario's name, in run summaries, result metadata and bags.",
+        Check(_name, "non-empty string"),
+        attr="name",
+    ),
+    Field(
+        "robots.types",
+        "string or list",
+        "o-u-u-o",
+        "The model of each robot 1..m (the fleet size m is its length): letters joined by '-' or a list of "
+        "model names or letters; the normalised scenario writes letters.",
+        Check(
+            lambda v, p, r: parse_types(v, p),
+            ", ".join(f"`{letter}` {name}" for letter, name in sorted(type_letters().items())),
+        ),
+        attr="types",
+        shown=lambda v, r: "-".join(MODELS.get(t).type_letter for t in r.values["types"]),
+    ),
     # time and the models before the initial state: the checks' order, which decides the error a file with
     # several mistakes gets
-    Field("time.ts_s", "number", 0.01,
-          "Sampling time Ts (s): inputs are held over each sample (zero-order hold) and the motion is "
-          "integrated exactly.", positive, attr="ts_s"),
-    Field("time.steps", "integer", 6000,
-          "Number of steps N: states at t_0..t_N, inputs at t_0..t_{N-1}; the run lasts N·Ts (its tables must "
-          "fit in memory).", positive_int, attr="steps"),
-    Field("models", "mapping", _model_defaults(),
-          "Every registered robot model's parameters (its dataclass fields and defaults).",
-          Check(_models, "checked by the model"), attr="models", rows=_model_rows),
-    Field("robots.initial_offsets_m", "list of m [dx, dy]", [list(o) for o in PAPER_OFFSETS_M],
-          "Offset o_i (m) of robot i's initial position from its reference position p_i(0); a file that gives "
-          "none for m ≠ 4 robots repeats these four.",
-          Check(_offsets, "m pairs of finite numbers"), attr="initial_offsets_m", shown=_offsets_given),
-    Field("robots.initial_heading", "string or list", "reference",
-          "Initial headings θ_i(0) (rad); `reference` starts each robot at its reference heading θ_r,i(0).",
-          Check(_heading, "`reference` or a list of m numbers"), attr="initial_heading"),
-    Field("reference.path", "mapping {kind, ...}",
-          {"kind": "figure_eight", "a_m": 2.0, "b_m": 1.0, "period_s": 60.0, "center_m": [0.0, 0.0]},
-          "The formation centre's path c(t), positions in m, times in s (analytic derivatives to the third); "
-          "a file's path replaces the default whole, the parameters it leaves out take its kind's defaults.",
-          Check(lambda v, p, r: path_from_config(check_keys(v, list(v) if isinstance(v, dict) else (), p), p),
-                "`kind` and its parameters: "
-                + _path_kinds()),
-          attr="path", shown=lambda v, r: {"kind": r.values["path"].kind, **to_plain(r.values["path"])}),
-    Field("reference.formation", "mapping {kind, ...} or name", {"kind": "triangle"},
-          "The robots' references around the centre path: offsets (m, world or path frame) and time lags (s) "
-          "per robot; replaced whole like the path (`triangle` is the spec's, m = 4).",
-          Check(lambda v, p, r: formation_from_config(v, _m(r), p), "`kind`: " + _listed(FORMATIONS.names())),
-          attr="formation"),
-    Field("reference.omni_heading", "string", "zero",
-          "Reference heading of the holonomic robots: `zero` (θ_r = 0, the spec) or `path` (the path's "
-          "heading, θ̇_r = ω_r); non-holonomic robots always follow the path's heading.",
-          one_of(("zero", "path")), attr="omni_heading"),
-    Field("gains.unicycle", "mapping {k_x, k_y, k_theta}", {"k_x": 0.4, "k_y": 100.0, "k_theta": 0.5},
-          "Gains of the unicycle tracking law (paper eq. 4), v = v_r cos e_θ + k_x e_x + c_x, "
-          f"ω = ω_r + k_y v_r e_y sinc(e_θ) + k_θ e_θ + c_y; used by the non-holonomic models ({_by_holonomy(False)}).",
-          Check(_gains, "each > 0"), attr="unicycle_gains"),
-    Field("gains.omni", "mapping {k_x, k_y, k_theta}", {"k_x": 2.0, "k_y": 1.0, "k_theta": 1.0},
-          "Gains K = diag(k_x, k_y, k_θ) of the task-space tracking law (paper eq. 5), q̇ = q̇_r + K e + (c_x, c_y, 0) "
-          f"on the world-frame error; used by the holonomic models ({_by_holonomy(True)}).",
-          Check(_gains, "each > 0"), attr="omni_gains"),
-    Field("coupling.law", "string", "paper",
-          "Each link's coupling term, per axis a ∈ {x, y} (e_a the receiver's error, ê_a the neighbour's latest "
-          "received one): `paper` k_a ê_a (e_a − ê_a)/√(1 + e_a² + ê_a²) (as printed), `consensus` k_a (e_a − ê_a), "
-          "`consensus-saturated` k_a s tanh((e_a − ê_a)/s).",
-          Check(_law, _listed(COUPLINGS.names())), attr="coupling_law"),
-    Field("coupling.sharing", "string", "as-measured",
-          "What robots send: `as-measured` (the paper: the (e_x, e_y) each robot's law uses, body frame for a "
-          "non-holonomic robot, world frame for a holonomic one) or `world-frame` (world-frame position errors, "
-          "which a non-holonomic receiver turns into its body frame).",
-          one_of(SHARING_MODES), attr="sharing"),
-    Field("coupling.omni_injection", "string", "task-space",
-          "Where a holonomic robot adds the coupling term: `task-space` (to the task-space velocity, the form the "
-          "proof uses) or `wheel` (to the wheel speeds, eq. 5 as printed).",
-          Check(_injection, _listed(OMNI_INJECTIONS) + "; per model: " + "; ".join(
-              f"{n} {', '.join(MODELS.get(n).injections)}" for n in MODELS if MODELS.get(n).holonomic)),
-          attr="omni_injection"),
+    Field(
+        "time.ts_s",
+        "number",
+        0.01,
+        "Sampling time Ts (s): inputs are held over each sample (zero-order hold) and the motion is "
+        "integrated exactly.",
+        positive,
+        attr="ts_s",
+    ),
+    Field(
+        "time.steps",
+        "integer",
+        6000,
+        "Number of steps N: states at t_0..t_N, inputs at t_0..t_{N-1}; the run lasts N·Ts (its tables must "
+        "fit in memory).",
+        positive_int,
+        attr="steps",
+    ),
+    Field(
+        "models",
+        "mapping",
+        _model_defaults(),
+        "Every registered robot model's parameters (its dataclass fields and defaults).",
+        Check(_models, "checked by the model"),
+        attr="models",
+        rows=_model_rows,
+    ),
+    Field(
+        "robots.initial_offsets_m",
+        "list of m [dx, dy]",
+        [list(o) for o in PAPER_OFFSETS_M],
+        "Offset o_i (m) of robot i's initial position from its reference position p_i(0); a file that gives "
+        "none for m ≠ 4 robots repeats these four.",
+        Check(_offsets, "m pairs of finite numbers"),
+        attr="initial_offsets_m",
+        shown=_offsets_given,
+    ),
+    Field(
+        "robots.initial_heading",
+        "string or list",
+        "reference",
+        "Initial headings θ_i(0) (rad); `reference` starts each robot at its reference heading θ_r,i(0).",
+        Check(_heading, "`reference` or a list of m numbers"),
+        attr="initial_heading",
+    ),
+    Field(
+        "reference.path",
+        "mapping {kind, ...}",
+        {"kind": "figure_eight", "a_m": 2.0, "b_m": 1.0, "period_s": 60.0, "center_m": [0.0, 0.0]},
+        "The formation centre's path c(t), positions in m, times in s (analytic derivatives to the third); "
+        "a file's path replaces the default whole, the parameters it leaves out take its kind's defaults.",
+        Check(
+            lambda v, p, r: path_from_config(check_keys(v, list(v) if isinstance(v, dict) else (), p), p),
+            "`kind` and its parameters: " + _path_kinds(),
+        ),
+        attr="path",
+        shown=lambda v, r: {"kind": r.values["path"].kind, **to_plain(r.values["path"])},
+    ),
+    Field(
+        "reference.formation",
+        "mapping {kind, ...} or name",
+        {"kind": "triangle"},
+        "The robots' references around the centre path: offsets (m, world or path frame) and time lags (s) "
+        "per robot; replaced whole like the path (`triangle` is the spec's, m = 4).",
+        Check(lambda v, p, r: formation_from_config(v, _m(r), p), "`kind`: " + _listed(FORMATIONS.names())),
+        attr="formation",
+    ),
+    Field(
+        "reference.omni_heading",
+        "string",
+        "zero",
+        "Reference heading of the holonomic robots: `zero` (θ_r = 0, the spec) or `path` (the path's "
+        "heading, θ̇_r = ω_r); non-holonomic robots always follow the path's heading.",
+        one_of(("zero", "path")),
+        attr="omni_heading",
+    ),
+    Field(
+        "gains.unicycle",
+        "mapping {k_x, k_y, k_theta}",
+        {"k_x": 0.4, "k_y": 100.0, "k_theta": 0.5},
+        "Gains of the unicycle tracking law (paper eq. 4), v = v_r cos e_θ + k_x e_x + c_x, "
+        f"ω = ω_r + k_y v_r e_y sinc(e_θ) + k_θ e_θ + c_y; used by the non-holonomic models ({_by_holonomy(False)}).",
+        Check(_gains, "each > 0"),
+        attr="unicycle_gains",
+    ),
+    Field(
+        "gains.omni",
+        "mapping {k_x, k_y, k_theta}",
+        {"k_x": 2.0, "k_y": 1.0, "k_theta": 1.0},
+        "Gains K = diag(k_x, k_y, k_θ) of the task-space tracking law (paper eq. 5), q̇ = q̇_r + K e + (c_x, c_y, 0) "
+        f"on the world-frame error; used by the holonomic models ({_by_holonomy(True)}).",
+        Check(_gains, "each > 0"),
+        attr="omni_gains",
+    ),
+    Field(
+        "coupling.law",
+        "string",
+        "paper",
+        "Each link's coupling term, per axis a ∈ {x, y} (e_a the receiver's error, ê_a the neighbour's latest "
+        "received one): `paper` k_a ê_a (e_a − ê_a)/√(1 + e_a² + ê_a²) (as printed), `consensus` k_a (e_a − ê_a), "
+        "`consensus-saturated` k_a s tanh((e_a − ê_a)/s).",
+        Check(_law, _listed(COUPLINGS.names())),
+        attr="coupling_law",
+    ),
+    Field(
+        "coupling.sharing",
+        "string",
+        "as-measured",
+        "What robots send: `as-measured` (the paper: the (e_x, e_y) each robot's law uses, body frame for a "
+        "non-holonomic robot, world frame for a holonomic one) or `world-frame` (world-frame position errors, "
+        "which a non-holonomic receiver turns into its body frame).",
+        one_of(SHARING_MODES),
+        attr="sharing",
+    ),
+    Field(
+        "coupling.omni_injection",
+        "string",
+        "task-space",
+        "Where a holonomic robot adds the coupling term: `task-space` (to the task-space velocity, the form the "
+        "proof uses) or `wheel` (to the wheel speeds, eq. 5 as printed).",
+        Check(
+            _injection,
+            _listed(OMNI_INJECTIONS)
+            + "; per model: "
+            + "; ".join(f"{n} {', '.join(MODELS.get(n).injections)}" for n in MODELS if MODELS.get(n).holonomic),
+        ),
+        attr="omni_injection",
+    ),
     Field("coupling.k_x", "number", 0.06, "Coupling gain k_x of every topology edge or link that gives none.", nonneg),
     Field("coupling.k_y", "number", 10.0, "Coupling gain k_y of every topology edge or link that gives none.", nonneg),
     Derived("coupling_gains", lambda r: (r.checked["coupling.k_x"], r.checked["coupling.k_y"])),
-    Field("coupling.saturation_m", "number", 0.1,
-          "s (m) of `consensus-saturated`: each link's term is bounded by k_a·s.", positive,
-          attr="coupling_saturation_m"),
-    Field("communication.topology", "string or mapping", "complete",
-          "The communication graph: directed links (receiver i uses sender j's error) and their gains; the "
-          "normalised scenario writes it inline.",
-          Check(lambda v, p, r: _resolve_topology(v, _m(r), r.values["coupling_gains"], r.base_dir),
-                "a name (" + _listed(TOPOLOGIES.names()) + "), a topology file (.yaml, relative to the scenario "
-                "file, then config/, then the working directory) or an inline mapping {robots, edges, links}"),
-          attr="topology", shown=lambda v, r: r.values["topology"].to_dict()),
-    Field("communication.tau_s", "number", 0.0,
-          "Delay τ (s) of every link; a receiver counts it in whole samples, d = ⌈τ/Ts⌉ (robust to rounding).",
-          nonneg, attr="tau_s"),
-    Field("communication.link_tau_s", "list", [], "Per-link delays (s), overriding tau_s on the links named.",
-          Check(lambda v, p, r: _link_taus(v, r.values["topology"], r.values["tau_s"]),
-                "`{between: [i, j], tau_s}` (both directions) or `{to: i, from: j, tau_s}`, tau_s >= 0, "
-                "on links of the topology"),
-          attr="link_tau_s", shown=lambda v, r: v or []),
+    Field(
+        "coupling.saturation_m",
+        "number",
+        0.1,
+        "s (m) of `consensus-saturated`: each link's term is bounded by k_a·s.",
+        positive,
+        attr="coupling_saturation_m",
+    ),
+    Field(
+        "communication.topology",
+        "string or mapping",
+        "complete",
+        "The communication graph: directed links (receiver i uses sender j's error) and their gains; the "
+        "normalised scenario writes it inline.",
+        Check(
+            lambda v, p, r: _resolve_topology(v, _m(r), r.values["coupling_gains"], r.base_dir),
+            "a name (" + _listed(TOPOLOGIES.names()) + "), a topology file (.yaml, relative to the scenario "
+            "file, then config/, then the working directory) or an inline mapping {robots, edges, links}",
+        ),
+        attr="topology",
+        shown=lambda v, r: r.values["topology"].to_dict(),
+    ),
+    Field(
+        "communication.tau_s",
+        "number",
+        0.0,
+        "Delay τ (s) of every link; a receiver counts it in whole samples, d = ⌈τ/Ts⌉ (robust to rounding).",
+        nonneg,
+        attr="tau_s",
+    ),
+    Field(
+        "communication.link_tau_s",
+        "list",
+        [],
+        "Per-link delays (s), overriding tau_s on the links named.",
+        Check(
+            lambda v, p, r: _link_taus(v, r.values["topology"], r.values["tau_s"]),
+            "`{between: [i, j], tau_s}` (both directions) or `{to: i, from: j, tau_s}`, tau_s >= 0, "
+            "on links of the topology",
+        ),
+        attr="link_tau_s",
+        shown=lambda v, r: v or [],
+    ),
     Derived("link_delay_steps", lambda r: tuple(delay_samples(x, r.values["ts_s"]) for x in r.values["link_tau_s"])),
     # the channel fields are checked together, into `channels`
-    Field("communication.jitter", "null or mapping", None,
-          "Extra delay J >= 0 (s) of every message: `uniform` J ~ U[0, max_s], `shifted-exponential` "
-          "J = shift_s + Exp(mean_s), `trace` measured delays (a list, or a file from `mixed-coord bag trace`) drawn "
-          "at random (order: sample) or in order from a seeded start (order: replay; per_link: each link's own).",
-          allowed="null or `kind`: " + _listed(JITTER_KINDS)),
-    Field("communication.loss", "null or mapping", None,
-          "Message loss on every link: `bernoulli` loses each message with probability p; `gilbert-elliott` is a "
-          "two-state chain (good -> bad with p_good_bad, bad -> good with p_bad_good) losing with loss_good "
-          "(default 0) or loss_bad (default 1).",
-          allowed="null or `kind`: " + _listed(LOSS_KINDS) + "; probabilities in [0, 1]"),
-    Field("communication.reordering", "bool", True,
-          "true: a message may overtake an earlier one; false: every link is FIFO.", allowed="true, false"),
-    Field("communication.seed", "integer", 0,
-          "Seeds every link's jitter and loss (link l: child l of numpy's SeedSequence(seed).spawn(links)); the "
-          "same seed gives the same deliveries in every engine.", allowed="integer >= 0"),
-    Field("communication.stale", "mapping {policy, max_age_s}", {"policy": "hold", "max_age_s": None},
-          "What a receiver does with the value it holds: `hold` uses it whatever its age (the paper), "
-          "`drop-after-age` takes no term from that neighbour once it is older than max_age_s (s, in whole "
-          "samples), `predict` assumes the neighbour moved as its reference since.",
-          allowed="`policy`: " + _listed(STALE_POLICIES) + "; max_age_s >= 0 with drop-after-age only"),
-    Field("communication.link_channels", "list", [],
-          "Per-link jitter and loss, overriding communication.jitter and loss on the links named.",
-          allowed="`{between: [i, j] | to: i, from: j, jitter, loss}` on links of the topology"),
-    Derived("channels", lambda r: _channels(r.data["communication"], r.values["topology"], r.values["link_tau_s"],
-                                            r.values["ts_s"], r.values["steps"], r.base_dir)),
-    Field("perturbations", "list",
-          [{"kind": "drive-away", "robot": 2, "start_step": 1500, "stop_step": 1700, "twist": [0.5, 0.0, 0.0]},
-           {"kind": "drive-away", "robot": 4, "start_step": 3500, "stop_step": 3700, "twist": [0.5, 0.0, 0.0]}],
-          "Disturbances of one robot over steps [start_step, stop_step): `drive-away` applies the fixed body "
-          "twist (u, s, r) (m/s, m/s, rad/s; a unicycle's s must be 0) instead of its law, still measuring and "
-          "sharing; `push` adds the world-frame velocity (ẋ, ẏ) (m/s) to its motion.",
-          Check(_perturbations, "`{kind: drive-away, robot, start_step, stop_step, twist}` or `{kind: push, robot, "
-                "start_step, stop_step, velocity_mps}`; robot 1..m, 0 <= start_step < stop_step <= N"),
-          attr="perturbations"),
-    Field("safety.max_error_m", "number", 100.0, "A position error (m) above this stops the run as diverged.",
-          positive, attr="max_error_m"),
-    Field("metrics.formation_pairs", "string", "all",
-          "The robot pairs the formation metric P_T^form sums over: `all` (every pair, the spec) or `edges` "
-          "(the communication graph's edges: O(edges), for large fleets).",
-          one_of(("all", "edges")), attr="formation_pairs"),
+    Field(
+        "communication.jitter",
+        "null or mapping",
+        None,
+        "Extra delay J >= 0 (s) of every message: `uniform` J ~ U[0, max_s], `shifted-exponential` "
+        "J = shift_s + Exp(mean_s), `trace` measured delays (a list, or a file from `mixed-coord bag trace`) drawn "
+        "at random (order: sample) or in order from a seeded start (order: replay; per_link: each link's own).",
+        allowed="null or `kind`: " + _listed(JITTER_KINDS),
+    ),
+    Field(
+        "communication.loss",
+        "null or mapping",
+        None,
+        "Message loss on every link: `bernoulli` loses each message with probability p; `gilbert-elliott` is a "
+        "two-state chain (good -> bad with p_good_bad, bad -> good with p_bad_good) losing with loss_good "
+        "(default 0) or loss_bad (default 1).",
+        allowed="null or `kind`: " + _listed(LOSS_KINDS) + "; probabilities in [0, 1]",
+    ),
+    Field(
+        "communication.reordering",
+        "bool",
+        True,
+        "true: a message may overtake an earlier one; false: every link is FIFO.",
+        allowed="true, false",
+    ),
+    Field(
+        "communication.seed",
+        "integer",
+        0,
+        "Seeds every link's jitter and loss (link l: child l of numpy's SeedSequence(seed).spawn(links)); the "
+        "same seed gives the same deliveries in every engine.",
+        allowed="integer >= 0",
+    ),
+    Field(
+        "communication.stale",
+        "mapping {policy, max_age_s}",
+        {"policy": "hold", "max_age_s": None},
+        "What a receiver does with the value it holds: `hold` uses it whatever its age (the paper), "
+        "`drop-after-age` takes no term from that neighbour once it is older than max_age_s (s, in whole "
+        "samples), `predict` assumes the neighbour moved as its reference since.",
+        allowed="`policy`: " + _listed(STALE_POLICIES) + "; max_age_s >= 0 with drop-after-age only",
+    ),
+    Field(
+        "communication.link_channels",
+        "list",
+        [],
+        "Per-link jitter and loss, overriding communication.jitter and loss on the links named.",
+        allowed="`{between: [i, j] | to: i, from: j, jitter, loss}` on links of the topology",
+    ),
+    Derived(
+        "channels",
+        lambda r: _channels(
+            r.data["communication"],
+            r.values["topology"],
+            r.values["link_tau_s"],
+            r.values["ts_s"],
+            r.values["steps"],
+            r.base_dir,
+        ),
+    ),
+    Field(
+        "perturbations",
+        "list",
+        [
+            {"kind": "drive-away", "robot": 2, "start_step": 1500, "stop_step": 1700, "twist": [0.5, 0.0, 0.0]},
+            {"kind": "drive-away", "robot": 4, "start_step": 3500, "stop_step": 3700, "twist": [0.5, 0.0, 0.0]},
+        ],
+        "Disturbances of one robot over steps [start_step, stop_step): `drive-away` applies the fixed body "
+        "twist (u, s, r) (m/s, m/s, rad/s; a unicycle's s must be 0) instead of its law, still measuring and "
+        "sharing; `push` adds the world-frame velocity (ẋ, ẏ) (m/s) to its motion.",
+        Check(
+            _perturbations,
+            "`{kind: drive-away, robot, start_step, stop_step, twist}` or `{kind: push, robot, "
+            "start_step, stop_step, velocity_mps}`; robot 1..m, 0 <= start_step < stop_step <= N",
+        ),
+        attr="perturbations",
+    ),
+    Field(
+        "safety.max_error_m",
+        "number",
+        100.0,
+        "A position error (m) above this stops the run as diverged.",
+        positive,
+        attr="max_error_m",
+    ),
+    Field(
+        "metrics.formation_pairs",
+        "string",
+        "all",
+        "The robot pairs the formation metric P_T^form sums over: `all` (every pair, the spec) or `edges` "
+        "(the communication graph's edges: O(edges), for large fleets).",
+        one_of(("all", "edges")),
+        attr="formation_pairs",
+    ),
 )
 
 FIELDS = {f.path: f for f in SCHEMA if isinstance(f, Field)}
@@ -500,15 +570,17 @@ def normalised(data: dict, res: Resolution) -> dict:
 
 def field_table() -> str:
     """docs/scenario-fields.md: every field's path, type, default, what it allows and what it means."""
-    return ("# Scenario fields\n\n"
-            "<!-- Generated from mixed_coord/core/fields.py: `python -m mixed_coord.core.fields > "
-            "docs/scenario-fields.md` (or `mixed-coord scenario fields`); test/core/test_fields.py checks that it "
-            "is current. -->\n\n"
-            "Every field of a scenario file, with its default (the paper study's value: a file only needs what "
-            "it changes). Robots are numbered 1..m; m is the length of `robots.types`. "
-            "`reference.path` and `reference.formation` replace their defaults whole; every other section is "
-            "merged field by field. See [scenarios.md](scenarios.md) for the format and examples.\n\n"
-            + markdown_table(SCHEMA, SECTIONS))
+    return (
+        "# Scenario fields\n\n"
+        "<!-- Generated from mixed_coord/core/fields.py: `python -m mixed_coord.core.fields > "
+        "docs/scenario-fields.md` (or `mixed-coord scenario fields`); test/core/test_fields.py checks that it "
+        "is current. -->\n\n"
+        "Every field of a scenario file, with its default (the paper study's value: a file only needs what "
+        "it changes). Robots are numbered 1..m; m is the length of `robots.types`. "
+        "`reference.path` and `reference.formation` replace their defaults whole; every other section is "
+        "merged field by field. See [scenarios.md](scenarios.md) for the format and examples.\n\n"
+        + markdown_table(SCHEMA, SECTIONS)
+    )
 
 
 if __name__ == "__main__":

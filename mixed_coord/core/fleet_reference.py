@@ -75,9 +75,12 @@ def fleet_reference(path: Path, formation: Formation, body_frame, t, omni_headin
         low = (speed <= MIN_UNICYCLE_SPEED_MPS) & uni[None, :]
         if low.any():
             k, i = np.argwhere(low)[0]
-            raise ConfigError("reference", f"robot {i + 1} at t = {t[k]:.4f} s",
-                              f"a non-holonomic robot needs a reference speed > 0, but robot {i + 1}'s reference speed is "
-                              f"{speed[k, i]:.3g} m/s at t = {t[k]:.4f} s (step {k})")
+            raise ConfigError(
+                "reference",
+                f"robot {i + 1} at t = {t[k]:.4f} s",
+                f"a non-holonomic robot needs a reference speed > 0, but robot {i + 1}'s reference speed is "
+                f"{speed[k, i]:.3g} m/s at t = {t[k]:.4f} s (step {k})",
+            )
     with np.errstate(divide="ignore", invalid="ignore"):
         heading = np.arctan2(yd, xd)
         omega = (xd * ydd - yd * xdd) / (speed * speed)

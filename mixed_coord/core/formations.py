@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import ClassVar
 
 import numpy as np
 
@@ -105,7 +104,7 @@ class Formation:
         JRd = np.stack([-Rd[..., 1], Rd[..., 0]], -1)
         pp = p + Rd
         vv = v + psid[..., None] * JRd
-        aa = a + psidd[..., None] * JRd - (psid ** 2)[..., None] * Rd
+        aa = a + psidd[..., None] * JRd - (psid**2)[..., None] * Rd
         # The jerk of offset points is not needed by any reference quantity.
         return PathSample(pp, vv, aa, np.full_like(pp, np.nan))
 
@@ -149,8 +148,11 @@ def _triangle(cfg, m, field):
     """The spec's triangle (m = 4), world-fixed; ``scale`` multiplies the offsets."""
     check_keys(cfg, ("kind", "scale"), field)
     if m != 4:
-        raise ConfigError(join(field, "kind"), "triangle", f"the triangle preset has 4 robots, the scenario has {m}; "
-                          "use circle, wedge, line, grid or offsets")
+        raise ConfigError(
+            join(field, "kind"),
+            "triangle",
+            f"the triangle preset has 4 robots, the scenario has {m}; use circle, wedge, line, grid or offsets",
+        )
     s = number(cfg.get("scale", 1.0), join(field, "scale"), positive=True)
     return Formation(tuple((s * x, s * y) for x, y in TRIANGLE_OFFSETS_M), "world", (0.0,) * m, "triangle")
 

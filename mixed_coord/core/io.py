@@ -41,10 +41,13 @@ class ConfigLoader(yaml.SafeLoader):
 
 
 #: YAML 1.2 core-schema floats, less the digit-only strings (the int resolver keeps those).
-_YAML12_FLOAT = re.compile(r"""^(?:[-+]?(?:\.[0-9]+|[0-9]+\.[0-9]*)(?:[eE][-+]?[0-9]+)?
+_YAML12_FLOAT = re.compile(
+    r"""^(?:[-+]?(?:\.[0-9]+|[0-9]+\.[0-9]*)(?:[eE][-+]?[0-9]+)?
                                |[-+]?[0-9]+[eE][-+]?[0-9]+
                                |[-+]?\.(?:inf|Inf|INF)
-                               |\.(?:nan|NaN|NAN))$""", re.X)
+                               |\.(?:nan|NaN|NAN))$""",
+    re.X,
+)
 ConfigLoader.add_implicit_resolver("tag:yaml.org,2002:float", _YAML12_FLOAT, list("-+0123456789."))
 
 
@@ -59,8 +62,12 @@ def read_yaml(path) -> object:
     try:
         text = path.read_text(encoding="utf-8")
     except (OSError, UnicodeDecodeError) as exc:
-        raise ConfigError("", str(path), f"the file cannot be read ({exc.__class__.__name__}: "
-                          f"{getattr(exc, 'strerror', None) or exc})", str(path)) from None
+        raise ConfigError(
+            "",
+            str(path),
+            f"the file cannot be read ({exc.__class__.__name__}: {getattr(exc, 'strerror', None) or exc})",
+            str(path),
+        ) from None
     try:
         return load_yaml(text)
     except yaml.YAMLError as exc:
@@ -108,8 +115,11 @@ def jsonable(x, *, skip_private: bool = False):
     - everything else is returned unchanged.
     """
     if isinstance(x, dict):
-        return {str(k): jsonable(v, skip_private=skip_private) for k, v in x.items()
-                if not (skip_private and str(k).startswith("_"))}
+        return {
+            str(k): jsonable(v, skip_private=skip_private)
+            for k, v in x.items()
+            if not (skip_private and str(k).startswith("_"))
+        }
     if isinstance(x, (list, tuple)):
         return [jsonable(v, skip_private=skip_private) for v in x]
     if dataclasses.is_dataclass(x) and not isinstance(x, type):

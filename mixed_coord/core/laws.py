@@ -120,8 +120,11 @@ def omni_task_components(ex, ey, et, xd_r, yd_r, thd_r, kx, ky, kt, cx, cy):
 
 def mat3_apply(M, a, b, c):
     """(M @ (a, b, c)) by components, summed left to right; M indexable as M[i][j] (floats or arrays)."""
-    return (M[0][0] * a + M[0][1] * b + M[0][2] * c, M[1][0] * a + M[1][1] * b + M[1][2] * c,
-            M[2][0] * a + M[2][1] * b + M[2][2] * c)
+    return (
+        M[0][0] * a + M[0][1] * b + M[0][2] * c,
+        M[1][0] * a + M[1][1] * b + M[1][2] * c,
+        M[2][0] * a + M[2][1] * b + M[2][2] * c,
+    )
 
 
 def wheels_from_world(B_inv, th, vx, vy, vth):

@@ -59,7 +59,13 @@ ARROW, CUBE, SPHERE, CYLINDER, LINE_STRIP, LINE_LIST, TEXT_VIEW_FACING = 0, 1, 2
 ADD, DELETE, DELETEALL = 0, 2, 3
 
 NS_ROBOTS, NS_HEADINGS, NS_REFERENCES, NS_TRAILS, NS_ERRORS, NS_LINKS = (
-    "robots", "headings", "references", "trails", "errors", "links")
+    "robots",
+    "headings",
+    "references",
+    "trails",
+    "errors",
+    "links",
+)
 #: the namespaces of an array, in the order their markers come
 NAMESPACES = (NS_ROBOTS, NS_HEADINGS, NS_REFERENCES, NS_TRAILS, NS_ERRORS, NS_LINKS)
 
@@ -72,8 +78,16 @@ LINK_COLOURS = ((0.17, 0.63, 0.17, 0.9), (1.0, 0.73, 0.0, 0.9), (1.0, 0.40, 0.0,
 
 #: RGB of robot i (0-based, cycling): matplotlib's tab:blue, orange, green, red, purple, brown, pink, gray,
 #: the colours plotting.COLORS names
-ROBOT_RGB = ((0.122, 0.467, 0.706), (1.0, 0.498, 0.055), (0.173, 0.627, 0.173), (0.839, 0.153, 0.157),
-             (0.580, 0.404, 0.741), (0.549, 0.337, 0.294), (0.890, 0.467, 0.761), (0.498, 0.498, 0.498))
+ROBOT_RGB = (
+    (0.122, 0.467, 0.706),
+    (1.0, 0.498, 0.055),
+    (0.173, 0.627, 0.173),
+    (0.839, 0.153, 0.157),
+    (0.580, 0.404, 0.741),
+    (0.549, 0.337, 0.294),
+    (0.890, 0.467, 0.761),
+    (0.498, 0.498, 0.498),
+)
 
 #: trail length (s of the run's time) and the spacing of its points (s; at least the visualisation period)
 TRAIL_S = 2.0
@@ -85,18 +99,18 @@ LIFETIME_PERIODS = 3
 MIN_LIFETIME_S = 0.5
 
 # glyph geometry (m): readable at the paper's formation size (robots ~0.5 m apart), not the robots' size
-_ARROW = (0.24, 0.10, 0.06)       # length, width, height
-_DISC = (0.20, 0.20, 0.05)        # diameter, diameter, height
-_BOX = (0.26, 0.14, 0.06)         # length, width, height
+_ARROW = (0.24, 0.10, 0.06)  # length, width, height
+_DISC = (0.20, 0.20, 0.05)  # diameter, diameter, height
+_BOX = (0.26, 0.14, 0.06)  # length, width, height
 _HEADING_W = 0.015
 _TRAIL_W = 0.012
 _TEXT_H = 0.06
 _TEXT_Z = 0.22
-_LINK_W = 0.012                   # line width
-_LINK_HEAD = 0.05                 # head stroke length
+_LINK_W = 0.012  # line width
+_LINK_HEAD = 0.05  # head stroke length
 _LINK_HEAD_COS, _LINK_HEAD_SIN = math.cos(math.radians(25.0)), math.sin(math.radians(25.0))
-_LINK_SHIFT = 0.025               # to the right of the link's direction
-_LINK_CLEAR = 0.13                # kept clear of the glyphs at both ends
+_LINK_SHIFT = 0.025  # to the right of the link's direction
+_LINK_CLEAR = 0.13  # kept clear of the glyphs at both ends
 _LINK_Z = 0.02
 _HEADING_Z = 0.07
 _TRAIL_Z = 0.005
@@ -177,8 +191,9 @@ def robot_frames(m: int, prefix: str = "") -> tuple[list, list]:
     return ([body_frame(i + 1, prefix) for i in range(m)], [reference_frame(i + 1, prefix) for i in range(m)])
 
 
-def transforms(q, q_ref, body_frames, reference_frames, pose_frames=None, driver_edges: bool = True,
-               world: str = "map") -> list:
+def transforms(
+    q, q_ref, body_frames, reference_frames, pose_frames=None, driver_edges: bool = True, world: str = "map"
+) -> list:
     """The transforms of one sample.
 
     Parameters
@@ -279,7 +294,7 @@ def _link_points(a, b) -> tuple:
         return (p,) * 6
     ux, uy = dx / d, dy / d
     clear = min(_LINK_CLEAR, 0.25 * d)
-    sx, sy = _LINK_SHIFT * uy, -_LINK_SHIFT * ux       # the right-hand normal
+    sx, sy = _LINK_SHIFT * uy, -_LINK_SHIFT * ux  # the right-hand normal
     s = (ax + clear * ux + sx, ay + clear * uy + sy, _LINK_Z)
     t = (bx - clear * ux + sx, by - clear * uy + sy, _LINK_Z)
     c, n, h = _LINK_HEAD_COS, _LINK_HEAD_SIN, _LINK_HEAD
@@ -324,23 +339,75 @@ def scene_markers(models, q, q_ref, e, trails, links, states, lifetime_s: float 
         heading_pts += ((x, y, _HEADING_Z), (x + reach * math.cos(th), y + reach * math.sin(th), _HEADING_Z))
         xr, yr, thr = float(q_ref[i][0]), float(q_ref[i][1]), float(q_ref[i][2])
         rx, ry, rz = _centred(ARROW, _ARROW, xr, yr, thr)
-        refs.append(Marker(NS_REFERENCES, rid, ARROW, rx, ry, rz, thr, _ARROW, robot_colour(rid - 1, 0.35),
-                           lifetime_s=lifetime_s))
+        refs.append(
+            Marker(
+                NS_REFERENCES, rid, ARROW, rx, ry, rz, thr, _ARROW, robot_colour(rid - 1, 0.35), lifetime_s=lifetime_s
+            )
+        )
         pts = tuple(trails[i])
         if len(pts) < 2:  # a LINE_STRIP needs two points
             pts = (pts or (trail_point(x, y),)) * 2
-        paths.append(Marker(NS_TRAILS, rid, LINE_STRIP, 0.0, 0.0, 0.0, 0.0, (_TRAIL_W, 0.0, 0.0),
-                            robot_colour(rid - 1, 0.7), pts, lifetime_s=lifetime_s))
-        texts.append(Marker(NS_ERRORS, rid, TEXT_VIEW_FACING, x, y, _TEXT_Z, 0.0, (0.0, 0.0, _TEXT_H), colour,
-                            text=error_text(rid, e[i]), lifetime_s=lifetime_s))
-    headings = Marker(NS_HEADINGS, 0, LINE_LIST, 0.0, 0.0, 0.0, 0.0, (_HEADING_W, 0.0, 0.0),
-                      (0.05, 0.05, 0.05, 1.0), tuple(heading_pts), lifetime_s=lifetime_s)
+        paths.append(
+            Marker(
+                NS_TRAILS,
+                rid,
+                LINE_STRIP,
+                0.0,
+                0.0,
+                0.0,
+                0.0,
+                (_TRAIL_W, 0.0, 0.0),
+                robot_colour(rid - 1, 0.7),
+                pts,
+                lifetime_s=lifetime_s,
+            )
+        )
+        texts.append(
+            Marker(
+                NS_ERRORS,
+                rid,
+                TEXT_VIEW_FACING,
+                x,
+                y,
+                _TEXT_Z,
+                0.0,
+                (0.0, 0.0, _TEXT_H),
+                colour,
+                text=error_text(rid, e[i]),
+                lifetime_s=lifetime_s,
+            )
+        )
+    headings = Marker(
+        NS_HEADINGS,
+        0,
+        LINE_LIST,
+        0.0,
+        0.0,
+        0.0,
+        0.0,
+        (_HEADING_W, 0.0, 0.0),
+        (0.05, 0.05, 0.05, 1.0),
+        tuple(heading_pts),
+        lifetime_s=lifetime_s,
+    )
     link_pts, link_cols = [], []
     for n, (r, s) in enumerate(links):
         link_pts += _link_points(q[s], q[r])
         link_cols += (LINK_COLOURS[states[n]],) * 6
-    arrows = Marker(NS_LINKS, 0, LINE_LIST, 0.0, 0.0, 0.0, 0.0, (_LINK_W, 0.0, 0.0), LINK_COLOURS[FRESH],
-                    tuple(link_pts), lifetime_s=lifetime_s, colors=tuple(link_cols))
+    arrows = Marker(
+        NS_LINKS,
+        0,
+        LINE_LIST,
+        0.0,
+        0.0,
+        0.0,
+        0.0,
+        (_LINK_W, 0.0, 0.0),
+        LINK_COLOURS[FRESH],
+        tuple(link_pts),
+        lifetime_s=lifetime_s,
+        colors=tuple(link_cols),
+    )
     return glyphs + [headings] + refs + paths + texts + [arrows]
 
 
@@ -355,7 +422,18 @@ def from_message(msg) -> Marker:
     what the bag tools and the figures draw."""
     o, s, c = msg.pose.orientation, msg.scale, msg.color
     life = msg.lifetime
-    return Marker(msg.ns, int(msg.id), int(msg.type), msg.pose.position.x, msg.pose.position.y, msg.pose.position.z,
-                  2.0 * math.atan2(o.z, o.w), (s.x, s.y, s.z), (c.r, c.g, c.b, c.a),
-                  tuple((p.x, p.y, p.z) for p in msg.points), msg.text, life.sec + 1e-9 * life.nanosec,
-                  tuple((x.r, x.g, x.b, x.a) for x in msg.colors))
+    return Marker(
+        msg.ns,
+        int(msg.id),
+        int(msg.type),
+        msg.pose.position.x,
+        msg.pose.position.y,
+        msg.pose.position.z,
+        2.0 * math.atan2(o.z, o.w),
+        (s.x, s.y, s.z),
+        (c.r, c.g, c.b, c.a),
+        tuple((p.x, p.y, p.z) for p in msg.points),
+        msg.text,
+        life.sec + 1e-9 * life.nanosec,
+        tuple((x.r, x.g, x.b, x.a) for x in msg.colors),
+    )

@@ -65,11 +65,11 @@ PY_REFERENCE_BYTES = 520
 #: One message in a DelayLine heap: (arrival, k, counter, (e_x, e_y)).
 MESSAGE_BYTES = 220
 #: One node process (Python, rclpy, Fast DDS, numpy) before its scenario: 74 MiB measured.
-NODE_PROCESS_BYTES = 96 * 2 ** 20
+NODE_PROCESS_BYTES = 96 * 2**20
 #: One scenario object (its normalised data, topology, channels) besides its tables.
 SCENARIO_OBJECT_BASE, SCENARIO_OBJECT_PER_ROBOT, SCENARIO_OBJECT_PER_LINK = 4096, 1024, 512
 
-_UNITS = {"": 1, "k": 2 ** 10, "m": 2 ** 20, "g": 2 ** 30, "t": 2 ** 40}
+_UNITS = {"": 1, "k": 2**10, "m": 2**20, "g": 2**30, "t": 2**40}
 _SIZE = re.compile(r"(\d+(?:\.\d*)?|\.\d+)\s*([kmgt]?)(?:i?b)?", re.IGNORECASE)
 
 
@@ -92,12 +92,12 @@ class Estimate:
     def total(self) -> int:
         return int(sum(n for _, n in self.parts))
 
-    def plus(self, label: str, nbytes: float) -> "Estimate":
+    def plus(self, label: str, nbytes: float) -> Estimate:
         """This estimate with one more part (parts of no bytes are left out)."""
         n = int(math.ceil(nbytes))
         return self if n <= 0 else Estimate(self.what, self.parts + ((label, n),))
 
-    def merged(self, other: "Estimate", prefix: str = "") -> "Estimate":
+    def merged(self, other: Estimate, prefix: str = "") -> Estimate:
         out = self
         for label, n in other.parts:
             out = out.plus(prefix + label, n)
@@ -115,7 +115,7 @@ class Estimate:
 def format_bytes(n: float) -> str:
     """Bytes in binary units with three significant digits: '38.4 GiB', '512 MiB', '900 B'."""
     n = float(n)
-    for unit, scale in (("TiB", 2 ** 40), ("GiB", 2 ** 30), ("MiB", 2 ** 20), ("KiB", 2 ** 10)):
+    for unit, scale in (("TiB", 2**40), ("GiB", 2**30), ("MiB", 2**20), ("KiB", 2**10)):
         if n >= scale:
             return f"{n / scale:.3g} {unit}"
     return f"{int(n)} B"
@@ -123,14 +123,19 @@ def format_bytes(n: float) -> str:
 
 # ---------------------------------------------------------------- what is available
 
+
 def parse_size(text, field: str = MEMORY_LIMIT_ENV, source: str = "environment") -> int:
     """'2G', '512M', '1.5GiB', '1048576' -> bytes (K, M, G, T are powers of 1024); > 0."""
     s = str(text).strip()
     mt = _SIZE.fullmatch(s)
     n = float(mt.group(1)) * _UNITS[mt.group(2).lower()] if mt else 0.0
     if not (mt and math.isfinite(n) and n >= 1):
-        raise ConfigError(field, text, "must be a size: bytes, or a number with a suffix K, M, G or T (powers of "
-                                       "1024), e.g. 2G or 512M", source)
+        raise ConfigError(
+            field,
+            text,
+            "must be a size: bytes, or a number with a suffix K, M, G or T (powers of 1024), e.g. 2G or 512M",
+            source,
+        )
     return int(n)
 
 
@@ -182,7 +187,7 @@ def _cgroup_room(root: str = "/sys/fs/cgroup", self_cgroup: str = "/proc/self/cg
             continue
         for base in bases:
             lim, use = _read_int(base / files[0]), _read_int(base / files[1])
-            if lim is not None and use is not None and lim < 2 ** 60:
+            if lim is not None and use is not None and lim < 2**60:
                 return max(0, lim - max(0, use - _stat_value(base / "memory.stat", stat)))
     return None
 
@@ -220,9 +225,16 @@ def free_disk(folder) -> Limit:
     return Limit(int(shutil.disk_usage(p).free), f"free disk space at {p}")
 
 
-def check(estimate: Estimate, limit: Limit | None = None, field: str = "time.steps", value=None,
-          source: str | None = None, hint: str | None = "use fewer steps or robots",
-          fraction: float = SAFETY_FRACTION, resource: str = "available") -> Estimate:
+def check(
+    estimate: Estimate,
+    limit: Limit | None = None,
+    field: str = "time.steps",
+    value=None,
+    source: str | None = None,
+    hint: str | None = "use fewer steps or robots",
+    fraction: float = SAFETY_FRACTION,
+    resource: str = "available",
+) -> Estimate:
     """Refuse ``estimate`` above ``fraction`` of ``limit`` (default :func:`memory_limit`) with a ConfigError.
 
     The estimate gets :data:`ALLOCATOR_SLACK` more (a part of its own; not for disk). The message:
@@ -235,12 +247,19 @@ def check(estimate: Estimate, limit: Limit | None = None, field: str = "time.ste
     lim = memory_limit() if limit is None else limit
     if lim is None or estimate.total <= fraction * lim.nbytes:
         return estimate
-    raise ConfigError(field, value, f"{estimate.what} needs about {estimate.describe()} but "
-                      f"{format_bytes(lim.nbytes)} are {resource} ({lim.origin}) and at most "
-                      f"{fraction * 100:.0f} % of it may be used", source, hint)
+    raise ConfigError(
+        field,
+        value,
+        f"{estimate.what} needs about {estimate.describe()} but "
+        f"{format_bytes(lim.nbytes)} are {resource} ({lim.origin}) and at most "
+        f"{fraction * 100:.0f} % of it may be used",
+        source,
+        hint,
+    )
 
 
 # ---------------------------------------------------------------- estimators (sizes -> bytes)
+
 
 def reference_tables_bytes(T: int, m: int) -> int:
     """Bytes a fleet reference of T samples keeps: t (T,), q_ref, q̇_ref (T, m, 3), v_ref, ω_ref (T, m)."""
@@ -272,17 +291,32 @@ def reference_run_estimate(N: int, m: int, L: int, delays=(), realisation: bool 
     """One reference-engine run; ``delays``: each link's largest delay in samples; ``realisation``: still to draw."""
     T = N + 1
     in_flight = sum(min(int(d) + 1, N) for d in delays) if delays else 0
-    est = (Estimate("the run").plus("Result arrays", result_bytes(T, m, L))
-           .plus("reference as Python floats", PY_REFERENCE_BYTES * T * m)
-           .plus("messages in flight", MESSAGE_BYTES * in_flight))
+    est = (
+        Estimate("the run")
+        .plus("Result arrays", result_bytes(T, m, L))
+        .plus("reference as Python floats", PY_REFERENCE_BYTES * T * m)
+        .plus("messages in flight", MESSAGE_BYTES * in_flight)
+    )
     if realisation:
         est = est.plus("channel realisation", realisation_bytes(L, N) + F * N * (3 * L + 8))
     return est
 
 
-def batched_estimate(B: int, N: int, m: int, G: int, L: int, D: int = 0, histories: bool = False,
-                     channels: bool = False, pending_realisations: int = 0, references: int = 1, pairs: int = 0,
-                     predict: bool = False, kernel: str = "numpy") -> Estimate:
+def batched_estimate(
+    B: int,
+    N: int,
+    m: int,
+    G: int,
+    L: int,
+    D: int = 0,
+    histories: bool = False,
+    channels: bool = False,
+    pending_realisations: int = 0,
+    references: int = 1,
+    pairs: int = 0,
+    predict: bool = False,
+    kernel: str = "numpy",
+) -> Estimate:
     """One call of the batched engine over B members (see the module notes for each part); the compiled
     kernel (``kernel='numba'``, metrics only) stacks every reference, (R, T, m, 8), instead of chunks."""
     T, NS, Gp, R = N + 1, B * m, max(G, 1), max(references, 1)
@@ -306,10 +340,20 @@ def batched_estimate(B: int, N: int, m: int, G: int, L: int, D: int = 0, histori
     return est.plus("per-step buffers", F * NS * (80 + 30 * Gp) + F * B * (m * Gp * 12 + 64))
 
 
-def analysis_estimate(N: int, m: int, L: int, H: int, sections=("theorems", "linear", "margin", "check",
-                      "sensitivity"), delays=(), random: bool = False, predict: bool = False,
-                      check_steps: int = 0, sensitivity: Estimate | None = None, scan_bytes: int = 0,
-                      grid: int = 60) -> Estimate:
+def analysis_estimate(
+    N: int,
+    m: int,
+    L: int,
+    H: int,
+    sections=("theorems", "linear", "margin", "check", "sensitivity"),
+    delays=(),
+    random: bool = False,
+    predict: bool = False,
+    check_steps: int = 0,
+    sensitivity: Estimate | None = None,
+    scan_bytes: int = 0,
+    grid: int = 60,
+) -> Estimate:
     """``analyze``: the largest of its phases (they run one after the other; the linear loop's blocks stay).
 
     H is the monodromy horizon (the reference period in samples, or N). Parts: the theorem runs (two
@@ -322,32 +366,45 @@ def analysis_estimate(N: int, m: int, L: int, H: int, sections=("theorems", "lin
     """
     T, Hc = N + 1, max(H, 1)
     blocks = F * Hc * (15 * m * m + 6 * m * L)
-    n = 3 * m + 2 * L                           # perturbed states; 2n columns per sample, 500 samples a chunk
+    n = 3 * m + 2 * L  # perturbed states; 2n columns per sample, 500 samples a chunk
     chunks = 18 * F * min(Hc, 500) * 2 * n * 3 * m
     frozen = min(max(int(grid), 1), max(N, 1)) * (F * (15 * m * m + 6 * m * L) + 400)
     est = Estimate("the analysis")
     theorems = linear = later = Estimate("")
     if "theorems" in sections:
-        theorems = (theorems.plus("theorem runs' Results", 2 * result_bytes(T, m, L))
-                    .plus("reference as Python floats", PY_REFERENCE_BYTES * T * m)
-                    .plus("V and φ", 6 * F * T * m)
-                    .plus("messages in flight", MESSAGE_BYTES * L * min(max(list(delays) + [1]) + 1, N))
-                    .plus("channel realisations", 2 * realisation_bytes(L, N) if random else 0))
+        theorems = (
+            theorems.plus("theorem runs' Results", 2 * result_bytes(T, m, L))
+            .plus("reference as Python floats", PY_REFERENCE_BYTES * T * m)
+            .plus("V and φ", 6 * F * T * m)
+            .plus("messages in flight", MESSAGE_BYTES * L * min(max(list(delays) + [1]) + 1, N))
+            .plus("channel realisations", 2 * realisation_bytes(L, N) if random else 0)
+        )
     if "linear" in sections:
         nd = max(1, len({int(d) for d in delays} - {0}))
-        linear = (linear.plus("Jacobian blocks", blocks + 2 * F * Hc * 9 * m * m + nd * F * Hc * 6 * m * m)
-                  .plus("finite-difference chunks", chunks)
-                  .plus("frozen-time blocks", frozen)
-                  .plus("predict rotations", 32 * Hc * L if predict else 0)
-                  .plus("reference over the period", reference_tables_bytes(H + 1, m) if H > N else 0))
+        linear = (
+            linear.plus("Jacobian blocks", blocks + 2 * F * Hc * 9 * m * m + nd * F * Hc * 6 * m * m)
+            .plus("finite-difference chunks", chunks)
+            .plus("frozen-time blocks", frozen)
+            .plus("predict rotations", 32 * Hc * L if predict else 0)
+            .plus("reference over the period", reference_tables_bytes(H + 1, m) if H > N else 0)
+        )
     options = []
     if "margin" in sections:
-        mg = (Estimate("").plus("margin blocks", blocks + F * Hc * 6 * m * m).plus("monodromy scan", scan_bytes)
-              .plus("margin finite-difference chunks", chunks).plus("margin frozen-time blocks", frozen))
+        mg = (
+            Estimate("")
+            .plus("margin blocks", blocks + F * Hc * 6 * m * m)
+            .plus("monodromy scan", scan_bytes)
+            .plus("margin finite-difference chunks", chunks)
+            .plus("margin frozen-time blocks", frozen)
+        )
         if "check" in sections and check_steps:
             Tc = check_steps + 1
-            mg = mg.plus("margin check runs", 2 * (result_bytes(Tc, m, L) + reference_tables_bytes(Tc, m))
-                         + PY_REFERENCE_BYTES * Tc * m + F * Tc * (12 * m + 4))
+            mg = mg.plus(
+                "margin check runs",
+                2 * (result_bytes(Tc, m, L) + reference_tables_bytes(Tc, m))
+                + PY_REFERENCE_BYTES * Tc * m
+                + F * Tc * (12 * m + 4),
+            )
         options.append(mg)
     if "sensitivity" in sections and sensitivity is not None:
         options.append(Estimate("").merged(sensitivity, "sensitivity "))
@@ -360,8 +417,10 @@ def analysis_estimate(N: int, m: int, L: int, H: int, sections=("theorems", "lin
 def tune_estimate(members: int, batch: Estimate, m: int, L: int, N: int, random: bool) -> Estimate:
     """``tune``: the scenario variants of its largest grid (all alive at once, with their realisations once
     drawn) and the batched engine over one chunk of them (``batch``, without the realisations)."""
-    est = Estimate("the tuning").plus("scenario variants", members * (
-        SCENARIO_OBJECT_BASE + SCENARIO_OBJECT_PER_ROBOT * m + SCENARIO_OBJECT_PER_LINK * L))
+    est = Estimate("the tuning").plus(
+        "scenario variants",
+        members * (SCENARIO_OBJECT_BASE + SCENARIO_OBJECT_PER_ROBOT * m + SCENARIO_OBJECT_PER_LINK * L),
+    )
     if random:
         est = est.plus("channel realisations", members * realisation_bytes(L, N))
     return est.merged(batch)
@@ -371,11 +430,17 @@ def launch_estimate(N: int, m: int, L: int, random: bool = False, path_frame: bo
     """``launch``: m + 2 node processes holding the scenario, or the bag's conversion, whichever is larger."""
     T = N + 1
     tables = scenario_estimate(N, m, L, random, path_frame).total
-    nodes = (Estimate("the launch").plus(f"{m + 2} node processes' interpreters", (m + 2) * NODE_PROCESS_BYTES)
-             .plus(f"{m + 2} copies of the scenario tables", (m + 2) * tables)
-             .plus("robots' references as Python floats", PY_REFERENCE_BYTES * T * m))
-    convert = (Estimate("the launch").plus("the Result read from the bag", result_bytes(T, m, L) + F * T * 9 * m)
-               .plus("deliveries read from the bag", T * (156 * m + 172 * L + 40 * m)))
+    nodes = (
+        Estimate("the launch")
+        .plus(f"{m + 2} node processes' interpreters", (m + 2) * NODE_PROCESS_BYTES)
+        .plus(f"{m + 2} copies of the scenario tables", (m + 2) * tables)
+        .plus("robots' references as Python floats", PY_REFERENCE_BYTES * T * m)
+    )
+    convert = (
+        Estimate("the launch")
+        .plus("the Result read from the bag", result_bytes(T, m, L) + F * T * 9 * m)
+        .plus("deliveries read from the bag", T * (156 * m + 172 * L + 40 * m))
+    )
     return nodes if nodes.total >= convert.total else convert
 
 
@@ -383,16 +448,16 @@ def bag_estimate(N: int, m: int, L: int) -> Estimate:
     """Disk a launch writes: the bag (MCAP, zstd chunks) and result.npz."""
     T = N + 1
     per_sample = (250 + 1400 * m + 40 * L) / 4 + 16 * (2 + 6 * m)
-    return (Estimate("the launch's output").plus("bag", per_sample * T + 2 ** 20)
-            .plus("result.npz", result_bytes(T, m, L)))
+    return Estimate("the launch's output").plus("bag", per_sample * T + 2**20).plus("result.npz", result_bytes(T, m, L))
 
 
 # ---------------------------------------------------------------- the checks of the entry points
 
+
 def _jitter_bound_s(jitter, N: int) -> float:
     if jitter.kind == "uniform":
         return jitter.max_s
-    if jitter.kind == "shifted-exponential":   # P(the largest of N draws is above this) < e^-10
+    if jitter.kind == "shifted-exponential":  # P(the largest of N draws is above this) < e^-10
         return jitter.shift_s + jitter.mean_s * (math.log(max(N, 1)) + 10.0)
     if jitter.kind == "trace":
         return max(list(jitter.delays_s) + [v for _, d in jitter.per_link_s for v in d] + [0.0])
@@ -424,8 +489,9 @@ def _field_for(sc, est: Estimate) -> tuple:
     return "time.steps", sc.steps
 
 
-def check_scenario_tables(steps: int, m: int, links: int, random: bool, path_frame: bool,
-                          limit: Limit | None = None) -> Estimate:
+def check_scenario_tables(
+    steps: int, m: int, links: int, random: bool, path_frame: bool, limit: Limit | None = None
+) -> Estimate:
     """The scenario builder's check, before its reference tables are built."""
     return check(scenario_estimate(steps, m, links, random, path_frame), limit, "time.steps", steps)
 
@@ -445,10 +511,21 @@ def batch_sizes(scenarios, histories: bool = False, kernel: str = "numpy") -> Es
     G = max((max_neighbours(s) for s in uniq), default=0)
     D = max((max(link_delays(s) + [0]) for s in uniq), default=0)
     refs = len({(s.path, s.formation, s.types, s.omni_heading, s.ts_s) for s in uniq})
-    return batched_estimate(len(scs), first.steps, first.m, G, len(first.topology.links), D, histories,
-                            any(s.channels.random for s in uniq), sum(_realisation_pending(s) for s in uniq),
-                            refs, len(first.metric_pairs), any(s.channels.stale_policy == "predict" for s in uniq),
-                            kernel)
+    return batched_estimate(
+        len(scs),
+        first.steps,
+        first.m,
+        G,
+        len(first.topology.links),
+        D,
+        histories,
+        any(s.channels.random for s in uniq),
+        sum(_realisation_pending(s) for s in uniq),
+        refs,
+        len(first.metric_pairs),
+        any(s.channels.stale_policy == "predict" for s in uniq),
+        kernel,
+    )
 
 
 def check_batch(scenarios, histories: bool = False, kernel: str = "numpy", limit: Limit | None = None) -> Estimate:
@@ -458,8 +535,13 @@ def check_batch(scenarios, histories: bool = False, kernel: str = "numpy", limit
         return Estimate("the batch")
     est = batch_sizes(scs, histories, kernel)
     field, value = _field_for(scs[0], est)
-    return check(est, limit, field, value, hint="use fewer steps, robots or members" if len(scs) > 1 else
-                 "use fewer steps or robots")
+    return check(
+        est,
+        limit,
+        field,
+        value,
+        hint="use fewer steps, robots or members" if len(scs) > 1 else "use fewer steps or robots",
+    )
 
 
 def study_estimate(batches, jobs: int = 1, engine: str = "batched") -> Estimate:
@@ -482,26 +564,50 @@ def study_estimate(batches, jobs: int = 1, engine: str = "batched") -> Estimate:
     if workers > 1:
         return Estimate("the study", tuple((f"{label} x {workers} workers", n * workers) for label, n in worst.parts))
     inside = {id(s) for s in worst_batch}
-    kept = sum(realisation_bytes(len(s.topology.links), s.steps) for b in batches for s in b
-               if id(s) not in inside and _realisation_pending(s))
+    kept = sum(
+        realisation_bytes(len(s.topology.links), s.steps)
+        for b in batches
+        for s in b
+        if id(s) not in inside and _realisation_pending(s)
+    )
     return Estimate("the study", worst.parts).plus("channel realisations the study keeps", kept)
 
 
-def check_study(batches, jobs: int = 1, engine: str = "batched", source: str | None = None,
-                limit: Limit | None = None) -> Estimate:
+def check_study(
+    batches, jobs: int = 1, engine: str = "batched", source: str | None = None, limit: Limit | None = None
+) -> Estimate:
     """The study runner's check, after every grid point is validated and before any runs."""
     steps = max((s.steps for b in batches for s in b), default=0)
-    return check(study_estimate(batches, jobs, engine), limit, "time.steps", steps, source,
-                 hint="use fewer steps, a smaller --batch-size or fewer --jobs")
+    return check(
+        study_estimate(batches, jobs, engine),
+        limit,
+        "time.steps",
+        steps,
+        source,
+        hint="use fewer steps, a smaller --batch-size or fewer --jobs",
+    )
 
 
 def check_launch(sc, out, limit: Limit | None = None, disk: Limit | None = None) -> Estimate:
     """``launch``: the node processes' memory, then the bag's and result.npz's size against the free disk."""
     L = len(sc.topology.links)
     hint = "use fewer steps or robots"
-    est = check(launch_estimate(sc.steps, sc.m, L, sc.channels.random, sc.formation.frame == "path"), limit,
-                "time.steps", sc.steps, "launch", hint)
-    check(bag_estimate(sc.steps, sc.m, L), disk or free_disk(out), "time.steps", sc.steps, "launch",
-          hint="use fewer steps, or an --out folder on a disk with more room", fraction=DISK_FRACTION,
-          resource="free")
+    est = check(
+        launch_estimate(sc.steps, sc.m, L, sc.channels.random, sc.formation.frame == "path"),
+        limit,
+        "time.steps",
+        sc.steps,
+        "launch",
+        hint,
+    )
+    check(
+        bag_estimate(sc.steps, sc.m, L),
+        disk or free_disk(out),
+        "time.steps",
+        sc.steps,
+        "launch",
+        hint="use fewer steps, or an --out folder on a disk with more room",
+        fraction=DISK_FRACTION,
+        resource="free",
+    )
     return est

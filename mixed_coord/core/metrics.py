@@ -134,7 +134,7 @@ def resettling_times(pos_err, ts_s: float, windows, tol: float = SETTLE_TOLERANC
         if k0 > k1:
             out[n] = np.nan
             continue
-        seg = pos_err[k0:k1 + 1]
+        seg = pos_err[k0 : k1 + 1]
         for i in range(seg.shape[1]):
             outside = np.nonzero(seg[:, i] > tol)[0]
             if outside.size == 0:
@@ -211,8 +211,10 @@ class MetricsAccumulator:
 
 def gaps_text(gaps: dict) -> str:
     """'robot 2 150..260 (111 samples); robot 3 ...' of gaps {robot (1-based): [(first, last), ...]}."""
-    return "; ".join(f"robot {r} " + ", ".join(f"{a}..{b}" for a, b in rs)
-                     + f" ({sum(b - a + 1 for a, b in rs)} samples)" for r, rs in sorted(gaps.items(), key=lambda x: int(x[0])))
+    return "; ".join(
+        f"robot {r} " + ", ".join(f"{a}..{b}" for a, b in rs) + f" ({sum(b - a + 1 for a, b in rs)} samples)"
+        for r, rs in sorted(gaps.items(), key=lambda x: int(x[0]))
+    )
 
 
 def complete_samples(result):
@@ -221,8 +223,9 @@ def complete_samples(result):
     tracking error are there, the samples the supervisor's running metrics use."""
     if not result.meta.get("gaps"):
         return Ellipsis
-    return np.all(np.isfinite(result.q[..., 0]) & np.isfinite(result.e[..., 0]) & np.isfinite(result.q_ref[..., 0]),
-                  axis=1)
+    return np.all(
+        np.isfinite(result.q[..., 0]) & np.isfinite(result.e[..., 0]) & np.isfinite(result.q_ref[..., 0]), axis=1
+    )
 
 
 def summarize(result, perturbations=None, ts_s: float | None = None, pairs=None) -> dict:
@@ -263,9 +266,15 @@ def summarize(result, perturbations=None, ts_s: float | None = None, pairs=None)
         windows = settle_windows(perturbations, steps)
         rs = resettling_times(position_errors(q, qr), ts, windows)
         out["resettling_time_s"] = [
-            {"robot": p.robot + 1, "start_step": p.start_step, "stop_step": p.stop_step,
-             "perturbed_robot_s": _num(rs[n, p.robot]), "fleet_max_s": _num(np.max(rs[n]))}
-            for n, p in enumerate(perturbations)]
+            {
+                "robot": p.robot + 1,
+                "start_step": p.start_step,
+                "stop_step": p.stop_step,
+                "perturbed_robot_s": _num(rs[n, p.robot]),
+                "fleet_max_s": _num(np.max(rs[n])),
+            }
+            for n, p in enumerate(perturbations)
+        ]
         out["resettling_time_per_robot_s"] = [[_num(x) for x in row] for row in rs]
     return out
 
@@ -275,6 +284,7 @@ def robot_table(summary: dict, labels, label_width: int = 8) -> list[str]:
 
     ``labels`` names each robot's type (model names or letters); "never" marks a robot that did not re-settle.
     """
+
     def cell(v, spec):
         if v is None:
             return "-"
@@ -289,8 +299,10 @@ def robot_table(summary: dict, labels, label_width: int = 8) -> list[str]:
     lines = [hdr]
     per = summary.get("resettling_time_per_robot_s", [])
     for i, label in enumerate(labels):
-        row = (f"{i + 1:>5} {label:>{label_width}} {cell(summary['rms_position_error_m'][i], '12.6f'):>12} "
-               f"{cell(summary['max_position_error_m'][i], '12.6f'):>12}")
+        row = (
+            f"{i + 1:>5} {label:>{label_width}} {cell(summary['rms_position_error_m'][i], '12.6f'):>12} "
+            f"{cell(summary['max_position_error_m'][i], '12.6f'):>12}"
+        )
         for n in range(len(pert)):
             row += f" {cell(per[n][i], '.2f'):>18}"
         lines.append(row)

@@ -99,7 +99,7 @@ class FigureEight(Path):
         p = _xy(self.center_m[0] + A * s1, self.center_m[1] + B * s2)
         v = _xy(A * w * c1, 2.0 * B * w * c2)
         a = _xy(-A * w * w * s1, -4.0 * B * w * w * s2)
-        j = _xy(-A * w ** 3 * c1, -8.0 * B * w ** 3 * c2)
+        j = _xy(-A * w**3 * c1, -8.0 * B * w**3 * c2)
         return PathSample(p, v, a, j)
 
 
@@ -129,7 +129,7 @@ class Circle(Path):
         p = _xy(self.center_m[0] + R * c, self.center_m[1] + R * s)
         v = _xy(-R * w * s, R * w * c)
         a = _xy(-R * w * w * c, -R * w * w * s)
-        j = _xy(R * w ** 3 * s, -R * w ** 3 * c)
+        j = _xy(R * w**3 * s, -R * w**3 * c)
         return PathSample(p, v, a, j)
 
 
@@ -183,8 +183,8 @@ class Lissajous(Path):
         A, B = self.a_m, self.b_m
         p = _xy(self.center_m[0] + A * np.sin(ax), self.center_m[1] + B * np.sin(ay))
         v = _xy(A * wx * np.cos(ax), B * wy * np.cos(ay))
-        a = _xy(-A * wx ** 2 * np.sin(ax), -B * wy ** 2 * np.sin(ay))
-        j = _xy(-A * wx ** 3 * np.cos(ax), -B * wy ** 3 * np.cos(ay))
+        a = _xy(-A * wx**2 * np.sin(ax), -B * wy**2 * np.sin(ay))
+        j = _xy(-A * wx**3 * np.cos(ax), -B * wy**3 * np.cos(ay))
         return PathSample(p, v, a, j)
 
 
@@ -217,8 +217,9 @@ class Spline(Path):
         if P.ndim != 2 or P.shape[1] != 2 or len(P) < 3 or not np.all(np.isfinite(P)):
             raise ConfigError("waypoints_m", self.waypoints_m, "must be a list of at least 3 finite [x, y] points")
         if T.shape != (len(P),) or not np.all(np.isfinite(T)) or np.any(np.diff(T) <= 0):
-            raise ConfigError("times_s", self.times_s,
-                              f"must be {len(P)} finite, strictly increasing times (one per waypoint)")
+            raise ConfigError(
+                "times_s", self.times_s, f"must be {len(P)} finite, strictly increasing times (one per waypoint)"
+            )
         if self.boundary not in ("natural", "periodic"):
             raise ConfigError("boundary", self.boundary, "allowed: natural, periodic")
         if self.boundary == "periodic" and not np.allclose(P[0], P[-1]):
@@ -260,11 +261,11 @@ class Spline(Path):
         k = np.clip(np.searchsorted(T, tt, side="right") - 1, 0, len(T) - 2)
         h = (T[k + 1] - T[k])[..., None]
         tc = np.clip(tt, T[0], T[-1]) if self.boundary == "natural" else tt
-        a = (T[k + 1][..., None] - tc[..., None])
-        b = (tc[..., None] - T[k][..., None])
+        a = T[k + 1][..., None] - tc[..., None]
+        b = tc[..., None] - T[k][..., None]
         Mk, Mk1, Pk, Pk1 = M[k], M[k + 1], P[k], P[k + 1]
-        p = (Mk * a ** 3 + Mk1 * b ** 3) / (6 * h) + (Pk / h - Mk * h / 6) * a + (Pk1 / h - Mk1 * h / 6) * b
-        v = (-Mk * a ** 2 + Mk1 * b ** 2) / (2 * h) - (Pk / h - Mk * h / 6) + (Pk1 / h - Mk1 * h / 6)
+        p = (Mk * a**3 + Mk1 * b**3) / (6 * h) + (Pk / h - Mk * h / 6) * a + (Pk1 / h - Mk1 * h / 6) * b
+        v = (-Mk * a**2 + Mk1 * b**2) / (2 * h) - (Pk / h - Mk * h / 6) + (Pk1 / h - Mk1 * h / 6)
         acc = (Mk * a + Mk1 * b) / h
         jerk = (Mk1 - Mk) / h
         if self.boundary == "natural":

@@ -2,7 +2,8 @@
 
 from __future__ import annotations
 
-from typing import Callable, Generic, Iterator, TypeVar
+from collections.abc import Callable, Iterator
+from typing import Generic, TypeVar
 
 from .errors import ConfigError, quote, suggest
 
@@ -38,8 +39,13 @@ class Registry(Generic[T]):
         try:
             return self._items[name]
         except (KeyError, TypeError):
-            raise ConfigError(field or self.kind, name, f"allowed {self.kind}s: {', '.join(sorted(self._items))}",
-                              source, suggest(name, self._items)) from None
+            raise ConfigError(
+                field or self.kind,
+                name,
+                f"allowed {self.kind}s: {', '.join(sorted(self._items))}",
+                source,
+                suggest(name, self._items),
+            ) from None
 
     def names(self) -> list[str]:
         return sorted(self._items)

@@ -23,8 +23,18 @@ import numpy as np
 
 from .channels import Channels
 from .errors import ConfigError
-from .fields import (DEFAULTS, FIELDS, PAPER_OFFSETS_M, SCHEMA, SCHEMA_VERSION, SECTIONS, Perturbation,  # noqa: F401
-                     normalised, parse_types, _model_defaults)
+from .fields import (  # noqa: F401
+    DEFAULTS,
+    FIELDS,
+    PAPER_OFFSETS_M,
+    SCHEMA,
+    SCHEMA_VERSION,
+    SECTIONS,
+    Perturbation,
+    _model_defaults,
+    normalised,
+    parse_types,
+)
 from .fleet_reference import FleetReference, fleet_reference
 from .formations import Formation
 from .io import read_yaml
@@ -128,8 +138,9 @@ class Scenario:
     @cached_property
     def reference(self) -> FleetReference:
         """The fleet's reference (read-only arrays, shared by scenarios that differ only elsewhere)."""
-        return _shared_reference(self.path, self.formation, tuple(bool(b) for b in self.body_frame), self.ts_s,
-                                 self.steps, self.omni_heading)
+        return _shared_reference(
+            self.path, self.formation, tuple(bool(b) for b in self.body_frame), self.ts_s, self.steps, self.omni_heading
+        )
 
     @property
     def metric_pairs(self) -> np.ndarray:
@@ -139,6 +150,15 @@ class Scenario:
         if self.formation_pairs == "all":
             return pair_indices(self.m)
         return np.array(self.topology.edges(), dtype=np.int64).reshape(-1, 2)
+
+    def with_channel_seed(self, seed: int) -> Scenario:
+        """This scenario with ``communication.seed = seed`` (another channel realisation), without validating
+        everything again: the same as loading it with that override."""
+        import dataclasses
+
+        data = copy.deepcopy(self.data)
+        data["communication"]["seed"] = int(seed)
+        return dataclasses.replace(self, channels=dataclasses.replace(self.channels, seed=int(seed)), data=data)
 
     def initial_state(self) -> np.ndarray:
         """(m, 3) initial poses: p_i(0) + o_i, heading θ_r,i(0) (or the given headings)."""
@@ -179,7 +199,7 @@ def scenario_from_dict(raw: Any, source: str | None = None, base_dir: FsPath | N
     try:
         return _build(raw, base_dir)
     except ConfigError as exc:
-        raise exc.with_source(source) if source else exc
+        raise (exc.with_source(source) if source else exc) from None
 
 
 def _build(raw, base_dir) -> Scenario:
@@ -205,8 +225,9 @@ def _build(raw, base_dir) -> Scenario:
     data = to_plain(normalised(res.data, res))
 
     # Refuse tables that would not fit before building them (the reference below, the realisation later).
-    check_scenario_tables(v["steps"], len(v["types"]), len(v["topology"].links), v["channels"].random,
-                          v["formation"].frame == "path")
+    check_scenario_tables(
+        v["steps"], len(v["types"]), len(v["topology"].links), v["channels"].random, v["formation"].frame == "path"
+    )
     sc = Scenario(**v, data=data)
     ref = sc.reference  # validates the references (a non-holonomic robot's reference speed must stay > 0)
     for i, mo in enumerate(sc.models):
@@ -238,8 +259,12 @@ def resolve_source(spec: str | None) -> tuple[dict, str, FsPath | None]:
         elif not spec.endswith((".yaml", ".yml")) and "/" not in spec:
             from .errors import suggest
 
-            raise ConfigError("scenario", spec, f"no such file, and not a built-in scenario "
-                              f"(built-in: {', '.join(shipped) or 'none'})", hint=suggest(spec, shipped))
+            raise ConfigError(
+                "scenario",
+                spec,
+                f"no such file, and not a built-in scenario (built-in: {', '.join(shipped) or 'none'})",
+                hint=suggest(spec, shipped),
+            )
     raw = read_yaml(p)
     if raw is not None and not isinstance(raw, dict):
         raise ConfigError("", raw, "a scenario file must be a YAML mapping of sections", str(p))

@@ -36,16 +36,28 @@ def check_keys(mapping: Any, allowed: Iterable[str], field: str, required: Itera
     allowed = list(allowed)
     for key in mapping:
         if key not in allowed:
-            raise ConfigError(join(field, str(key)), mapping[key],
-                              f"unknown key; allowed keys: {', '.join(allowed)}", hint=suggest(str(key), allowed))
+            raise ConfigError(
+                join(field, str(key)),
+                mapping[key],
+                f"unknown key; allowed keys: {', '.join(allowed)}",
+                hint=suggest(str(key), allowed),
+            )
     for key in required:
         if key not in mapping:
             raise ConfigError(join(field, key), None, "is required")
     return dict(mapping)
 
 
-def number(value: Any, field: str, *, positive: bool = False, nonneg: bool = False, integer: bool = False,
-           minimum: float | None = None, maximum: float | None = None) -> float | int:
+def number(
+    value: Any,
+    field: str,
+    *,
+    positive: bool = False,
+    nonneg: bool = False,
+    integer: bool = False,
+    minimum: float | None = None,
+    maximum: float | None = None,
+) -> float | int:
     """Check a finite number (not bool) with optional bounds; return it as float (or int)."""
     ok = isinstance(value, (int, float)) and not isinstance(value, bool)
     if ok and not math.isfinite(value):
@@ -143,6 +155,7 @@ def to_plain(obj: Any) -> Any:
 
 
 # ---------------------------------------------------------------- declared fields
+
 
 @dataclass(frozen=True)
 class Check:
@@ -242,7 +255,7 @@ class Resolution:
     raw: dict
     data: dict
     base_dir: Any = None
-    values: dict = dataclasses.field(default_factory=dict)   # attribute -> value
+    values: dict = dataclasses.field(default_factory=dict)  # attribute -> value
     checked: dict = dataclasses.field(default_factory=dict)  # field path -> checked value
 
 
@@ -283,8 +296,14 @@ def param_docs(cls) -> dict:
     """
     lines = (inspect.getdoc(cls) or "").splitlines()
     try:
-        start = next(i for i, ln in enumerate(lines[:-1]) if ln.strip() == "Parameters" and
-                     set(lines[i + 1].strip()) == {"-"}) + 2
+        start = (
+            next(
+                i
+                for i, ln in enumerate(lines[:-1])
+                if ln.strip() == "Parameters" and set(lines[i + 1].strip()) == {"-"}
+            )
+            + 2
+        )
     except StopIteration:
         return {}
     out, names, text = {}, [], []
@@ -309,12 +328,13 @@ def yaml_inline(value: Any) -> str:
     """``value`` as one line of YAML flow style (``{kind: circle, radius_m: 1.0}``, ``null``, ``[]``)."""
     import yaml
 
-    text = yaml.safe_dump(to_plain(value), default_flow_style=True, sort_keys=False, width=10 ** 9)
+    text = yaml.safe_dump(to_plain(value), default_flow_style=True, sort_keys=False, width=10**9)
     return text.strip().removesuffix("...").strip()
 
 
 def markdown_table(fields: Iterable, sections: Iterable[str]) -> str:
     """The Markdown table of ``fields`` (field, type, default, allowed, description), grouped by section."""
+
     def cell(text: str) -> str:
         return str(text).replace("|", "\\|").replace("\n", " ")
 
@@ -324,6 +344,7 @@ def markdown_table(fields: Iterable, sections: Iterable[str]) -> str:
         for f in fields:
             if isinstance(f, Field) and f.path.split(".")[0] == sec:
                 for path, typ, default, allowed, doc in f.table_rows():
-                    out.append(f"| `{path}` | {cell(typ)} | `{cell(yaml_inline(default))}` | {cell(allowed)} | "
-                               f"{cell(doc)} |")
+                    out.append(
+                        f"| `{path}` | {cell(typ)} | `{cell(yaml_inline(default))}` | {cell(allowed)} | {cell(doc)} |"
+                    )
     return "\n".join(out) + "\n"

@@ -91,7 +91,7 @@ def parse_robot_topic(topic: str) -> tuple[int, str] | None:
     if len(parts) != 3 or parts[0] or not ("/" + parts[1]).startswith(ROBOT_NS_PREFIX):
         return None
     try:
-        return int(parts[1][len(ROBOT_NS_PREFIX) - 1:]), parts[2]
+        return int(parts[1][len(ROBOT_NS_PREFIX) - 1 :]), parts[2]
     except ValueError:
         return None
 

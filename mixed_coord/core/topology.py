@@ -176,8 +176,9 @@ def _robot(value, field, m):
     return r - 1
 
 
-def topology_from_dict(cfg, default_gains: tuple[float, float], m: int | None = None,
-                       field: str = "topology", source: str | None = None) -> Topology:
+def topology_from_dict(
+    cfg, default_gains: tuple[float, float], m: int | None = None, field: str = "topology", source: str | None = None
+) -> Topology:
     """Validate a topology mapping (file format above) and build a :class:`Topology`.
 
     Parameters
@@ -189,11 +190,15 @@ def topology_from_dict(cfg, default_gains: tuple[float, float], m: int | None = 
         Expected number of robots (the scenario's); a mismatch is an error.
     """
     try:
-        cfg = check_keys(cfg, ("schema_version", "name", "robots", "edges", "links", "allow_asymmetric"), field,
-                         required=("robots",))
+        cfg = check_keys(
+            cfg, ("schema_version", "name", "robots", "edges", "links", "allow_asymmetric"), field, required=("robots",)
+        )
         if "schema_version" in cfg and cfg["schema_version"] != TOPOLOGY_SCHEMA_VERSION:
-            raise ConfigError(join(field, "schema_version"), cfg["schema_version"],
-                              f"this version reads schema_version {TOPOLOGY_SCHEMA_VERSION}")
+            raise ConfigError(
+                join(field, "schema_version"),
+                cfg["schema_version"],
+                f"this version reads schema_version {TOPOLOGY_SCHEMA_VERSION}",
+            )
         size = number(cfg["robots"], join(field, "robots"), integer=True, positive=True)
         if m is not None and size != m:
             raise ConfigError(join(field, "robots"), size, f"the scenario has {m} robots; the counts must match")
@@ -243,23 +248,28 @@ def topology_from_dict(cfg, default_gains: tuple[float, float], m: int | None = 
                 kx, ky = topo.gain_matrices()
                 bad = np.argwhere((kx != kx.T) | (ky != ky.T))[0]
                 i, j = int(bad[0]), int(bad[1])
-                raise ConfigError(field, topo.name,
-                                  f"coupling gains must be symmetric (k^ij = k^ji, Theorem 1): robots {i + 1} and "
-                                  f"{j + 1} have k_x {kx[i, j]} vs {kx[j, i]}, k_y {ky[i, j]} vs {ky[j, i]}; "
-                                  "set allow_asymmetric: true to run it anyway")
-            warnings.warn(f"topology {quote(topo.name)} has asymmetric coupling gains: Theorem 1 no longer applies",
-                          AsymmetricGainsWarning, stacklevel=2)
+                raise ConfigError(
+                    field,
+                    topo.name,
+                    f"coupling gains must be symmetric (k^ij = k^ji, Theorem 1): robots {i + 1} and "
+                    f"{j + 1} have k_x {kx[i, j]} vs {kx[j, i]}, k_y {ky[i, j]} vs {ky[j, i]}; "
+                    "set allow_asymmetric: true to run it anyway",
+                )
+            warnings.warn(
+                f"topology {quote(topo.name)} has asymmetric coupling gains: Theorem 1 no longer applies",
+                AsymmetricGainsWarning,
+                stacklevel=2,
+            )
         return topo
     except ConfigError as exc:
-        raise exc.with_source(source) if source else exc
+        raise (exc.with_source(source) if source else exc) from None
 
 
 def generate(name: str, m: int, default_gains: tuple[float, float], field: str = "communication.topology") -> Topology:
     """A named topology for m robots with every edge carrying ``default_gains``."""
     gen = TOPOLOGIES.get(name, field)
     edges = gen(m)
-    return topology_from_dict({"name": name, "robots": m, "edges": [list(e) for e in edges]}, default_gains, m,
-                              field)
+    return topology_from_dict({"name": name, "robots": m, "edges": [list(e) for e in edges]}, default_gains, m, field)
 
 
 def load_topology_file(path: FsPath, default_gains, m: int | None = None) -> Topology:
@@ -268,6 +278,7 @@ def load_topology_file(path: FsPath, default_gains, m: int | None = None) -> Top
 
     data = read_yaml(path)
     if not isinstance(data, dict):
-        raise ConfigError("", data, "a topology file must be a YAML mapping, e.g. {robots: 4, edges: [[1, 2]]}",
-                          str(path))
+        raise ConfigError(
+            "", data, "a topology file must be a YAML mapping, e.g. {robots: 4, edges: [[1, 2]]}", str(path)
+        )
     return topology_from_dict(data, default_gains, m, "", str(path))

@@ -47,8 +47,10 @@ class LiveUnavailable(ConfigError):
         super().__init__(what, None, f"needs the optional package {PACKAGE}")
 
     def _compose(self) -> str:
-        return (f"{self.field} needs the optional package {PACKAGE}, which is not installed: "
-                f"pip install 'mixed_coord[{EXTRA}]' (or pip install {PACKAGE})")
+        return (
+            f"{self.field} needs the optional package {PACKAGE}, which is not installed: "
+            f"pip install 'mixed_coord[{EXTRA}]' (or pip install {PACKAGE})"
+        )
 
 
 def require_foxglove(what: str):
@@ -73,11 +75,20 @@ def port_type(text: str) -> int:
 
 def add_server_arguments(p, what: str) -> None:
     """``--host`` and ``--port`` of a live server (``what`` names it in the help)."""
-    p.add_argument("--port", type=port_type, default=None, metavar="PORT",
-                   help=f"TCP port of {what} (default {DEFAULT_PORT}; 0: any free port, printed once listening)")
-    p.add_argument("--host", default=None, metavar="ADDR",
-                   help=f"address {what} binds to (default {DEFAULT_HOST}: this machine only; 0.0.0.0: every "
-                        "interface, reachable from other machines)")
+    p.add_argument(
+        "--port",
+        type=port_type,
+        default=None,
+        metavar="PORT",
+        help=f"TCP port of {what} (default {DEFAULT_PORT}; 0: any free port, printed once listening)",
+    )
+    p.add_argument(
+        "--host",
+        default=None,
+        metavar="ADDR",
+        help=f"address {what} binds to (default {DEFAULT_HOST}: this machine only; 0.0.0.0: every "
+        "interface, reachable from other machines)",
+    )
 
 
 def ws_url(host: str, port: int) -> str:

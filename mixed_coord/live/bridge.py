@@ -57,8 +57,12 @@ def bridge_qos():
     """Best effort, volatile, keep last :data:`DEPTH`: matches reliable and best-effort writers, never slows them."""
     from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=DEPTH, reliability=ReliabilityPolicy.BEST_EFFORT,
-                      durability=DurabilityPolicy.VOLATILE)
+    return QoSProfile(
+        history=HistoryPolicy.KEEP_LAST,
+        depth=DEPTH,
+        reliability=ReliabilityPolicy.BEST_EFFORT,
+        durability=DurabilityPolicy.VOLATILE,
+    )
 
 
 def wanted(topic: str, prefix: str) -> bool:
@@ -132,9 +136,12 @@ def make_bridge_node(context, foxglove_context, namespace: str | None = None, lo
                 self.skipped[topic] = why
                 log(f"live: {topic} not streamed: {why}")
                 return
-            channel = foxglove.Channel(topic, message_encoding="cdr", context=foxglove_context,
-                                       schema=foxglove.Schema(name=msgtype, encoding="ros2msg",
-                                                              data=schema.encode("utf-8")))
+            channel = foxglove.Channel(
+                topic,
+                message_encoding="cdr",
+                context=foxglove_context,
+                schema=foxglove.Schema(name=msgtype, encoding="ros2msg", data=schema.encode("utf-8")),
+            )
             self.streams[topic] = _Stream(topic, msgtype, cls, channel)
 
         def sync(self) -> None:
@@ -150,8 +157,9 @@ def make_bridge_node(context, foxglove_context, namespace: str | None = None, lo
 
 
 def _parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="python -m mixed_coord.live.bridge",
-                                description="stream a running ROS 2 graph's topics to Foxglove")
+    p = argparse.ArgumentParser(
+        prog="python -m mixed_coord.live.bridge", description="stream a running ROS 2 graph's topics to Foxglove"
+    )
     p.add_argument("--host", default=DEFAULT_HOST)
     p.add_argument("--port", type=port_type, default=DEFAULT_PORT)
     p.add_argument("--namespace", default=None, help="only the topics of this fleet (plus /tf, /tf_static)")
@@ -172,8 +180,12 @@ def main(argv=None) -> int:
     foxglove = require_foxglove("the live bridge")
     fox_ctx = foxglove.Context()
     try:
-        server = foxglove.start_server(name=f"mixed_coord live ({fleet_namespace(args.namespace)})", host=args.host,
-                                       port=args.port, context=fox_ctx)
+        server = foxglove.start_server(
+            name=f"mixed_coord live ({fleet_namespace(args.namespace)})",
+            host=args.host,
+            port=args.port,
+            context=fox_ctx,
+        )
     except RuntimeError as exc:
         print(f"error: the live view cannot listen on {args.host}:{args.port}: {exc}", file=sys.stderr, flush=True)
         return 2

@@ -128,8 +128,10 @@ class BagPlayer:
         self.path = Path(path)
         self.context = context if context is not None else foxglove.Context()
         schemas = bag_channels(path)
-        msgs = sorted(((m.log_time_ns, m.topic, m.message) for m in open_bag(path, raw=True)
-                       if m.topic in schemas), key=lambda x: x[0])
+        msgs = sorted(
+            ((m.log_time_ns, m.topic, m.message) for m in open_bag(path, raw=True) if m.topic in schemas),
+            key=lambda x: x[0],
+        )
         if not msgs:
             raise bag_error(path, "has no CDR messages to play")
         self.times = [t for t, _, _ in msgs]
@@ -141,8 +143,12 @@ class BagPlayer:
         self.channels = {}
         for topic in sorted(self.topics):
             name, encoding, data, message_encoding = schemas[topic]
-            self.channels[topic] = foxglove.Channel(topic, message_encoding=message_encoding, context=self.context,
-                                                    schema=foxglove.Schema(name=name, encoding=encoding, data=data))
+            self.channels[topic] = foxglove.Channel(
+                topic,
+                message_encoding=message_encoding,
+                context=self.context,
+                schema=foxglove.Schema(name=name, encoding=encoding, data=data),
+            )
         self.start_ns, self.end_ns = self.times[0], self.times[-1]
         self.loop = bool(loop)
         self.autoplay = bool(autoplay)
@@ -183,10 +189,16 @@ class BagPlayer:
     def state(self, did_seek: bool = False, request_id: str | None = None):
         from foxglove.websocket import PlaybackState, PlaybackStatus
 
-        status = PlaybackStatus.Ended if self.ended else (
-            PlaybackStatus.Playing if self.playing else PlaybackStatus.Paused)
-        return PlaybackState(status=status, current_time=self.current_time(), playback_speed=self.speed,
-                             did_seek=did_seek, request_id=request_id)
+        status = (
+            PlaybackStatus.Ended if self.ended else (PlaybackStatus.Playing if self.playing else PlaybackStatus.Paused)
+        )
+        return PlaybackState(
+            status=status,
+            current_time=self.current_time(),
+            playback_speed=self.speed,
+            did_seek=did_seek,
+            request_id=request_id,
+        )
 
     def play(self) -> bool:
         """Resume (from the beginning after the end); returns whether that was a seek."""
@@ -304,10 +316,15 @@ def serve(player: BagPlayer, host: str, port: int, stop=lambda: False, on_listen
     import foxglove
     from foxglove.websocket import Capability
 
-    server = foxglove.start_server(name=f"mixed_coord view {player.path.name}", host=host, port=port,
-                                   context=player.context, capabilities=[Capability.Time],
-                                   playback_time_range=(player.start_ns, player.end_ns),
-                                   server_listener=make_listener(player))
+    server = foxglove.start_server(
+        name=f"mixed_coord view {player.path.name}",
+        host=host,
+        port=port,
+        context=player.context,
+        capabilities=[Capability.Time],
+        playback_time_range=(player.start_ns, player.end_ns),
+        server_listener=make_listener(player),
+    )
     try:
         if on_listening is not None:
             on_listening(server)

@@ -28,8 +28,12 @@ def check_live_options(args) -> None:
     """``--port`` / ``--host`` only with ``--live``; ``--live`` needs foxglove-sdk (one line, exit 2)."""
     if not args.live:
         opt = "--port" if args.port is not None else "--host"
-        raise ConfigError(opt, args.port if opt == "--port" else args.host,
-                          "sets the live view's server: give it together with --live", opt)
+        raise ConfigError(
+            opt,
+            args.port if opt == "--port" else args.host,
+            "sets the live view's server: give it together with --live",
+            opt,
+        )
     require_foxglove("--live")
 
 
@@ -45,8 +49,12 @@ class LiveBridge:
         stats = self.node.stats() or {}
         sent = stats.get("forwarded") or {}
         n = sum(sent.values())
-        print(f"live view: stopped (exit status {rc}); {n} messages forwarded on "
-              f"{sum(1 for v in sent.values() if v)} topics", file=sys.stderr, flush=True)
+        print(
+            f"live view: stopped (exit status {rc}); {n} messages forwarded on "
+            f"{sum(1 for v in sent.values() if v)} topics",
+            file=sys.stderr,
+            flush=True,
+        )
 
 
 def start_bridge(out: Path, env: dict, args) -> LiveBridge:
@@ -63,8 +71,17 @@ def start_bridge(out: Path, env: dict, args) -> LiveBridge:
     port = DEFAULT_PORT if args.port is None else args.port
     info_path = Path(out) / INFO_FILE
     info_path.unlink(missing_ok=True)
-    argv = [sys.executable, "-m", "mixed_coord.live.bridge", "--host", host, "--port", str(port),
-            "--info-file", str(info_path)]
+    argv = [
+        sys.executable,
+        "-m",
+        "mixed_coord.live.bridge",
+        "--host",
+        host,
+        "--port",
+        str(port),
+        "--info-file",
+        str(info_path),
+    ]
     if getattr(args, "namespace", None):
         argv += ["--namespace", args.namespace]
     node = NodeProcess(BRIDGE_NAME, argv, Path(out) / "logs" / f"{BRIDGE_NAME}.log").start(env)
@@ -74,16 +91,23 @@ def start_bridge(out: Path, env: dict, args) -> LiveBridge:
             time.sleep(0.05)
         if not info_path.is_file():
             why = _error_line(node.log_path) if not node.running() else None
-            raise ConfigError("--port" if why else "--live", f"{host}:{port}", why or
-                              f"the live bridge did not start listening within {UP_TIMEOUT_S:g} s "
-                              f"(see {node.log_path})")
+            raise ConfigError(
+                "--port" if why else "--live",
+                f"{host}:{port}",
+                why or f"the live bridge did not start listening within {UP_TIMEOUT_S:g} s (see {node.log_path})",
+            )
         info = json.loads(info_path.read_text())
     except BaseException:
         node.stop()
         raise
     layout = layout_path()
-    print(f"live view: {info['url']} (in Foxglove: Open connection > Foxglove WebSocket > {info['url']}"
-          + (f"; layout: import {layout}" if layout else "") + f"); log {node.log_path}", file=sys.stderr, flush=True)
+    print(
+        f"live view: {info['url']} (in Foxglove: Open connection > Foxglove WebSocket > {info['url']}"
+        + (f"; layout: import {layout}" if layout else "")
+        + f"); log {node.log_path}",
+        file=sys.stderr,
+        flush=True,
+    )
     return LiveBridge(node, info)
 
 
@@ -94,5 +118,5 @@ def _error_line(log_path: Path) -> str:
         lines = []
     err = next((ln for ln in reversed(lines) if ln.startswith("error: ")), None)
     if err:
-        return err[len("error: "):]
+        return err[len("error: ") :]
     return "the live bridge exited before listening: " + (lines[-1] if lines else f"see {log_path}")

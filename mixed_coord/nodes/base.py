@@ -22,8 +22,16 @@ from rclpy.node import Node
 
 from ..core.errors import ConfigError
 from ..core.scenario import load_scenario
-from ..core.topics import (FINISHED_TOPIC, MODES, READY_TOPIC, START_MARGIN_S, START_TOPIC, STATS_PREFIX, UP_LINE,
-                           frame_prefix)
+from ..core.topics import (
+    FINISHED_TOPIC,
+    MODES,
+    READY_TOPIC,
+    START_MARGIN_S,
+    START_TOPIC,
+    STATS_PREFIX,
+    UP_LINE,
+    frame_prefix,
+)
 from .loop import WaitLoop
 from .messages import StepDone, step_done_msg
 from .qos import LATCHED
@@ -58,8 +66,8 @@ class Ticker:
     def __init__(self, start_ns: int, ts_s: float):
         self.start_ns = int(start_ns)
         self.ts_ns = int(round(ts_s * 1e9))
-        self.late = 0        # ticks started more than Ts/2 after their deadline
-        self.skipped = 0     # ticks passed over because a later one was already due
+        self.late = 0  # ticks started more than Ts/2 after their deadline
+        self.skipped = 0  # ticks passed over because a later one was already due
 
     def deadline_ns(self, k: int) -> int:
         return self.start_ns + k * self.ts_ns
@@ -113,17 +121,29 @@ class GraphNode(Node):
         self.frame_prefix = frame_prefix(self.fleet)
         self._dynamic: dict = {}
         self.add_on_set_parameters_callback(self._on_set_parameters)
-        self.scenario_path = self.param("scenario", "", "path to the scenario YAML file (as written by "
-                                        "'mixed-coord launch' into its output folder)")
-        self.mode = self.param("mode", "lockstep", "time mode: 'lockstep' (simulated time on /clock, one "
-                               "barrier per sample, results identical to 'mixed-coord run') or 'realtime' (each "
-                               "node ticks at Ts on CLOCK_MONOTONIC from start_time_ns)")
-        self.start_time_ns = self.param("start_time_ns", 0, "real-time mode: the earliest CLOCK_MONOTONIC time "
-                                        "of sample 0 in ns (time.monotonic_ns()); the supervisor starts the run "
-                                        "there, or once every node is ready if that is later; 0: once every node "
-                                        "is ready")
-        self.timeout_s = self.param("timeout_s", float(default_timeout_s), "seconds without progress after "
-                                    "which this node gives up and exits with status 1")
+        self.scenario_path = self.param(
+            "scenario", "", "path to the scenario YAML file (as written by 'mixed-coord launch' into its output folder)"
+        )
+        self.mode = self.param(
+            "mode",
+            "lockstep",
+            "time mode: 'lockstep' (simulated time on /clock, one "
+            "barrier per sample, results identical to 'mixed-coord run') or 'realtime' (each "
+            "node ticks at Ts on CLOCK_MONOTONIC from start_time_ns)",
+        )
+        self.start_time_ns = self.param(
+            "start_time_ns",
+            0,
+            "real-time mode: the earliest CLOCK_MONOTONIC time "
+            "of sample 0 in ns (time.monotonic_ns()); the supervisor starts the run "
+            "there, or once every node is ready if that is later; 0: once every node "
+            "is ready",
+        )
+        self.timeout_s = self.param(
+            "timeout_s",
+            float(default_timeout_s),
+            "seconds without progress after which this node gives up and exits with status 1",
+        )
         if self.mode not in MODES:
             raise BadParameter("mode", self.mode, f"must be one of {', '.join(MODES)}", f"node {name}")
         if not self.scenario_path:
@@ -163,18 +183,31 @@ class GraphNode(Node):
             if isinstance(default, bool) or not isinstance(default, (int, float)):
                 raise TypeError(f"parameter {name}: a range needs a numeric default")
             if isinstance(default, int):
-                desc.integer_range = [IntegerRange(from_value=int(lo if lo is not None else -2**63),
-                                                   to_value=int(hi if hi is not None else 2**63 - 1))]
+                desc.integer_range = [
+                    IntegerRange(
+                        from_value=int(lo if lo is not None else -(2**63)),
+                        to_value=int(hi if hi is not None else 2**63 - 1),
+                    )
+                ]
             else:
-                desc.floating_point_range = [FloatingPointRange(from_value=float(lo if lo is not None else -1e308),
-                                                                to_value=float(hi if hi is not None else 1e308))]
+                desc.floating_point_range = [
+                    FloatingPointRange(
+                        from_value=float(lo if lo is not None else -1e308),
+                        to_value=float(hi if hi is not None else 1e308),
+                    )
+                ]
         try:
             value = self.declare_parameter(name, default, desc).value
         except (InvalidParameterValueException, InvalidParameterTypeException) as exc:
             value, reason = _exception_reason(exc, name)
             if "out of range" in reason:
-                reason = ("must be >= " + repr(lo) if hi is None else "must be <= " + repr(hi) if lo is None
-                          else f"must be in [{lo!r}, {hi!r}]")
+                reason = (
+                    "must be >= " + repr(lo)
+                    if hi is None
+                    else "must be <= " + repr(hi)
+                    if lo is None
+                    else f"must be in [{lo!r}, {hi!r}]"
+                )
             raise BadParameter(name, value, reason, f"node {self.get_name()}") from None
         if check is not None and (reason := check(value)) is not None:
             raise BadParameter(name, value, reason, f"node {self.get_name()}")
@@ -219,6 +252,7 @@ class GraphNode(Node):
 
         False if no start was announced within timeout_s (or on shutdown).
         """
+
         def under_way():
             return self.start_ns is not None and time.monotonic_ns() > self.start_ns + _JOIN_GRACE_NS
 
@@ -256,6 +290,7 @@ class GraphNode(Node):
 
     def wait_matched(self, checks, timeout_s: float) -> list:
         """Spin until every check ``(what, fn)`` has ``fn() is True``; returns the ``what`` still failing."""
+
         def failing():
             return [what for what, fn in checks if not fn()]
 

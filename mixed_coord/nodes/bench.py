@@ -25,19 +25,43 @@ def fleet_overrides(m: int) -> list[str]:
     if m == 4:
         return ["--set", "perturbations=[]"]
     offs = "[" + ", ".join("[0.1, -0.1]" if i % 2 else "[-0.1, 0.1]" for i in range(m)) + "]"
-    return ["--types", "-".join("uo"[i % 2] for i in range(m)), "--topology", "ring",
-            "--set", "reference.formation={kind: grid, spacing_m: 0.5}", "--set", f"robots.initial_offsets_m={offs}",
-            "--set", "perturbations=[]"]
+    return [
+        "--types",
+        "-".join("uo"[i % 2] for i in range(m)),
+        "--topology",
+        "ring",
+        "--set",
+        "reference.formation={kind: grid, spacing_m: 0.5}",
+        "--set",
+        f"robots.initial_offsets_m={offs}",
+        "--set",
+        "perturbations=[]",
+    ]
 
 
-def launch_graph(steps: int, m: int = 4, mode: str = "lockstep", timeout_s: float = 900.0,
-                 scenario: str = "paper") -> dict:
+def launch_graph(
+    steps: int, m: int = 4, mode: str = "lockstep", timeout_s: float = 900.0, scenario: str = "paper"
+) -> dict:
     """One launch of ``scenario`` scaled to m robots with ``steps`` steps; its summary's graph section,
     plus ``launch_s`` (the launch's whole wall time)."""
     with tempfile.TemporaryDirectory(prefix="mixed-coord-bench-") as tmp:
         out = Path(tmp) / "run"
-        cmd = [sys.executable, "-m", "mixed_coord.cli", "launch", scenario, "--mode", mode,
-               "--set", f"time.steps={steps}", *fleet_overrides(m), "--out", str(out), "--timeout", "60"]
+        cmd = [
+            sys.executable,
+            "-m",
+            "mixed_coord.cli",
+            "launch",
+            scenario,
+            "--mode",
+            mode,
+            "--set",
+            f"time.steps={steps}",
+            *fleet_overrides(m),
+            "--out",
+            str(out),
+            "--timeout",
+            "60",
+        ]
         t0 = time.monotonic()
         p = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout_s)
         launch_s = time.monotonic() - t0
@@ -58,8 +82,11 @@ def lockstep_rate(steps: int, timeout_s: float = 900.0, scenario: str = "paper",
 
 def overrun_rate(graph: dict) -> float:
     """Share of the robots' ticks that started more than Ts/2 late or were missed (real-time mode)."""
-    robots = [n["stats"] for name, n in graph.get("nodes", {}).items()
-              if name.startswith(ROBOT_NODE_PREFIX) and n.get("stats")]
+    robots = [
+        n["stats"]
+        for name, n in graph.get("nodes", {}).items()
+        if name.startswith(ROBOT_NODE_PREFIX) and n.get("stats")
+    ]
     ticks = sum(max(int(st.get("samples", 0)), 1) for st in robots)
     return sum(int(st.get("overruns", 0)) for st in robots) / ticks if ticks else float("nan")
 
@@ -70,8 +97,11 @@ def ros_benchmarks(quick: bool, reps: int, log=print) -> list[dict]:
     from ..commands.launch import max_robots
 
     out = []
-    plan = [(4, 600 if quick else 6000, 1 if quick else max(1, reps)), (16, 300, 1 if quick else 3),
-            (min(64, max_robots()), 100, 1)]
+    plan = [
+        (4, 600 if quick else 6000, 1 if quick else max(1, reps)),
+        (16, 300, 1 if quick else 3),
+        (min(64, max_robots()), 100, 1),
+    ]
     if quick:
         plan = plan[:2]
     for m, steps, n in plan:
@@ -89,9 +119,20 @@ def ros_benchmarks(quick: bool, reps: int, log=print) -> list[dict]:
             log(f"ros-lockstep m={m} {steps} steps: {g['samples_per_s']:.0f} samples/s ({r + 1}/{n})")
         if rates:
             rate = statistics.median(rates)
-            out.append({"engine": "ros-lockstep", "B": 1, "m": m, "topology": "complete" if m == 4 else "ring",
-                        "steps": steps, "samples_per_s": rate, "robot_steps_per_s": rate * m,
-                        "median_s": statistics.median(walls), "seconds": walls, "setup_s": statistics.median(setups)})
+            out.append(
+                {
+                    "engine": "ros-lockstep",
+                    "B": 1,
+                    "m": m,
+                    "topology": "complete" if m == 4 else "ring",
+                    "steps": steps,
+                    "samples_per_s": rate,
+                    "robot_steps_per_s": rate * m,
+                    "median_s": statistics.median(walls),
+                    "seconds": walls,
+                    "setup_s": statistics.median(setups),
+                }
+            )
     for m in (4, 16):
         steps = 300 if quick else 1000
         try:
@@ -102,6 +143,15 @@ def ros_benchmarks(quick: bool, reps: int, log=print) -> list[dict]:
             continue
         rate = overrun_rate(g)
         log(f"ros-realtime m={m} {steps} steps at Ts = 0.01 s: overruns {rate:.2%} of robot ticks")
-        out.append({"engine": "ros-realtime", "m": m, "steps": steps, "ts_s": 0.01, "overrun_rate": rate,
-                    "gaps": g.get("gaps"), "launch_s": g["launch_s"]})
+        out.append(
+            {
+                "engine": "ros-realtime",
+                "m": m,
+                "steps": steps,
+                "ts_s": 0.01,
+                "overrun_rate": rate,
+                "gaps": g.get("gaps"),
+                "launch_s": g["launch_s"],
+            }
+        )
     return out

@@ -58,7 +58,7 @@ def odom_pose(raw) -> tuple[float, float, float]:
 def tracking_error_values(raw) -> tuple[int, float, float, float]:
     """(sample_index, e_x, e_y, e_theta) of a mixed_coord_msgs/TrackingError."""
     e = _fmt(raw)
-    off = _align(_after_header(raw, e), 4) + 4          # robot_id
+    off = _align(_after_header(raw, e), 4) + 4  # robot_id
     off = _align(off, 8)
     _seq, k, ex, ey, eth = struct.unpack_from(e + "QQ3d", raw, off)
     return k, ex, ey, eth
@@ -135,8 +135,9 @@ class OdomEncoder:
         self.s = cdr_struct(["i", "I", ("str", self.frames[0]), ("str", self.frames[2])] + ["d"] * 85)
 
     def encode(self, t_ns, x, y, qz, qw, u, s, r) -> bytes:
-        return CDR_LE + self.s.pack(*_sec_nsec(t_ns), *self.frames, x, y, 0.0, 0.0, 0.0, qz, qw, *_ZEROS36,
-                                    u, s, 0.0, 0.0, 0.0, r, *_ZEROS36)
+        return CDR_LE + self.s.pack(
+            *_sec_nsec(t_ns), *self.frames, x, y, 0.0, 0.0, 0.0, qz, qw, *_ZEROS36, u, s, 0.0, 0.0, 0.0, r, *_ZEROS36
+        )
 
 
 class TwistStampedEncoder:
@@ -196,13 +197,30 @@ class FormationMetricsEncoder:
         self.pair_i, self.pair_j = [int(a) for a in pair_i], [int(b) for b in pair_j]
         n = len(self.pair_i)
         self.n = n
-        self.s = cdr_struct(["i", "I", ("str", self.frame[0]), "Q", "d", "I", *["I"] * n, "I", *["I"] * n, "I",
-                             *["d"] * n, "d", "d", "I"])
+        self.s = cdr_struct(
+            [
+                "i",
+                "I",
+                ("str", self.frame[0]),
+                "Q",
+                "d",
+                "I",
+                *["I"] * n,
+                "I",
+                *["I"] * n,
+                "I",
+                *["d"] * n,
+                "d",
+                "d",
+                "I",
+            ]
+        )
         self.pairs = (n, *self.pair_i, n, *self.pair_j, n)
 
     def encode(self, t_ns, k, p_form, deltas, lyapunov_v, coupling_power, samples) -> bytes:
-        return CDR_LE + self.s.pack(*_sec_nsec(t_ns), *self.frame, k, p_form, *self.pairs, *deltas, lyapunov_v,
-                                    coupling_power, samples)
+        return CDR_LE + self.s.pack(
+            *_sec_nsec(t_ns), *self.frame, k, p_form, *self.pairs, *deltas, lyapunov_v, coupling_power, samples
+        )
 
 
 _CLOCK = struct.Struct("<iI")
@@ -223,7 +241,7 @@ def _read_string(raw, off: int, e: str) -> tuple[str, int]:
     (n,) = struct.unpack_from(e + "I", raw, off)
     if n < 1 or off + 4 + n > len(raw):
         raise ValueError("bad CDR string")
-    return bytes(raw[off + 4:off + 3 + n]).decode("utf-8"), off + 4 + n
+    return bytes(raw[off + 4 : off + 3 + n]).decode("utf-8"), off + 4 + n
 
 
 def _read_te(raw, off: int, e: str) -> tuple[tuple, int]:
@@ -314,8 +332,9 @@ class Entry:
         if b is None:
             stamp, frame_id, robot, seq, ks, ex, ey, eth, frame = self.fields
             n, fb = _string_field(frame_id)
-            b = self._cdr[phase >> 2] = _entry_struct(n, phase).pack(*_sec_nsec(stamp), n, fb, robot, seq, ks,
-                                                                      ex, ey, eth, frame)
+            b = self._cdr[phase >> 2] = _entry_struct(n, phase).pack(
+                *_sec_nsec(stamp), n, fb, robot, seq, ks, ex, ey, eth, frame
+            )
         return b
 
 
@@ -346,7 +365,7 @@ def neighbour_errors_cdr(t_ns: int, receiver: int, k: int, entries) -> bytes:
     w.string("")
     w.put("I", 4, receiver)
     w.put("QI", 8, k, len(entries))
-    for (stamp, frame_id, robot, seq, ks, ex, ey, eth, frame) in entries:
+    for stamp, frame_id, robot, seq, ks, ex, ey, eth, frame in entries:
         w.put("iI", 4, *_sec_nsec(stamp))
         w.string(frame_id)
         w.put("I", 4, robot)

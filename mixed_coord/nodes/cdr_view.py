@@ -59,16 +59,22 @@ _CACHE_MAX = 512
 def _marker_tokens(n_frame: int, n_ns: int, n_points: int, n_colors: int, n_text: int) -> list:
     """The field codes of a visualization_msgs/Marker (ROS 2 Jazzy) with these string lengths and points."""
     empty = ("str", 1)
-    return (["i", "I", ("str", n_frame), ("str", n_ns), "i", "i", "i"]   # header, ns, id, type, action
-            + ["d"] * 7 + ["d"] * 3 + ["f"] * 4                             # pose, scale, color
-            + ["i", "I", "B"]                                               # lifetime, frame_locked
-            + ["I"] + ["d"] * (3 * n_points)                                # points
-            + ["I"] + ["f"] * (4 * n_colors)                                # colors
-            + [empty]                                                       # texture_resource
-            + ["i", "I", empty, empty, "I"]                                 # texture (CompressedImage)
-            + ["I"]                                                         # uv_coordinates (none)
-            + [("str", n_text), empty]                                      # text, mesh_resource
-            + [empty, "I", "B"])                                            # mesh_file, mesh_use_embedded_materials
+    return (
+        ["i", "I", ("str", n_frame), ("str", n_ns), "i", "i", "i"]  # header, ns, id, type, action
+        + ["d"] * 7
+        + ["d"] * 3
+        + ["f"] * 4  # pose, scale, color
+        + ["i", "I", "B"]  # lifetime, frame_locked
+        + ["I"]
+        + ["d"] * (3 * n_points)  # points
+        + ["I"]
+        + ["f"] * (4 * n_colors)  # colors
+        + [empty]  # texture_resource
+        + ["i", "I", empty, empty, "I"]  # texture (CompressedImage)
+        + ["I"]  # uv_coordinates (none)
+        + [("str", n_text), empty]  # text, mesh_resource
+        + [empty, "I", "B"]
+    )  # mesh_file, mesh_use_embedded_materials
 
 
 #: the fields of a Marker after its text that never change here (mesh_resource, mesh_file, embedded materials)
@@ -109,9 +115,27 @@ class MarkerArrayEncoder:
             life = self._life.get(mk.lifetime_s)
             if life is None:
                 life = self._life[mk.lifetime_s] = _sec_nsec(int(round(mk.lifetime_s * 1e9)))
-            values += (sec, nsec, *frame, *ns, mk.id, mk.type, 0,
-                       mk.x, mk.y, mk.z, 0.0, 0.0, math.sin(half), math.cos(half), *mk.scale, *mk.color,
-                       *life, 0, len(pts))
+            values += (
+                sec,
+                nsec,
+                *frame,
+                *ns,
+                mk.id,
+                mk.type,
+                0,
+                mk.x,
+                mk.y,
+                mk.z,
+                0.0,
+                0.0,
+                math.sin(half),
+                math.cos(half),
+                *mk.scale,
+                *mk.color,
+                *life,
+                0,
+                len(pts),
+            )
             values += chain.from_iterable(pts)
             values.append(len(cols))
             values += chain.from_iterable(cols)

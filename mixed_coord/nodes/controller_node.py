@@ -78,35 +78,65 @@ class ControllerNode(RobotNode):
     def __init__(self):
         super().__init__(CONTROLLER_NODE)
         where = f"node {self.get_name()}"
-        self.pose_source = self.param("pose_source", "odom", "where the pose comes from: 'odom' "
-                                      "(nav_msgs/Odometry, extrapolated with its twist), 'pose' "
-                                      "(geometry_msgs/PoseStamped, e.g. motion capture) or 'plant_state' "
-                                      "(mixed_coord_msgs/PlantState of a plant_node: exact, for lock-step)")
+        self.pose_source = self.param(
+            "pose_source",
+            "odom",
+            "where the pose comes from: 'odom' "
+            "(nav_msgs/Odometry, extrapolated with its twist), 'pose' "
+            "(geometry_msgs/PoseStamped, e.g. motion capture) or 'plant_state' "
+            "(mixed_coord_msgs/PlantState of a plant_node: exact, for lock-step)",
+        )
         if self.pose_source not in POSE_SOURCES:
             raise BadParameter("pose_source", self.pose_source, f"must be one of {', '.join(POSE_SOURCES)}", where)
-        self.pose_topic = self.param("pose_topic", self.pose_source, "the pose topic (relative to the node's "
-                                     "namespace unless it starts with '/')")
-        self.pose_timeout_s = self.param("pose_timeout_s", 0.5, "a pose older than this (s) at a tick is lost "
-                                         "localisation: zero command and a diagnostic; may change at run time",
-                                         lo=0.0, check=_positive,
-                                         apply=lambda v: setattr(self, "pose_timeout_s", float(v)))
-        self.extrapolate = self.param("extrapolate", True, "extrapolate an odometry pose to the tick with its "
-                                      "body twist (exact ZOH step over t_k - stamp)")
-        self.cmd_type = self.param("cmd_type", "twist_stamped", "command message: 'twist_stamped' "
-                                   "(geometry_msgs/TwistStamped), 'twist' (geometry_msgs/Twist) or 'wheels' "
-                                   "(std_msgs/Float64MultiArray of wheel joint velocities, rad/s)")
+        self.pose_topic = self.param(
+            "pose_topic",
+            self.pose_source,
+            "the pose topic (relative to the node's namespace unless it starts with '/')",
+        )
+        self.pose_timeout_s = self.param(
+            "pose_timeout_s",
+            0.5,
+            "a pose older than this (s) at a tick is lost "
+            "localisation: zero command and a diagnostic; may change at run time",
+            lo=0.0,
+            check=_positive,
+            apply=lambda v: setattr(self, "pose_timeout_s", float(v)),
+        )
+        self.extrapolate = self.param(
+            "extrapolate",
+            True,
+            "extrapolate an odometry pose to the tick with its body twist (exact ZOH step over t_k - stamp)",
+        )
+        self.cmd_type = self.param(
+            "cmd_type",
+            "twist_stamped",
+            "command message: 'twist_stamped' "
+            "(geometry_msgs/TwistStamped), 'twist' (geometry_msgs/Twist) or 'wheels' "
+            "(std_msgs/Float64MultiArray of wheel joint velocities, rad/s)",
+        )
         if self.cmd_type not in CMD_TYPES:
             raise BadParameter("cmd_type", self.cmd_type, f"must be one of {', '.join(CMD_TYPES)}", where)
         model = self.agent.model
         if self.cmd_type == "wheels" and not model.wheel_joints:
-            raise BadParameter("cmd_type", "wheels", f"robot {self.robot_id} is a {model.name}, which has no "
-                               "wheel-velocity command interface: use twist_stamped or twist", where)
-        self.cmd_topic = self.param("cmd_topic", "wheel_controller/commands" if self.cmd_type == "wheels"
-                                    else "cmd_vel", "the command topic (relative to the node's namespace unless "
-                                    "it starts with '/')")
+            raise BadParameter(
+                "cmd_type",
+                "wheels",
+                f"robot {self.robot_id} is a {model.name}, which has no "
+                "wheel-velocity command interface: use twist_stamped or twist",
+                where,
+            )
+        self.cmd_topic = self.param(
+            "cmd_topic",
+            "wheel_controller/commands" if self.cmd_type == "wheels" else "cmd_vel",
+            "the command topic (relative to the node's namespace unless it starts with '/')",
+        )
         if not self.realtime and self.pose_source == "pose":
-            raise BadParameter("pose_source", "pose", "lock-step needs the pose of every sample from a plant "
-                               "(plant_state or odom)", where)
+            raise BadParameter(
+                "pose_source",
+                "pose",
+                "lock-step needs the pose of every sample from a plant (plant_state or odom)",
+                where,
+            )
 
         self.default_child_frame_id = self.child_frame_id
         self.poses = deque(maxlen=POSE_BUFFER)  # (stamp_ns, x, y, θ, twist or None), in arrival order
@@ -116,8 +146,8 @@ class ControllerNode(RobotNode):
         self.lost_ticks = 0
         self.lost_events = 0
         self._diag_next_ns = 0
-        self._ros_offset_ns = None             # ROS time - CLOCK_MONOTONIC, fixed at the first tick
-        self._announced = False                # lock-step: poses drive the steps once the graph may start
+        self._ros_offset_ns = None  # ROS time - CLOCK_MONOTONIC, fixed at the first tick
+        self._announced = False  # lock-step: poses drive the steps once the graph may start
         if self.pose_source == "plant_state":
             from mixed_coord_msgs.msg import PlantState
 
@@ -128,13 +158,15 @@ class ControllerNode(RobotNode):
             cls, cb = PoseStamped, self._on_pose
         # lock-step: reliable and transient local (the plant's state at t_0 reaches a controller that starts
         # later); real time: best effort, keep last 10, which matches a driver's reliable or best-effort odometry
-        self.sub_pose = self.loop.subscribe(cls, self._topic(self.pose_topic), cb,
-                                            POSES_REALTIME if self.realtime else HISTORY)
+        self.sub_pose = self.loop.subscribe(
+            cls, self._topic(self.pose_topic), cb, POSES_REALTIME if self.realtime else HISTORY
+        )
         if self.cmd_type == "wheels":
             self.pub_drive = self.create_publisher(Float64MultiArray, self._topic(self.cmd_topic), DATA)
         else:
-            self.pub_drive = self.create_publisher(TwistStamped if self.cmd_type == "twist_stamped" else Twist,
-                                                   self._topic(self.cmd_topic), DATA)
+            self.pub_drive = self.create_publisher(
+                TwistStamped if self.cmd_type == "twist_stamped" else Twist, self._topic(self.cmd_topic), DATA
+            )
         self.pub_diag = self.create_publisher(DiagnosticArray, self.fleet_topic("/diagnostics"), DATA)
         self._zero = Command(tuple(float(v) for v in model.input_of(0.0, 0.0, 0.0)), (0.0, 0.0, 0.0), (0.0, 0.0))
 
@@ -152,8 +184,15 @@ class ControllerNode(RobotNode):
             self.pose_refused["future"] += 1  # stamped more than a sample ahead of this node's clock
             return
         self.poses_received += 1
-        self.poses.append((int(stamp_ns), float(x), float(y), float(th),
-                           tuple(float(v) for v in twist) if twist is not None else None))
+        self.poses.append(
+            (
+                int(stamp_ns),
+                float(x),
+                float(y),
+                float(th),
+                tuple(float(v) for v in twist) if twist is not None else None,
+            )
+        )
         if not self.realtime and self._announced:  # lock-step: the sample this pose completes may go on
             self._step()
 
@@ -176,15 +215,19 @@ class ControllerNode(RobotNode):
         s, p, t = msg.header.stamp, msg.pose.pose, msg.twist.twist
         o = p.orientation
         self._frames(msg.header.frame_id, msg.child_frame_id)
-        self._store(s.sec * 1_000_000_000 + s.nanosec, p.position.x, p.position.y, yaw_of((o.x, o.y, o.z, o.w)),
-                    (t.linear.x, t.linear.y, t.angular.z))
+        self._store(
+            s.sec * 1_000_000_000 + s.nanosec,
+            p.position.x,
+            p.position.y,
+            yaw_of((o.x, o.y, o.z, o.w)),
+            (t.linear.x, t.linear.y, t.angular.z),
+        )
 
     def _on_pose(self, msg) -> None:
         s, p = msg.header.stamp, msg.pose
         o = p.orientation
         self._frames(msg.header.frame_id)
-        self._store(s.sec * 1_000_000_000 + s.nanosec, p.position.x, p.position.y, yaw_of((o.x, o.y, o.z, o.w)),
-                    None)
+        self._store(s.sec * 1_000_000_000 + s.nanosec, p.position.x, p.position.y, yaw_of((o.x, o.y, o.z, o.w)), None)
 
     def _pose_at_sample(self, k: int):
         want = sample_time_ns(k, self.ts)
@@ -284,10 +327,16 @@ class ControllerNode(RobotNode):
         st.name = f"{self.get_namespace().rstrip('/')}/{self.get_name()}: localisation"
         st.hardware_id = f"robot_{self.robot_id}"
         age = "none yet" if math.isinf(age_s) else f"{age_s:.3f} s"
-        st.message = (f"no pose for {age} (pose_timeout_s {self.pose_timeout_s:g}): commanding zero" if lost
-                      else "poses fresh: tracking")
-        st.values = [KeyValue(key="sample", value=str(k)), KeyValue(key="pose_age_s", value=age),
-                     KeyValue(key="pose_topic", value=self._topic(self.pose_topic))]
+        st.message = (
+            f"no pose for {age} (pose_timeout_s {self.pose_timeout_s:g}): commanding zero"
+            if lost
+            else "poses fresh: tracking"
+        )
+        st.values = [
+            KeyValue(key="sample", value=str(k)),
+            KeyValue(key="pose_age_s", value=age),
+            KeyValue(key="pose_topic", value=self._topic(self.pose_topic)),
+        ]
         arr = DiagnosticArray()
         arr.header.stamp = self.get_clock().now().to_msg()
         arr.status = [st]
@@ -298,15 +347,26 @@ class ControllerNode(RobotNode):
     def _matched(self):
         checks = super()._matched()
         if not self.realtime:  # lock-step: the plant must be there to give sample 0
-            checks.append((f"a pose publisher on {self._topic(self.pose_topic)}",
-                           lambda: self.sub_pose.get_publisher_count() >= 1))
+            checks.append(
+                (
+                    f"a pose publisher on {self._topic(self.pose_topic)}",
+                    lambda: self.sub_pose.get_publisher_count() >= 1,
+                )
+            )
         return checks
 
     def stats(self) -> dict:
         out = super().stats()
-        out.update({"node": CONTROLLER_NODE, "pose_source": self.pose_source, "poses": self.poses_received,
-                    "poses_refused": dict(self.pose_refused), "lost_ticks": self.lost_ticks,
-                    "lost_events": self.lost_events})
+        out.update(
+            {
+                "node": CONTROLLER_NODE,
+                "pose_source": self.pose_source,
+                "poses": self.poses_received,
+                "poses_refused": dict(self.pose_refused),
+                "lost_ticks": self.lost_ticks,
+                "lost_events": self.lost_events,
+            }
+        )
         return out
 
 

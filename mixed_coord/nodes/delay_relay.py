@@ -39,10 +39,19 @@ import sys
 import time
 
 from ..core.delay import DelayLine
-from ..core.topics import (LOCKSTEP_WINDOW, RELAY_DONE_TOPIC, RELAY_ID, RELAY_LINK_STATS_TOPIC, RELAY_NODE,
-                           SUPERVISOR_NODE, robot_node_name, robot_topic, sample_time_ns)
-from .base import EXIT_FAILED, EXIT_INTERRUPTED, EXIT_OK, GraphNode, run_node
+from ..core.topics import (
+    LOCKSTEP_WINDOW,
+    RELAY_DONE_TOPIC,
+    RELAY_ID,
+    RELAY_LINK_STATS_TOPIC,
+    RELAY_NODE,
+    SUPERVISOR_NODE,
+    robot_node_name,
+    robot_topic,
+    sample_time_ns,
+)
 from . import cdr
+from .base import EXIT_FAILED, EXIT_INTERRUPTED, EXIT_OK, GraphNode, run_node
 from .messages import LinkStats, NeighbourErrors, StepDone, TrackingError, link_stats_msg
 from .qos import DATA, STATS
 from .validation import EntryChecker
@@ -56,32 +65,38 @@ class DelayRelay(GraphNode):
         self.link_delay = list(sc.link_delay_steps)
         # Jitter and loss: every message's arrival sample from the scenario's seeded channel realisation, the
         # same table the in-process engines use (core.channels), so deliveries are identical in lock-step.
-        self.line = DelayLine(self.links, self.link_delay,
-                              arrivals=sc.channels.realisation.arrival if sc.channels.random else None)
+        self.line = DelayLine(
+            self.links, self.link_delay, arrivals=sc.channels.realisation.arrival if sc.channels.random else None
+        )
         # Lock-step: a robot may measure up to LOCKSTEP_WINDOW samples ahead of the one assembled here (it
         # cannot in a regular run, but a stray "deliveries complete" marker can release it early); those
         # samples wait in the buffer. Anything later is from the future.
         ahead = 0 if self.realtime else LOCKSTEP_WINDOW
         self.checker = EntryChecker(sc, {j: -ahead for j in range(m)}, self.frame_prefix)
         ft = self.fleet_topic
-        self.subs = [self.loop.subscribe(TrackingError, ft(robot_topic(j + 1, "tracking_error")),
-                                         self._receiver_for(j + 1), DATA, raw=True) for j in range(m)]
-        self.pubs = [self.create_publisher(NeighbourErrors, ft(robot_topic(i + 1, "neighbour_errors")), DATA)
-                     for i in range(m)]
+        self.subs = [
+            self.loop.subscribe(
+                TrackingError, ft(robot_topic(j + 1, "tracking_error")), self._receiver_for(j + 1), DATA, raw=True
+            )
+            for j in range(m)
+        ]
+        self.pubs = [
+            self.create_publisher(NeighbourErrors, ft(robot_topic(i + 1, "neighbour_errors")), DATA) for i in range(m)
+        ]
         self.pub_stats = self.create_publisher(LinkStats, ft(RELAY_LINK_STATS_TOPIC), STATS)
         if not self.realtime:
             self.pub_done = self.create_publisher(StepDone, ft(RELAY_DONE_TOPIC), DATA)
             self.enc_done = cdr.StepDoneEncoder(RELAY_ID, RELAY_NODE)
-        self.k = 0                      # lock-step: the sample being assembled
-        self.buffer = {}                # lock-step: sample -> {sender: TrackingError}
-        self.newest = [-1] * m          # newest sample seen per sender
-        self.rejected = [0] * m         # per sender (claimed by the topic)
+        self.k = 0  # lock-step: the sample being assembled
+        self.buffer = {}  # lock-step: sample -> {sender: TrackingError}
+        self.newest = [-1] * m  # newest sample seen per sender
+        self.rejected = [0] * m  # per sender (claimed by the topic)
         self.stale = [0] * m
         self.delivered = [0] * len(self.links)
         self.last_delay = [0.0] * len(self.links)
         self.published = 0
         self.done = False
-        self.release_due = False        # real time: something was put into the line since the last release
+        self.release_due = False  # real time: something was put into the line since the last release
 
     def _receiver_for(self, topic_robot: int):
         return lambda msg: self.on_error(topic_robot, msg)
@@ -159,17 +174,24 @@ class DelayRelay(GraphNode):
     def publish_stats(self) -> None:
         k = self.now_k()
         for n, (r, s) in enumerate(self.links):
-            self.pub_stats.publish(link_stats_msg(k, self.ts, r + 1, s + 1, self.delivered[n], 0, self.rejected[s],
-                                                  self.last_delay[n]))
+            self.pub_stats.publish(
+                link_stats_msg(k, self.ts, r + 1, s + 1, self.delivered[n], 0, self.rejected[s], self.last_delay[n])
+            )
 
     def stats(self) -> dict:
-        return {"mode": self.mode, "samples": self.k if not self.realtime else None, "published": self.published,
-                "rejected_by_sender": {str(j + 1): n for j, n in enumerate(self.rejected)},
-                "rejected_reasons": dict(self.checker.counts),
-                "stale_by_sender": {str(j + 1): n for j, n in enumerate(self.stale)},
-                "delivered_by_link": {f"{s + 1}->{r + 1}": n for (r, s), n in zip(self.links, self.delivered)},
-                "in_flight": self.line.in_flight(), "overruns": self.ticker.overruns,
-                "late_ticks": self.ticker.late, "skipped_ticks": self.ticker.skipped}
+        return {
+            "mode": self.mode,
+            "samples": self.k if not self.realtime else None,
+            "published": self.published,
+            "rejected_by_sender": {str(j + 1): n for j, n in enumerate(self.rejected)},
+            "rejected_reasons": dict(self.checker.counts),
+            "stale_by_sender": {str(j + 1): n for j, n in enumerate(self.stale)},
+            "delivered_by_link": {f"{s + 1}->{r + 1}": n for (r, s), n in zip(self.links, self.delivered)},
+            "in_flight": self.line.in_flight(),
+            "overruns": self.ticker.overruns,
+            "late_ticks": self.ticker.late,
+            "skipped_ticks": self.ticker.skipped,
+        }
 
     def run(self) -> int:
         try:
@@ -179,13 +201,18 @@ class DelayRelay(GraphNode):
         return status
 
     def _matched(self):
-        checks = [(f"{robot_node_name(j + 1)}'s tracking_error", (lambda s: lambda: s.get_publisher_count() >= 1)(s))
-                  for j, s in enumerate(self.subs)]
-        checks += [(f"{robot_node_name(i + 1)} on neighbour_errors",
-                    (lambda p: lambda: p.get_subscription_count() >= 1)(p)) for i, p in enumerate(self.pubs)]
+        checks = [
+            (f"{robot_node_name(j + 1)}'s tracking_error", (lambda s: lambda: s.get_publisher_count() >= 1)(s))  # noqa: B023
+            for j, s in enumerate(self.subs)
+        ]
+        checks += [
+            (f"{robot_node_name(i + 1)} on neighbour_errors", (lambda p: lambda: p.get_subscription_count() >= 1)(p))  # noqa: B023
+            for i, p in enumerate(self.pubs)
+        ]
         if not self.realtime:
-            checks.append((f"the {SUPERVISOR_NODE} on {RELAY_DONE_TOPIC}",
-                           lambda: self.pub_done.get_subscription_count() >= 1))
+            checks.append(
+                (f"the {SUPERVISOR_NODE} on {RELAY_DONE_TOPIC}", lambda: self.pub_done.get_subscription_count() >= 1)
+            )
         return checks
 
     def _run_lockstep(self) -> int:
@@ -209,8 +236,10 @@ class DelayRelay(GraphNode):
             elif now - last > self.timeout_s:
                 have = self.buffer.get(self.k, {})
                 missing = [robot_node_name(j + 1) for j in range(self.m) if j not in have]
-                log.error(f"no progress for {self.timeout_s:g} s: waiting for the tracking_error of "
-                          f"{', '.join(missing)} for sample {self.k}")
+                log.error(
+                    f"no progress for {self.timeout_s:g} s: waiting for the tracking_error of "
+                    f"{', '.join(missing)} for sample {self.k}"
+                )
                 return EXIT_FAILED
         return self.wait_finished()
 

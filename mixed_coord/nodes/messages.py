@@ -11,8 +11,7 @@ import math
 
 from builtin_interfaces.msg import Time
 from geometry_msgs.msg import PoseStamped, TwistStamped, Vector3Stamped
-from mixed_coord_msgs.msg import (FormationMetrics, LinkStats, NeighbourErrors, SampleRecord, StepDone,
-                                  TrackingError)
+from mixed_coord_msgs.msg import FormationMetrics, LinkStats, NeighbourErrors, SampleRecord, StepDone, TrackingError
 from nav_msgs.msg import Odometry
 from rosgraph_msgs.msg import Clock
 from tf2_msgs.msg import TFMessage
@@ -20,10 +19,32 @@ from visualization_msgs.msg import MarkerArray
 
 from ..core.topics import WORLD_FRAME, body_frame, sample_time_ns
 
-__all__ = ["Clock", "FormationMetrics", "LinkStats", "MarkerArray", "NeighbourErrors", "Odometry", "PoseStamped",
-           "SampleRecord", "StepDone", "TFMessage", "TrackingError", "TwistStamped", "Vector3Stamped", "clock_msg",
-           "coupling_msg", "cmd_vel_msg", "link_stats_msg", "odom_msg", "pose_msg", "stamp", "stamp_ns",
-           "step_done_msg", "tracking_error_msg", "yaw_of"]
+__all__ = [
+    "Clock",
+    "FormationMetrics",
+    "LinkStats",
+    "MarkerArray",
+    "NeighbourErrors",
+    "Odometry",
+    "PoseStamped",
+    "SampleRecord",
+    "StepDone",
+    "TFMessage",
+    "TrackingError",
+    "TwistStamped",
+    "Vector3Stamped",
+    "clock_msg",
+    "coupling_msg",
+    "cmd_vel_msg",
+    "link_stats_msg",
+    "odom_msg",
+    "pose_msg",
+    "stamp",
+    "stamp_ns",
+    "step_done_msg",
+    "tracking_error_msg",
+    "yaw_of",
+]
 
 
 def stamp(t_ns: int) -> Time:
@@ -95,8 +116,9 @@ def coupling_msg(k: int, ts_s: float, frame_id: str, c) -> Vector3Stamped:
     return msg
 
 
-def tracking_error_msg(robot: int, seq: int, k: int, ts_s: float, frame: int, frame_id: str, shared, e_theta
-                       ) -> TrackingError:
+def tracking_error_msg(
+    robot: int, seq: int, k: int, ts_s: float, frame: int, frame_id: str, shared, e_theta
+) -> TrackingError:
     msg = TrackingError()
     msg.header.stamp = stamp(sample_time_ns(k, ts_s))
     msg.header.frame_id = frame_id
@@ -123,8 +145,9 @@ def clock_msg(k: int, ts_s: float) -> Clock:
     return Clock(clock=stamp(sample_time_ns(k, ts_s)))
 
 
-def link_stats_msg(k: int, ts_s: float, receiver: int, sender: int, delivered: int, dropped: int, rejected: int,
-                   last_delay_s: float) -> LinkStats:
+def link_stats_msg(
+    k: int, ts_s: float, receiver: int, sender: int, delivered: int, dropped: int, rejected: int, last_delay_s: float
+) -> LinkStats:
     msg = LinkStats()
     msg.header.stamp = stamp(sample_time_ns(max(k, 0), ts_s))
     msg.receiver = receiver

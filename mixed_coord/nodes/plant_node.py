@@ -100,16 +100,25 @@ from mixed_coord_msgs.msg import PlantState
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.exceptions import InvalidParameterValueException
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from ..core import step
 from ..core.scenario import load_scenario
-from ..core.topics import (FINISHED_TOPIC, MODES, START_TOPIC, STATS_PREFIX, WORLD_FRAME, body_frame, frame_prefix,
-                           sample_of_ns, sample_time_ns)
+from ..core.topics import (
+    FINISHED_TOPIC,
+    MODES,
+    START_TOPIC,
+    STATS_PREFIX,
+    WORLD_FRAME,
+    body_frame,
+    frame_prefix,
+    sample_of_ns,
+    sample_time_ns,
+)
 from .base import EXIT_OK, BadParameter, run_node
 from .messages import StepDone
+from .plant_parts import _copy_odom, _floats, _same, _Spinner, parse_twist  # noqa: E402
 from .qos import DATA, HISTORY, LATCHED
 
 PLANT_NODE = "plant_node"
@@ -117,91 +126,9 @@ CMD_TYPES = ("twist_stamped", "twist")
 #: why a command was refused (keys of the ``commands_refused`` counters)
 REFUSALS = ("malformed", "non-finite", "lateral", "wrong-sample")
 ZERO_TWIST = (0.0, 0.0, 0.0)
-#: relative tolerance of "the limits left the command as it was" (the twist -> input -> twist round trip rounds)
-SAME_TOL = 1e-12
 
 #: cmd_vel reader in real time: rclcpp's system default (reliable, keep last 10)
 CMD_QOS_REALTIME = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE)
-
-_CDR_HDR = 4
-_TWIST = struct.Struct("6d")
-
-
-def parse_twist(raw, stamped: bool):
-    """(stamp_ns or None, (lin.x, lin.y, lin.z, ang.x, ang.y, ang.z)) of a CDR geometry_msgs/TwistStamped or
-    Twist; ValueError (or struct.error) when the bytes are not one."""
-    raw = bytes(raw)
-    if len(raw) < _CDR_HDR or raw[0] != 0 or raw[1] not in (0, 1):
-        raise ValueError("not plain CDR")
-    e = "<" if raw[1] == 1 else ">"
-    stamp = None
-    off = _CDR_HDR
-    if stamped:
-        sec, nsec = struct.unpack_from(e + "iI", raw, off)
-        (n,) = struct.unpack_from(e + "I", raw, off + 8)
-        if n < 1 or off + 12 + n > len(raw) or raw[off + 11 + n] != 0 or nsec >= 1_000_000_000:
-            raise ValueError("bad header")
-        off += 12 + n
-        off += -(off - _CDR_HDR) % 8
-        stamp = sec * 1_000_000_000 + nsec
-    if not 0 <= len(raw) - (off + _TWIST.size) <= 3:
-        # shorter than the six doubles, or longer than them and CDR's padding to 4 bytes: another message
-        raise ValueError(f"{len(raw)} bytes, not a {'TwistStamped' if stamped else 'Twist'}")
-    return stamp, struct.unpack_from(e + "6d", raw, off)
-
-
-def _same(a, b) -> bool:
-    """Equal to rounding: every component within SAME_TOL of the larger vector's size (a component that
-    is zero in one and 1e-17 in the other is the same)."""
-    scale = max([abs(x) for x in a] + [abs(y) for y in b])
-    return all(x == y or abs(x - y) <= SAME_TOL * scale for x, y in zip(a, b))
-
-
-def _floats(v) -> tuple:
-    return tuple(float(x) for x in v)
-
-
-class _Spinner:
-    """The node's executor (what run_node destroys as ``node.loop``)."""
-
-    def __init__(self, node):
-        self.executor = SingleThreadedExecutor(context=node.context)
-        self.executor.add_node(node)
-        self.node = node
-
-    def spin(self, done=lambda: False) -> None:
-        """Spin until ``done()`` (the graph's end of run) or the context is shut down (SIGINT, SIGTERM)."""
-        ctx = self.node.context
-        while ctx.ok() and not done():
-            try:
-                self.executor.spin_once(timeout_sec=0.25)
-            except ExternalShutdownException:
-                return
-            except Exception:
-                if not ctx.ok():
-                    return
-                raise
-
-    def destroy(self) -> None:
-        try:
-            self.executor.remove_node(self.node)
-            self.executor.shutdown(timeout_sec=0.0)
-        except Exception:
-            pass
-
-
-def _copy_odom(o):
-    """A copy of an Odometry message (the node reuses one for every publication)."""
-    c = Odometry()
-    c.header.stamp.sec, c.header.stamp.nanosec = o.header.stamp.sec, o.header.stamp.nanosec
-    c.header.frame_id, c.child_frame_id = o.header.frame_id, o.child_frame_id
-    p, q = c.pose.pose, o.pose.pose
-    p.position.x, p.position.y = q.position.x, q.position.y
-    p.orientation.z, p.orientation.w = q.orientation.z, q.orientation.w
-    c.pose.covariance = o.pose.covariance
-    c.twist.twist.linear.x, c.twist.twist.linear.y = o.twist.twist.linear.x, o.twist.twist.linear.y
-    c.twist.twist.angular.z = o.twist.twist.angular.z
-    return c
 
 
 class PlantNode(Node):
@@ -209,32 +136,80 @@ class PlantNode(Node):
         super().__init__(PLANT_NODE)
         where = f"node {self.get_fully_qualified_name()}"
         self._where = where
-        self.scenario_path = self._param("scenario", "", "path to the scenario YAML file: the robot's model "
-                                         "(its input limits), Ts and the initial pose come from it")
-        robot_id = self._param("robot_id", 0, "this robot's number, 1..m of the scenario; 0 (default): from the "
-                               "namespace's last part robot_<i>", 0, 1_000_000)
-        self.mode = self._param("mode", "realtime", "'realtime' (apply each command on arrival, publish odom at "
-                                "odom_rate_hz on the node's clock) or 'lockstep' (one Ts per command stamped "
-                                "k Ts, then the state at t_(k+1))")
-        self.odom_rate_hz = self._param("odom_rate_hz", 50.0, "real time: odom / plant_state publication rate (Hz) "
-                                        "on the node's own clock", 0.1, 1000.0)
-        self.cmd_timeout_s = self._param("cmd_vel_timeout_s", 0.5, "real time: no valid command for this long (s) "
-                                         "-> the robot stops (zero twist), as ros2_controllers do; 0: never",
-                                         0.0, 3600.0)
-        self.cmd_type = self._param("cmd_type", "twist_stamped", "message type of cmd_vel: 'twist_stamped' "
-                                    "(geometry_msgs/TwistStamped) or 'twist' (geometry_msgs/Twist, real time only)")
-        self.pose_noise_m = self._param("pose_noise_m", 0.0, "std dev (m) of Gaussian noise added to x and y of "
-                                        "the published odom pose (never to the state or to plant_state)", 0.0, 100.0)
-        self.heading_noise_rad = self._param("heading_noise_rad", 0.0, "std dev (rad) of Gaussian noise added to "
-                                             "the published odom heading (never to the state)", 0.0, math.pi)
+        self.scenario_path = self._param(
+            "scenario",
+            "",
+            "path to the scenario YAML file: the robot's model "
+            "(its input limits), Ts and the initial pose come from it",
+        )
+        robot_id = self._param(
+            "robot_id",
+            0,
+            "this robot's number, 1..m of the scenario; 0 (default): from the namespace's last part robot_<i>",
+            0,
+            1_000_000,
+        )
+        self.mode = self._param(
+            "mode",
+            "realtime",
+            "'realtime' (apply each command on arrival, publish odom at "
+            "odom_rate_hz on the node's clock) or 'lockstep' (one Ts per command stamped "
+            "k Ts, then the state at t_(k+1))",
+        )
+        self.odom_rate_hz = self._param(
+            "odom_rate_hz",
+            50.0,
+            "real time: odom / plant_state publication rate (Hz) on the node's own clock",
+            0.1,
+            1000.0,
+        )
+        self.cmd_timeout_s = self._param(
+            "cmd_vel_timeout_s",
+            0.5,
+            "real time: no valid command for this long (s) "
+            "-> the robot stops (zero twist), as ros2_controllers do; 0: never",
+            0.0,
+            3600.0,
+        )
+        self.cmd_type = self._param(
+            "cmd_type",
+            "twist_stamped",
+            "message type of cmd_vel: 'twist_stamped' "
+            "(geometry_msgs/TwistStamped) or 'twist' (geometry_msgs/Twist, real time only)",
+        )
+        self.pose_noise_m = self._param(
+            "pose_noise_m",
+            0.0,
+            "std dev (m) of Gaussian noise added to x and y of "
+            "the published odom pose (never to the state or to plant_state)",
+            0.0,
+            100.0,
+        )
+        self.heading_noise_rad = self._param(
+            "heading_noise_rad",
+            0.0,
+            "std dev (rad) of Gaussian noise added to the published odom heading (never to the state)",
+            0.0,
+            math.pi,
+        )
         self.noise_seed = self._param("noise_seed", 0, "seed of the pose noise", 0, 2**31 - 1)
-        self.frame_id = self._param("frame_id", WORLD_FRAME, "odom header.frame_id and plant_state's frame "
-                                    "(the world frame)")
-        child = self._param("child_frame_id", "", "odom child_frame_id; '' (default): robot_<i>/base_link "
-                            "(with the fleet's prefix in a fleet's namespace: fleet_a/robot_<i>/base_link)")
-        self.latency_s = self._param("pose_latency_s", 0.0, "real time: publish each odom / plant_state this long "
-                                     "after the instant it is stamped with (a sensor's or network's latency)",
-                                     0.0, 10.0)
+        self.frame_id = self._param(
+            "frame_id", WORLD_FRAME, "odom header.frame_id and plant_state's frame (the world frame)"
+        )
+        child = self._param(
+            "child_frame_id",
+            "",
+            "odom child_frame_id; '' (default): robot_<i>/base_link "
+            "(with the fleet's prefix in a fleet's namespace: fleet_a/robot_<i>/base_link)",
+        )
+        self.latency_s = self._param(
+            "pose_latency_s",
+            0.0,
+            "real time: publish each odom / plant_state this long "
+            "after the instant it is stamped with (a sensor's or network's latency)",
+            0.0,
+            10.0,
+        )
 
         if self.mode not in MODES:
             raise BadParameter("mode", self.mode, f"must be one of {', '.join(MODES)}", where)
@@ -242,8 +217,12 @@ class PlantNode(Node):
             raise BadParameter("cmd_type", self.cmd_type, f"must be one of {', '.join(CMD_TYPES)}", where)
         self.lockstep = self.mode == "lockstep"
         if self.lockstep and self.cmd_type != "twist_stamped":
-            raise BadParameter("cmd_type", self.cmd_type, "lock-step needs the commands' stamps: use "
-                               "twist_stamped (or mode realtime)", where)
+            raise BadParameter(
+                "cmd_type",
+                self.cmd_type,
+                "lock-step needs the commands' stamps: use twist_stamped (or mode realtime)",
+                where,
+            )
         if not self.frame_id:
             raise BadParameter("frame_id", self.frame_id, "must not be empty", where)
         if not self.scenario_path:
@@ -251,13 +230,15 @@ class PlantNode(Node):
         try:
             sc = load_scenario(self.scenario_path)
         except OSError as exc:
-            raise BadParameter("scenario", self.scenario_path, f"cannot be read ({exc.strerror or exc})",
-                               where) from None
+            raise BadParameter(
+                "scenario", self.scenario_path, f"cannot be read ({exc.strerror or exc})", where
+            ) from None
         if robot_id == 0:
             m = re.fullmatch(r"robot_(\d+)", self.get_namespace().rstrip("/").rsplit("/", 1)[-1])
             if m is None:
-                raise BadParameter("robot_id", 0, "give robot_id (1..m), or run the node in a namespace "
-                                   "ending in robot_<i>", where)
+                raise BadParameter(
+                    "robot_id", 0, "give robot_id (1..m), or run the node in a namespace ending in robot_<i>", where
+                )
             robot_id = int(m.group(1))
         if not 1 <= robot_id <= sc.m:
             raise BadParameter("robot_id", robot_id, f"must be a robot of the scenario, 1..{sc.m}", where)
@@ -274,9 +255,9 @@ class PlantNode(Node):
         self.prev = _floats(self.model.initial_input())
         self.x, self.y, self.th = _floats(sc.initial_state()[robot_id - 1])
         self.twist = ZERO_TWIST
-        self.k = 0                   # lock-step: the sample of the state; real time: states published
-        self.t_ns = None             # time of the state (ns): t_k in lock-step, the node's clock in real time
-        self.last_cmd_ns = None      # real time: arrival of the last valid command (None: watchdog not armed)
+        self.k = 0  # lock-step: the sample of the state; real time: states published
+        self.t_ns = None  # time of the state (ns): t_k in lock-step, the node's clock in real time
+        self.last_cmd_ns = None  # real time: arrival of the last valid command (None: watchdog not armed)
         self.timeout_ns = int(round(self.cmd_timeout_s * 1e9))
         noisy = self.pose_noise_m > 0 or self.heading_noise_rad > 0
         self.rng = np.random.default_rng(self.noise_seed) if noisy else None
@@ -293,25 +274,33 @@ class PlantNode(Node):
         self.pub_state = self.create_publisher(PlantState, "plant_state", out_qos)
         stamped = self.cmd_type == "twist_stamped"
         self._stamped = stamped
-        self.sub_cmd = self.create_subscription(TwistStamped if stamped else Twist, "cmd_vel", self._on_cmd,
-                                                DATA if self.lockstep else CMD_QOS_REALTIME, raw=True)
+        self.sub_cmd = self.create_subscription(
+            TwistStamped if stamped else Twist,
+            "cmd_vel",
+            self._on_cmd,
+            DATA if self.lockstep else CMD_QOS_REALTIME,
+            raw=True,
+        )
         self._odom = Odometry()
         self._odom.header.frame_id = self.frame_id
         self._odom.child_frame_id = self.child_frame_id
         if noisy:
             cov = [0.0] * 36
-            cov[0] = cov[7] = self.pose_noise_m ** 2
-            cov[35] = self.heading_noise_rad ** 2
+            cov[0] = cov[7] = self.pose_noise_m**2
+            cov[35] = self.heading_noise_rad**2
             self._odom.pose.covariance = cov
         self.timer = None
         self.loop = _Spinner(self)
         # Push perturbations of this robot (a disturbance of the plant: its world velocity is added over the
         # window), in samples; real time maps them onto the node's clock from the graph's start instant.
-        self.pushes = [(p.start_step, p.stop_step, tuple(float(v) for v in p.velocity_mps))
-                       for p in sc.perturbations if p.robot == robot_id - 1 and p.kind == "push"]
+        self.pushes = [
+            (p.start_step, p.stop_step, tuple(float(v) for v in p.velocity_mps))
+            for p in sc.perturbations
+            if p.robot == robot_id - 1 and p.kind == "push"
+        ]
         self.start_ros_ns = None
         self.finished = False
-        self._outbox = []            # real time, with pose_latency_s: (due_ns, odom, state) not yet published
+        self._outbox = []  # real time, with pose_latency_s: (due_ns, odom, state) not yet published
         # the graph's end of run and (real time) its start instant, in the fleet's namespace
         ns = self.get_namespace()
         fleet = "" if ns.rsplit("/", 1)[0] in ("", "/") else ns.rsplit("/", 1)[0]
@@ -335,8 +324,9 @@ class PlantNode(Node):
             value = self.declare_parameter(name, default, desc).value
         except InvalidParameterValueException:
             given = getattr(self, "_parameter_overrides", {}).get(name)
-            raise BadParameter(name, given.value if given is not None else "?", f"must be {what}",
-                               self._where) from None
+            raise BadParameter(
+                name, given.value if given is not None else "?", f"must be {what}", self._where
+            ) from None
         if kind is float and isinstance(value, int) and not isinstance(value, bool):
             value = float(value)  # -p odom_rate_hz:=50
         if not isinstance(value, kind) or isinstance(value, bool):
@@ -413,8 +403,9 @@ class PlantNode(Node):
         if self.lockstep:
             k = sample_of_ns(stamp, self.ts)
             if k != self.k:
-                self._refuse("wrong-sample", f"stamped for sample {k} (t = {stamp / 1e9:.9g} s); the next is "
-                             f"sample {self.k}")
+                self._refuse(
+                    "wrong-sample", f"stamped for sample {k} (t = {stamp / 1e9:.9g} s); the next is sample {self.k}"
+                )
                 return
         else:
             self._advance_to(now)
@@ -511,11 +502,19 @@ class PlantNode(Node):
     # --- running --------------------------------------------------------------------
 
     def stats(self) -> dict:
-        return {"robot_id": self.robot_id, "mode": self.mode, "model": self.model.name,
-                "commands_accepted": self.accepted, "commands_refused": dict(self.refused),
-                "commands_limited": self.limited, "watchdog_stops": self.watchdog_stops,
-                "odom_published": self.odom_published, "plant_states_published": self.states_published,
-                "state": [self.x, self.y, self.th], "state_stamp_ns": self.t_ns}
+        return {
+            "robot_id": self.robot_id,
+            "mode": self.mode,
+            "model": self.model.name,
+            "commands_accepted": self.accepted,
+            "commands_refused": dict(self.refused),
+            "commands_limited": self.limited,
+            "watchdog_stops": self.watchdog_stops,
+            "odom_published": self.odom_published,
+            "plant_states_published": self.states_published,
+            "state": [self.x, self.y, self.th],
+            "state_stamp_ns": self.t_ns,
+        }
 
     def print_stats(self) -> None:
         ru = resource.getrusage(resource.RUSAGE_SELF)

@@ -47,12 +47,18 @@ class NodeProcess:
     _up_scanned: int = field(default=0, repr=False)
     _up_tail: bytes = field(default=b"", repr=False)
 
-    def start(self, env: dict) -> "NodeProcess":
+    def start(self, env: dict) -> NodeProcess:
         self.log_path.parent.mkdir(parents=True, exist_ok=True)
         with open(self.log_path, "wb") as log:
             self.proc = subprocess.Popen(
-                self.argv, env=env, stdin=subprocess.DEVNULL, stdout=log, stderr=subprocess.STDOUT,
-                start_new_session=True, preexec_fn=_parent_death_signal if sys.platform.startswith("linux") else None)
+                self.argv,
+                env=env,
+                stdin=subprocess.DEVNULL,
+                stdout=log,
+                stderr=subprocess.STDOUT,
+                start_new_session=True,
+                preexec_fn=_parent_death_signal if sys.platform.startswith("linux") else None,
+            )
         return self
 
     @property
@@ -105,7 +111,7 @@ class NodeProcess:
         text = self._up_tail + chunk
         self._up = (UP_LINE + "\n").encode() in text
         self._up_scanned += len(chunk)
-        self._up_tail = text[-len(UP_LINE) - 1:]
+        self._up_tail = text[-len(UP_LINE) - 1 :]
         return self._up
 
     def stats(self) -> dict | None:
@@ -119,7 +125,7 @@ class NodeProcess:
         for line in reversed(text.splitlines()):
             if line.startswith(STATS_PREFIX):
                 try:
-                    return json.loads(line[len(STATS_PREFIX):])
+                    return json.loads(line[len(STATS_PREFIX) :])
                 except ValueError:
                     return None
         return None

@@ -22,28 +22,45 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 
 DATA_DEPTH = 1000
 
-DATA = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=DATA_DEPTH,
-                  reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
+DATA = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=DATA_DEPTH,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.VOLATILE,
+)
+
 
 def history(depth: int = DATA_DEPTH) -> QoSProfile:
     """Reliable, transient-local, keep-last ``depth``: ``HISTORY``, or a reader of several writers (keep-last
     counts the reader's whole history: ``history(DATA_DEPTH * writers)`` keeps DATA_DEPTH of each)."""
-    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth,
-                      reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+    return QoSProfile(
+        history=HistoryPolicy.KEEP_LAST,
+        depth=depth,
+        reliability=ReliabilityPolicy.RELIABLE,
+        durability=DurabilityPolicy.TRANSIENT_LOCAL,
+    )
 
 
 HISTORY = history()
 
 #: a real-time controller's pose reader: best effort, keep last 10 (matches reliable and best-effort odometry
 #: of any driver; an old pose is worth nothing once a newer one exists)
-POSES_REALTIME = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.BEST_EFFORT,
-                            durability=DurabilityPolicy.VOLATILE)
+POSES_REALTIME = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=10,
+    reliability=ReliabilityPolicy.BEST_EFFORT,
+    durability=DurabilityPolicy.VOLATILE,
+)
 
 
 def latched(depth: int = 1) -> QoSProfile:
     """Reliable, transient-local, keep-last ``depth``."""
-    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth,
-                      reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+    return QoSProfile(
+        history=HistoryPolicy.KEEP_LAST,
+        depth=depth,
+        reliability=ReliabilityPolicy.RELIABLE,
+        durability=DurabilityPolicy.TRANSIENT_LOCAL,
+    )
 
 
 LATCHED = latched(1)
@@ -56,5 +73,9 @@ STATS = latched(100)
 #: /tf and the markers: reliable, volatile, keep last 100 (tf2's broadcaster QoS; a viewer that falls behind
 #: loses old samples, never blocks the graph)
 VIEW_DEPTH = 100
-VIEW = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=VIEW_DEPTH, reliability=ReliabilityPolicy.RELIABLE,
-                  durability=DurabilityPolicy.VOLATILE)
+VIEW = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=VIEW_DEPTH,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.VOLATILE,
+)

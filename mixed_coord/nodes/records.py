@@ -71,8 +71,8 @@ def _ne_layout(raw, off: int) -> tuple:
     unpack = _U32.unpack_from
     (nf,) = unpack(raw, off + 8)
     p = off + 12 + nf
-    p += -(p - _HDR) % 4 + 4                 # receiver
-    p += -(p - _HDR) % 8                     # sample_index
+    p += -(p - _HDR) % 4 + 4  # receiver
+    p += -(p - _HDR) % 8  # sample_index
     (n,) = unpack(raw, p + 8)
     p += 12
     if nf < 1 or n > (len(raw) - p) // 24:
@@ -85,8 +85,8 @@ def _ne_layout(raw, off: int) -> tuple:
             raise ValueError("bad CDR string")
         lens.append(ns)
         p += 12 + ns
-        p += -(p - _HDR) % 4 + 4             # robot_id
-        p += -(p - _HDR) % 8 + 41            # sequence, sample_index, e_x, e_y, e_theta, frame
+        p += -(p - _HDR) % 4 + 4  # robot_id
+        p += -(p - _HDR) % 8 + 41  # sequence, sample_index, e_x, e_y, e_theta, frame
     if p > len(raw):
         raise ValueError("NeighbourErrors cut off")
     return ((off - _HDR) % 8, nf, tuple(lens)), p
@@ -96,8 +96,19 @@ def _ne_fields(v) -> tuple:
     """(stamp_ns, frame_id, receiver, sample_index, entries) from the values of a NeighbourErrors struct."""
     entries = []
     for j in range(7, 7 + 11 * v[6], 11):
-        entries.append((v[j] * 1_000_000_000 + v[j + 1], v[j + 3][:-1].decode("utf-8"), v[j + 4], v[j + 5],
-                        v[j + 6], v[j + 7], v[j + 8], v[j + 9], v[j + 10]))
+        entries.append(
+            (
+                v[j] * 1_000_000_000 + v[j + 1],
+                v[j + 3][:-1].decode("utf-8"),
+                v[j + 4],
+                v[j + 5],
+                v[j + 6],
+                v[j + 7],
+                v[j + 8],
+                v[j + 9],
+                v[j + 10],
+            )
+        )
     return (v[0] * 1_000_000_000 + v[1], v[3][:-1].decode("utf-8"), v[4], v[5], entries)
 
 
@@ -168,7 +179,7 @@ class Delivery:
         if self.key is None:
             return neighbour_errors_body(self.fields, phase)
         if phase == self.key[0]:
-            return bytes(self.raw[_HDR:self.end])
+            return bytes(self.raw[_HDR : self.end])
         return _ne_struct((phase,) + self.key[1:]).pack(*self.values)
 
 
@@ -182,8 +193,9 @@ def _record_head(n1: int, n2: int, n3: int) -> struct.Struct:
     if s is None:
         if len(_REC_HEADS) > _LAYOUTS_MAX:
             _REC_HEADS.clear()
-        s = _REC_HEADS[(n1, n2, n3)] = cdr_struct(["i", "I", ("str", n1), "I", "Q", ("str", n2), ("str", n3)]
-                                                  + ["d"] * 6 + ["B"] + ["d"] * 5 + ["I"])
+        s = _REC_HEADS[(n1, n2, n3)] = cdr_struct(
+            ["i", "I", ("str", n1), "I", "Q", ("str", n2), ("str", n3)] + ["d"] * 6 + ["B"] + ["d"] * 5 + ["I"]
+        )
     return s
 
 
@@ -209,8 +221,19 @@ class RecordEncoder:
         self.s = _record_head(f1[0], f2[0], f3[0])
 
     def encode(self, t_ns, robot, k, pose, reference, commanded, twist, coupling, received=()) -> bytes:
-        head = self.s.pack(*_sec_nsec(t_ns), *self.f1, robot, k, *self.f23, *pose, *reference, commanded,
-                           *twist, *coupling, len(received))
+        head = self.s.pack(
+            *_sec_nsec(t_ns),
+            *self.f1,
+            robot,
+            k,
+            *self.f23,
+            *pose,
+            *reference,
+            commanded,
+            *twist,
+            *coupling,
+            len(received),
+        )
         if not received:
             return CDR_LE + head
         parts = [CDR_LE, head]
@@ -250,8 +273,8 @@ def read_record(raw) -> Record:
     unpack = _U32.unpack_from
     (n1,) = unpack(raw, _HDR + 8)
     p = _HDR + 12 + n1
-    p += -(p - _HDR) % 4 + 4                 # robot_id
-    p += -(p - _HDR) % 8 + 8                 # sample_index
+    p += -(p - _HDR) % 4 + 4  # robot_id
+    p += -(p - _HDR) % 8 + 8  # sample_index
     (n2,) = unpack(raw, p)
     p += 4 + n2
     p += -(p - _HDR) % 4
@@ -273,8 +296,20 @@ def read_record(raw) -> Record:
         own = bytes(raw[off:end]) if key[0] == 0 else _ne_struct((0,) + key[1:]).pack(*values)
         received.append((_ne_fields(values), CDR_LE + own))
         off = end
-    return Record(v[4], v[5], v[0] * 1_000_000_000 + v[1], _text(v[3]), _text(v[7]), _text(v[9]), v[10:13],
-                  v[13:16], bool(v[16]), v[17:20], v[20:22], received)
+    return Record(
+        v[4],
+        v[5],
+        v[0] * 1_000_000_000 + v[1],
+        _text(v[3]),
+        _text(v[7]),
+        _text(v[9]),
+        v[10:13],
+        v[13:16],
+        bool(v[16]),
+        v[17:20],
+        v[20:22],
+        received,
+    )
 
 
 class RecordParts:

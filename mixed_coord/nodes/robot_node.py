@@ -62,12 +62,32 @@ import time
 
 from ..core.agent import RobotAgent
 from ..core.delay import Inbox
-from ..core.topics import (CLOCK_TOPIC, LOCKSTEP_WINDOW, ROBOT_NODE, SAMPLE_RECORD_TOPIC, SUPERVISOR_NODE, WORLD_FRAME,
-                           body_frame, robot_topic, sample_of_ns, sample_time_ns)
+from ..core.topics import (
+    CLOCK_TOPIC,
+    LOCKSTEP_WINDOW,
+    ROBOT_NODE,
+    SAMPLE_RECORD_TOPIC,
+    SUPERVISOR_NODE,
+    WORLD_FRAME,
+    body_frame,
+    robot_topic,
+    sample_of_ns,
+    sample_time_ns,
+)
 from . import cdr, records
 from .base import EXIT_FAILED, EXIT_INTERRUPTED, EXIT_OK, BadParameter, GraphNode, run_node
-from .messages import (Clock, LinkStats, NeighbourErrors, Odometry, PoseStamped, SampleRecord, TrackingError,
-                       TwistStamped, Vector3Stamped, link_stats_msg)
+from .messages import (
+    Clock,
+    LinkStats,
+    NeighbourErrors,
+    Odometry,
+    PoseStamped,
+    SampleRecord,
+    TrackingError,
+    TwistStamped,
+    Vector3Stamped,
+    link_stats_msg,
+)
 from .qos import DATA, HISTORY, STATS
 from .validation import EntryChecker, own_frame, sent_frame
 
@@ -83,16 +103,27 @@ class RobotNode(GraphNode):
     def __init__(self, name: str = ROBOT_NODE):
         super().__init__(name, robot_level=True)
         self.robot_id = self.param("robot_id", 0, "this robot's number, 1..m (robot_<i> in topic names)", lo=0)
-        self.stale_after_s = self.param("stale_after_s", 0.0, "real-time mode: drop held neighbour values older "
-                                        "than this (s); 0 keeps the last value for ever (the spec's semantics; "
-                                        "lock-step always does); may change at run time", lo=0.0,
-                                        apply=lambda v: setattr(self, "stale_after_s", float(v)))
+        self.stale_after_s = self.param(
+            "stale_after_s",
+            0.0,
+            "real-time mode: drop held neighbour values older "
+            "than this (s); 0 keeps the last value for ever (the spec's semantics; "
+            "lock-step always does); may change at run time",
+            lo=0.0,
+            apply=lambda v: setattr(self, "stale_after_s", float(v)),
+        )
         if not 1 <= self.robot_id <= self.m:
-            raise BadParameter("robot_id", self.robot_id, f"must be a robot of the scenario, 1..{self.m}",
-                               f"node {self.get_name()}")
-        self.viz_every = self.param("viz_every", 1, "publish odom, reference, cmd_vel and coupling at every n-th "
-                                    "sample only (1: every sample, the default; 0: never); the supervisor records "
-                                    "every sample whatever n is, and tracking_error is always published", lo=0)
+            raise BadParameter(
+                "robot_id", self.robot_id, f"must be a robot of the scenario, 1..{self.m}", f"node {self.get_name()}"
+            )
+        self.viz_every = self.param(
+            "viz_every",
+            1,
+            "publish odom, reference, cmd_vel and coupling at every n-th "
+            "sample only (1: every sample, the default; 0: never); the supervisor records "
+            "every sample whatever n is, and tracking_error is always published",
+            lo=0,
+        )
         if not self.viz_every >= 0:
             raise BadParameter("viz_every", self.viz_every, "must be >= 0", f"node {self.get_name()}")
         if not self.stale_after_s >= 0:
@@ -103,15 +134,23 @@ class RobotNode(GraphNode):
         # the tracking law's gains: the scenario's, changeable at run time (real time; a lock-step run that
         # changes them no longer equals the in-process engine)
         for a, key in enumerate(("k_x", "k_y", "k_theta")):
-            self.param(f"gains.{key}", float(self.agent.law_gains[a]),
-                       f"{key} of this robot's tracking law (gains.{sc.models[i].gains_section}.{key} of the "
-                       "scenario by default); may change at run time", lo=0.0,
-                       check=_positive, apply=lambda v, a=a: self.agent.set_law_gain(a, float(v)))
+            self.param(
+                f"gains.{key}",
+                float(self.agent.law_gains[a]),
+                f"{key} of this robot's tracking law (gains.{sc.models[i].gains_section}.{key} of the "
+                "scenario by default); may change at run time",
+                lo=0.0,
+                check=_positive,
+                apply=lambda v, a=a: self.agent.set_law_gain(a, float(v)),
+            )
         self.neighbours = list(self.agent.neighbours)
         self.delay = {j: int(sc.link_delay_steps[sc.topology.link_index(i, j)]) for j in self.neighbours}
         # With jitter or loss: the sample each link holds at every k (the channel realisation's src table).
-        self.src = ({j: sc.channels.realisation.src[sc.topology.link_index(i, j)] for j in self.neighbours}
-                    if sc.channels.random else None)
+        self.src = (
+            {j: sc.channels.realisation.src[sc.topology.link_index(i, j)] for j in self.neighbours}
+            if sc.channels.random
+            else None
+        )
         prefix = self.frame_prefix
         self.checker = EntryChecker(sc, self.delay, prefix)
         self.inbox = Inbox(self.neighbours)
@@ -126,8 +165,8 @@ class RobotNode(GraphNode):
         self.enc_coupling = cdr.Vector3StampedEncoder(self.law_frame_id)
         self.enc_cmd = cdr.TwistStampedEncoder(self.child_frame_id)
         self._enc_record = None
-        self.ref_q = None        # reference pose of the sample being worked on (it goes into the record)
-        self.received = []       # deliveries (records.Delivery) not yet forwarded in a record
+        self.ref_q = None  # reference pose of the sample being worked on (it goes into the record)
+        self.received = []  # deliveries (records.Delivery) not yet forwarded in a record
 
         own = self.own_topic
         self.pub_te = self.create_publisher(TrackingError, own("tracking_error"), HISTORY)
@@ -137,17 +176,15 @@ class RobotNode(GraphNode):
         self.pub_coupling = self.create_publisher(Vector3Stamped, own("coupling"), DATA)
         self.pub_stats = self.create_publisher(LinkStats, own("link_stats"), STATS)
         self.pub_record = self.create_publisher(SampleRecord, self.fleet_topic(SAMPLE_RECORD_TOPIC), HISTORY)
-        self.sub_ne = self.loop.subscribe(NeighbourErrors, own("neighbour_errors"), self.on_neighbours,
-                                          DATA, raw=True)
+        self.sub_ne = self.loop.subscribe(NeighbourErrors, own("neighbour_errors"), self.on_neighbours, DATA, raw=True)
         if not self.realtime:
-            self.sub_clock = self.loop.subscribe(Clock, self.fleet_topic(CLOCK_TOPIC), self.on_clock, DATA,
-                                                 raw=True)
+            self.sub_clock = self.loop.subscribe(Clock, self.fleet_topic(CLOCK_TOPIC), self.on_clock, DATA, raw=True)
 
         self.seq = 0
-        self.k_next = 0          # next sample to measure
-        self.pending = None      # (k, e_k) measured, waiting for its deliveries (lock-step)
-        self.clock_k = -1        # lock-step: the newest sample on /clock
-        self.markers = set()     # lock-step: samples whose NeighbourErrors marker arrived
+        self.k_next = 0  # next sample to measure
+        self.pending = None  # (k, e_k) measured, waiting for its deliveries (lock-step)
+        self.clock_k = -1  # lock-step: the newest sample on /clock
+        self.markers = set()  # lock-step: samples whose NeighbourErrors marker arrived
         self.done = False
         self.error = None
         self.last_cmd = None
@@ -155,9 +192,9 @@ class RobotNode(GraphNode):
         self.delivered = {j: 0 for j in self.neighbours}
         self.dropped = {j: 0 for j in self.neighbours}
         self.last_delay = {j: 0.0 for j in self.neighbours}
-        self.rejected_by = {}    # claimed sender id (1-based) -> count
+        self.rejected_by = {}  # claimed sender id (1-based) -> count
         self.messages = 0
-        self.viz_samples = 0     # samples published on the visualisation topics
+        self.viz_samples = 0  # samples published on the visualisation topics
         self.stray_markers = 0
 
     def own_topic(self, name: str) -> str:
@@ -184,7 +221,7 @@ class RobotNode(GraphNode):
         self.received.append(delivery)  # forwarded to the supervisor's bag as received, whatever it holds
         _stamp, _frame, receiver, k_msg, entries = delivery.fields
         mine = receiver == self.robot_id
-        for (_t, frame_id, sender, _seq, ks, ex, ey, eth, frame) in entries:
+        for _t, frame_id, sender, _seq, ks, ex, ey, eth, frame in entries:
             if not mine:
                 self.checker.count("foreign")
                 reason = "foreign"
@@ -307,8 +344,7 @@ class RobotNode(GraphNode):
         # The scenario's stale-data policy (core: RobotAgent.held_values), then, in real time, stale_after_s.
         held = self.agent.held_values(k, self.inbox)
         if self.realtime and self.stale_after_s > 0:
-            held = {j: v for j, v in held.items()
-                    if not (k - self.inbox.latest(j)[0]) * self.ts > self.stale_after_s}
+            held = {j: v for j, v in held.items() if not (k - self.inbox.latest(j)[0]) * self.ts > self.stale_after_s}
         return held
 
     def _command(self, held=None) -> None:
@@ -321,9 +357,11 @@ class RobotNode(GraphNode):
         u, sv, w = cmd.twist  # floats (RobotAgent works on Python floats)
         q = a.q
         if self._viz(k):
-            self._publish_viz(self.enc_cmd.encode(t_ns, u, sv, w),
-                              self.enc_coupling.encode(t_ns, cmd.coupling[0], cmd.coupling[1], 0.0),
-                              self.enc_odom.encode(t_ns, *self._pose(q), u, sv, w))
+            self._publish_viz(
+                self.enc_cmd.encode(t_ns, u, sv, w),
+                self.enc_coupling.encode(t_ns, cmd.coupling[0], cmd.coupling[1], 0.0),
+                self.enc_odom.encode(t_ns, *self._pose(q), u, sv, w),
+            )
         self._actuate(k, cmd, held is not None)
         self.last_cmd = cmd
         self.pending = None
@@ -336,36 +374,58 @@ class RobotNode(GraphNode):
     def _record_encoder(self) -> records.RecordEncoder:
         enc = self._enc_record
         if enc is None or enc.frame_ids[:2] != (self.pose_frame_id, self.child_frame_id):
-            enc = self._enc_record = records.RecordEncoder(self.pose_frame_id, self.child_frame_id,
-                                                           self.law_frame_id)
+            enc = self._enc_record = records.RecordEncoder(self.pose_frame_id, self.child_frame_id, self.law_frame_id)
         return enc
 
     def _publish_record(self, k: int, t_ns: int, q, commanded: bool, twist, coupling) -> None:
         """Sample k's record for the supervisor (pose q at t_k, the reference, the command and coupling),
         with the deliveries received since the previous one."""
         received, self.received = self.received, []
-        self.pub_record.publish(self._record_encoder().encode(t_ns, self.robot_id, k, q, self.ref_q, commanded,
-                                                              twist, coupling[:2], received))
+        self.pub_record.publish(
+            self._record_encoder().encode(
+                t_ns, self.robot_id, k, q, self.ref_q, commanded, twist, coupling[:2], received
+            )
+        )
 
     # --- statistics --------------------------------------------------------
 
     def publish_stats(self, k: int) -> None:
         r = self.robot_id
         for j in self.neighbours:
-            self.pub_stats.publish(link_stats_msg(k, self.ts, r, j + 1, self.delivered[j], self.dropped[j],
-                                                  self.rejected_by.get(j + 1, 0), self.last_delay[j]))
+            self.pub_stats.publish(
+                link_stats_msg(
+                    k,
+                    self.ts,
+                    r,
+                    j + 1,
+                    self.delivered[j],
+                    self.dropped[j],
+                    self.rejected_by.get(j + 1, 0),
+                    self.last_delay[j],
+                )
+            )
         others = sum(n for s, n in self.rejected_by.items() if s - 1 not in self.delay)
         self.pub_stats.publish(link_stats_msg(k, self.ts, r, 0, 0, 0, others, 0.0))
 
     def stats(self) -> dict:
-        return {"robot_id": self.robot_id, "mode": self.mode, "samples": self.k_next,
-                "accepted": self.inbox.accepted, "dropped": self.inbox.dropped, "rejected": self.inbox.rejected,
-                "rejected_reasons": dict(self.checker.counts), "messages": self.messages,
-                "stray_markers": self.stray_markers, "viz_samples": self.viz_samples,
-                "overruns": self.ticker.overruns, "late_ticks": self.ticker.late,
-                "skipped_ticks": self.ticker.skipped, "joined_at": self.joined_at,
-                "delivered_by_sender": {str(j + 1): n for j, n in self.delivered.items()},
-                "rejected_by_sender": {str(s): n for s, n in sorted(self.rejected_by.items())}}
+        return {
+            "robot_id": self.robot_id,
+            "mode": self.mode,
+            "samples": self.k_next,
+            "accepted": self.inbox.accepted,
+            "dropped": self.inbox.dropped,
+            "rejected": self.inbox.rejected,
+            "rejected_reasons": dict(self.checker.counts),
+            "messages": self.messages,
+            "stray_markers": self.stray_markers,
+            "viz_samples": self.viz_samples,
+            "overruns": self.ticker.overruns,
+            "late_ticks": self.ticker.late,
+            "skipped_ticks": self.ticker.skipped,
+            "joined_at": self.joined_at,
+            "delivered_by_sender": {str(j + 1): n for j, n in self.delivered.items()},
+            "rejected_by_sender": {str(s): n for s, n in sorted(self.rejected_by.items())},
+        }
 
     # --- main loops --------------------------------------------------------
 
@@ -378,8 +438,7 @@ class RobotNode(GraphNode):
 
     def _matched(self):
         checks = [
-            ("the relay and the supervisor on tracking_error",
-             lambda: self.pub_te.get_subscription_count() >= 2),
+            ("the relay and the supervisor on tracking_error", lambda: self.pub_te.get_subscription_count() >= 2),
             ("the supervisor on the sample records", lambda: self.pub_record.get_subscription_count() >= 1),
             ("the relay's neighbour_errors", lambda: self.sub_ne.get_publisher_count() >= 1),
         ]
@@ -412,8 +471,11 @@ class RobotNode(GraphNode):
             if state != progress:
                 last, progress = now, state
             elif now - last > self.timeout_s:
-                what = (f"{CLOCK_TOPIC} for sample {self.k_next}" if self.pending is None
-                        else f"the relay's deliveries for sample {self.pending[0]}")
+                what = (
+                    f"{CLOCK_TOPIC} for sample {self.k_next}"
+                    if self.pending is None
+                    else f"the relay's deliveries for sample {self.pending[0]}"
+                )
                 log.error(f"no progress for {self.timeout_s:g} s: waiting for {what}")
                 return EXIT_FAILED
         # Stay until the supervisor has seen everything (it says so on /lockstep/finished).

@@ -64,14 +64,17 @@ def blame(s: Sample, k: int, last: int, relay_done: int) -> tuple[list, str]:
         return names, f"no tracking error of sample {k} from {', '.join(names)}"
     stuck = s.absent("record")
     if k < last and relay_done < k:  # every robot measured, the relay did not deliver them all
-        return [RELAY_NODE], (f"all tracking errors of sample {k} are in but {RELAY_NODE} delivered nothing "
-                              f"to {', '.join(robot_node_name(i + 1) for i in stuck)}")
+        return [RELAY_NODE], (
+            f"all tracking errors of sample {k} are in but {RELAY_NODE} delivered nothing "
+            f"to {', '.join(robot_node_name(i + 1) for i in stuck)}"
+        )
     names = [robot_node_name(i + 1) for i in stuck]
     return names, f"{', '.join(names)} did not finish sample {k}"
 
 
-def settled(s: Sample, k: int, last: int, newest_te: list, newest_record: list, age_ns: int, lag_ns: int,
-            lag_samples: int) -> bool:
+def settled(
+    s: Sample, k: int, last: int, newest_te: list, newest_record: list, age_ns: int, lag_ns: int, lag_samples: int
+) -> bool:
     """Real time: whether sample k can be finalised, ``age_ns`` after its tick.
 
     Complete, or every robot has reported k or a later sample on both of its topics (each robot's records

@@ -67,62 +67,104 @@ from ..core import topics as tp
 from ..core.errors import SimulationDiverged
 from ..core.io import atomic_write_text
 from ..core.markers import VIZ_RATE_HZ
-from ..core.metrics import MetricsAccumulator, gaps_text, settle_windows
-from ..core.topics import (FINISHED_TOPIC, LOCKSTEP_WINDOW, READY_TOPIC, RELAY_DONE_TOPIC, RELAY_ID,
-                           RELAY_LINK_STATS_TOPIC, RELAY_NODE, ROBOT_NODE_PREFIX, SAMPLE_RECORD_TOPIC, SCENARIO_TOPIC,
-                           SCENARIO_TYPE, SUPERVISOR_ID, SUPERVISOR_NODE, robot_link_stats_topic, robot_node_name,
-                           sample_of_ns)
+from ..core.metrics import MetricsAccumulator, settle_windows
+from ..core.topics import (
+    FINISHED_TOPIC,
+    LOCKSTEP_WINDOW,
+    READY_TOPIC,
+    RELAY_DONE_TOPIC,
+    RELAY_ID,
+    RELAY_LINK_STATS_TOPIC,
+    RELAY_NODE,
+    ROBOT_NODE_PREFIX,
+    SAMPLE_RECORD_TOPIC,
+    SCENARIO_TOPIC,
+    SCENARIO_TYPE,
+    SUPERVISOR_ID,
+    SUPERVISOR_NODE,
+    robot_link_stats_topic,
+    robot_node_name,
+    sample_of_ns,
+)
 from ..sim.engine import check_error
 from . import cdr, records
 from .base import EXIT_FAILED, EXIT_INTERRUPTED, EXIT_OK, BadParameter, GraphNode, run_node
-from .messages import (Clock, FormationMetrics, LinkStats, MarkerArray, SampleRecord, StepDone, TFMessage,
-                       TrackingError, step_done_msg)
+from .messages import (
+    Clock,
+    FormationMetrics,
+    LinkStats,
+    MarkerArray,
+    SampleRecord,
+    StepDone,
+    TFMessage,
+    TrackingError,
+    step_done_msg,
+)
 from .qos import DATA, DATA_DEPTH, HISTORY, LATCHED, LATCHED_READER, STATS, VIEW, VIEW_DEPTH, history
 from .recorder import open_recorder, qos_yaml
-from .samples import RECORD_PARTS, Sample, add_gap, blame, settled
+from .samples import RECORD_PARTS, Sample, add_gap, blame
 from .view import FleetView
 
 #: topics the supervisor subscribes per robot (raw CDR, recorded unchanged)
 _MSG = {"tracking_error": TrackingError}
+from .supervisor_realtime import RealtimeSupervision  # noqa: E402
 
 
-class Supervisor(GraphNode):
+class Supervisor(RealtimeSupervision, GraphNode):
     def __init__(self):
         super().__init__(SUPERVISOR_NODE)
         self.bag_path = self.param("bag_path", "", "folder of the rosbag2 (MCAP) bag to record; must not exist")
-        self.status_path = self.param("status_path", "", "where to write the run's final status as JSON "
-                                      "(default: graph_status.json next to the bag)")
-        self.step_timeout_s = self.param("step_timeout_s", 10.0, "lock-step: a sample not complete after this "
-                                         "long ends the run as failed, naming the node that stopped answering")
-        self.startup_timeout_s = self.param("startup_timeout_s", 60.0, "lock-step: how long to wait for every "
-                                            "node to become ready")
-        self.collect_lag_s = self.param("collect_lag_s", 2.0, "real-time: a robot that has not reported sample k "
-                                        "counts as missing there once other robots have reported samples this "
-                                        "much later (s; or, if none reports, 5 times this long after k's tick); "
-                                        "what arrives of a sample after that is counted as late, not recorded")
+        self.status_path = self.param(
+            "status_path",
+            "",
+            "where to write the run's final status as JSON (default: graph_status.json next to the bag)",
+        )
+        self.step_timeout_s = self.param(
+            "step_timeout_s",
+            10.0,
+            "lock-step: a sample not complete after this "
+            "long ends the run as failed, naming the node that stopped answering",
+        )
+        self.startup_timeout_s = self.param(
+            "startup_timeout_s", 60.0, "lock-step: how long to wait for every node to become ready"
+        )
+        self.collect_lag_s = self.param(
+            "collect_lag_s",
+            2.0,
+            "real-time: a robot that has not reported sample k "
+            "counts as missing there once other robots have reported samples this "
+            "much later (s; or, if none reports, 5 times this long after k's tick); "
+            "what arrives of a sample after that is counted as late, not recorded",
+        )
         if not self.bag_path:
             raise BadParameter("bag_path", "", "a bag folder is required (-p bag_path:=DIR)", "node supervisor")
         for name in ("step_timeout_s", "startup_timeout_s"):
             if not getattr(self, name) > 0:
                 raise BadParameter(name, getattr(self, name), "must be > 0 s", "node supervisor")
-        self.viz_rate_hz = self.param("viz_rate_hz", VIZ_RATE_HZ, "markers (<fleet>/markers, and in the bag) at "
-                                      "this rate of the run's time, Hz (and at the last sample); 0: no markers. "
-                                      "/tf comes with every sample", lo=0.0)
+        self.viz_rate_hz = self.param(
+            "viz_rate_hz",
+            VIZ_RATE_HZ,
+            "markers (<fleet>/markers, and in the bag) at "
+            "this rate of the run's time, Hz (and at the last sample); 0: no markers. "
+            "/tf comes with every sample",
+            lo=0.0,
+        )
         if not self.collect_lag_s > 0:
             raise BadParameter("collect_lag_s", self.collect_lag_s, "must be > 0 s", "node supervisor")
         if not self.status_path:
             self.status_path = str(Path(self.bag_path).parent / "graph_status.json")
         sc, m = self.sc, self.m
         self.q_ref = sc.reference.q_ref
-        self.metrics = MetricsAccumulator(m, self.ts, settle_windows(sc.perturbations, sc.steps),
-                                          pairs=sc.metric_pairs)
+        self.metrics = MetricsAccumulator(m, self.ts, settle_windows(sc.perturbations, sc.steps), pairs=sc.metric_pairs)
         pairs = self.metrics.pairs
         self.pair_i, self.pair_j = [int(a) + 1 for a in pairs[:, 0]], [int(b) + 1 for b in pairs[:, 1]]
         self.engine = f"ros-{self.mode}"
         self.enc_metrics = cdr.FormationMetricsEncoder(tp.WORLD_FRAME, self.pair_i, self.pair_j)
 
-        self.bag = open_recorder(self.bag_path, {"mixed_coord.engine": self.engine,
-                                                 "mixed_coord.status": "running", "mixed_coord.message": ""})
+        self.bag = open_recorder(
+            self.bag_path,
+            {"mixed_coord.engine": self.engine, "mixed_coord.status": "running", "mixed_coord.message": ""},
+        )
         data_qos = qos_yaml(depth=DATA_DEPTH)
         # the graph's topics live in the fleet's namespace; the bag names them as in a fleet at '/', so a
         # bag of any fleet reads, converts and replays the same
@@ -131,21 +173,21 @@ class Supervisor(GraphNode):
         self.h_clock = self.bag.add_topic(tp.CLOCK_TOPIC, tp.CLOCK_TYPE, data_qos)
         self.h_metrics = self.bag.add_topic(tp.METRICS_TOPIC, tp.METRICS_TYPE, data_qos)
         self.subs = {}
-        self.handles = {}          # (robot index, topic name) -> bag topic handle
+        self.handles = {}  # (robot index, topic name) -> bag topic handle
         for i in range(m):
             r = i + 1
             for name in tp.ROBOT_TOPICS:
                 self.handles[(i, name)] = self.bag.add_topic(tp.robot_topic(r, name), tp.ROBOT_TOPICS[name], data_qos)
             for name, cls in _MSG.items():
-                self.subs[(i, name)] = self.loop.subscribe(cls, ft(tp.robot_topic(r, name)),
-                                                           self._raw_cb(i, name, self.handles[(i, name)]), HISTORY,
-                                                           raw=True)
+                self.subs[(i, name)] = self.loop.subscribe(
+                    cls, ft(tp.robot_topic(r, name)), self._raw_cb(i, name, self.handles[(i, name)]), HISTORY, raw=True
+                )
             topic = robot_link_stats_topic(r)
             h = self.bag.add_topic(topic, tp.LINK_STATS_TYPE, qos_yaml("transient_local", 100))
             self.loop.subscribe(LinkStats, ft(topic), self._stats_cb(h), STATS, raw=True)
-        self.relay_done = -1       # lock-step: the newest sample whose deliveries the relay has all published
+        self.relay_done = -1  # lock-step: the newest sample whose deliveries the relay has all published
         self.part_handles = [[self.handles[(i, name)] for name in RECORD_PARTS] for i in range(m)]
-        self.record_parts = [records.RecordParts() for _ in range(m)]   # per robot: its records' bag messages
+        self.record_parts = [records.RecordParts() for _ in range(m)]  # per robot: its records' bag messages
         self.view = FleetView(sc, self.frame_prefix, self.viz_rate_hz)
         view_qos = qos_yaml(depth=VIEW_DEPTH)
         self.h_tf = self.bag.add_topic(tp.TF_TOPIC, tp.TF_TYPE, view_qos)
@@ -154,8 +196,9 @@ class Supervisor(GraphNode):
         self.pub_markers = self.create_publisher(MarkerArray, ft(tp.MARKERS_TOPIC), VIEW) if self.view.every else None
         h = self.bag.add_topic(RELAY_LINK_STATS_TOPIC, tp.LINK_STATS_TYPE, qos_yaml("transient_local", 100))
         self.loop.subscribe(LinkStats, ft(RELAY_LINK_STATS_TOPIC), self._stats_cb(h), STATS, raw=True)
-        self.sub_record = self.loop.subscribe(SampleRecord, ft(SAMPLE_RECORD_TOPIC), self.on_record,
-                                             history(DATA_DEPTH * m), raw=True)  # one topic, m writers
+        self.sub_record = self.loop.subscribe(
+            SampleRecord, ft(SAMPLE_RECORD_TOPIC), self.on_record, history(DATA_DEPTH * m), raw=True
+        )  # one topic, m writers
         self.wake_on = [self.sub_record]
         self.pub_clock = self.create_publisher(Clock, ft(tp.CLOCK_TOPIC), DATA)
         self.pub_metrics = self.create_publisher(FormationMetrics, ft(tp.METRICS_TOPIC), DATA)
@@ -163,25 +206,26 @@ class Supervisor(GraphNode):
         self.ready = set()
         self.loop.subscribe(StepDone, ft(READY_TOPIC), self.on_ready, LATCHED_READER)
         if not self.realtime:
-            self.sub_relay_done = self.loop.subscribe(StepDone, ft(RELAY_DONE_TOPIC), self.on_relay_done, DATA,
-                                                      raw=True)
+            self.sub_relay_done = self.loop.subscribe(
+                StepDone, ft(RELAY_DONE_TOPIC), self.on_relay_done, DATA, raw=True
+            )
 
         self.k = 0
-        self.to_write = []         # recorded messages not yet in the bag (written off the barrier's path)
+        self.to_write = []  # recorded messages not yet in the bag (written off the barrier's path)
         self.bad_records = 0
-        self.record_limit = None   # after a divergence at k: nothing later is recorded
+        self.record_limit = None  # after a divergence at k: nothing later is recorded
         # real time: wall-clock (time.time_ns) instant of sample 0, the bag's publish times are k Ts after it
         self.wall_start_ns = 0
-        self.samples = {}          # k -> Sample (lock-step: the current one; real-time: not yet finalised)
+        self.samples = {}  # k -> Sample (lock-step: the current one; real-time: not yet finalised)
         self.finalised = -1
-        self.off_sample = 0        # lock-step: messages of another sample than the current one
-        self.newest_record = [-1] * m   # real time: the newest sample of each robot's records
-        self.newest_te = [-1] * m       # real time: ... and of its tracking errors (another topic)
-        self.late = 0              # real time: messages of a sample already finalised (not recorded)
+        self.off_sample = 0  # lock-step: messages of another sample than the current one
+        self.newest_record = [-1] * m  # real time: the newest sample of each robot's records
+        self.newest_te = [-1] * m  # real time: ... and of its tracking errors (another topic)
+        self.late = 0  # real time: messages of a sample already finalised (not recorded)
         self.lag_ns = int(self.collect_lag_s * 1e9)
         self.lag_samples = max(1, math.ceil(self.collect_lag_s / self.ts - 1e-9))
         self.stats_seen = 0
-        self.gaps = {}             # robot (1-based) -> [[first, last], ...]
+        self.gaps = {}  # robot (1-based) -> [[first, last], ...]
         self.status, self.message, self.missing_nodes = "running", "", []
         self.t_start = self.t_end = None
 
@@ -201,12 +245,14 @@ class Supervisor(GraphNode):
     def _raw_cb(self, i: int, name: str, handle):
         def cb(raw):
             self.on_data(i, name, handle, raw)
+
         return cb
 
     def _stats_cb(self, handle):
         def cb(raw):
             self.stats_seen += 1
             self.record(handle, raw, self.k)
+
         return cb
 
     def write_pending(self) -> None:
@@ -352,8 +398,15 @@ class Supervisor(GraphNode):
     def publish_metrics(self, k: int) -> None:
         a = self.metrics
         # CDR written directly (the bytes a FormationMetrics message serialises to), once for graph and bag
-        raw = self.enc_metrics.encode(tp.sample_time_ns(k, self.ts), k, float(a.p_form()), a.last_delta.tolist(),
-                                      float(a.last_v), float(a.last_phi), int(a.samples))
+        raw = self.enc_metrics.encode(
+            tp.sample_time_ns(k, self.ts),
+            k,
+            float(a.p_form()),
+            a.last_delta.tolist(),
+            float(a.last_v),
+            float(a.last_phi),
+            int(a.samples),
+        )
         self.pub_metrics.publish(raw)
         self.record(self.h_metrics, raw, k)
 
@@ -363,15 +416,18 @@ class Supervisor(GraphNode):
         checks = []
         for (i, name), sub in self.subs.items():
             who = robot_node_name(i + 1) if name != "neighbour_errors" else RELAY_NODE
-            checks.append((f"{who} on {tp.robot_topic(i + 1, name)}",
-                           (lambda s: lambda: s.get_publisher_count() >= 1)(sub)))
-        checks.append((f"{self.m} robots on {tp.CLOCK_TOPIC}",
-                       lambda: self.pub_clock.get_subscription_count() >= self.m))
+            checks.append(
+                (f"{who} on {tp.robot_topic(i + 1, name)}", (lambda s: lambda: s.get_publisher_count() >= 1)(sub))
+            )
+        checks.append(
+            (f"{self.m} robots on {tp.CLOCK_TOPIC}", lambda: self.pub_clock.get_subscription_count() >= self.m)
+        )
         checks.append((f"{RELAY_NODE} on {RELAY_DONE_TOPIC}", lambda: self.sub_relay_done.get_publisher_count() >= 1))
-        checks.append((f"{self.m} robots on {SAMPLE_RECORD_TOPIC}",
-                       lambda: self.sub_record.get_publisher_count() >= self.m))
+        checks.append(
+            (f"{self.m} robots on {SAMPLE_RECORD_TOPIC}", lambda: self.sub_record.get_publisher_count() >= self.m)
+        )
         for r in range(1, self.m + 1):
-            checks.append((f"{robot_node_name(r)} ready", (lambda r: lambda: r in self.ready)(r)))
+            checks.append((f"{robot_node_name(r)} ready", (lambda r: lambda: r in self.ready)(r)))  # noqa: B023
         checks.append((f"{RELAY_NODE} ready", lambda: RELAY_ID in self.ready))
         return checks
 
@@ -401,8 +457,7 @@ class Supervisor(GraphNode):
             return self._end("interrupted", "stopped before the start")
         if missing:
             nodes = sorted({w.split()[0] for w in missing if w.split()[0].startswith((ROBOT_NODE_PREFIX, RELAY_NODE))})
-            self._fail(nodes, f"not ready after {self.startup_timeout_s:g} s: {'; '.join(missing)}",
-                       "lock-step start")
+            self._fail(nodes, f"not ready after {self.startup_timeout_s:g} s: {'; '.join(missing)}", "lock-step start")
             return self._end()
         log.info(f"all {self.m} robots and the relay are ready; running {self.N} steps in lock-step")
         self.t_start = time.monotonic()
@@ -436,8 +491,11 @@ class Supervisor(GraphNode):
                 if s.missing == 0:
                     continue
                 names, what = self.blame(k)
-                self._fail(names, f"{what} within {self.step_timeout_s:g} s",
-                           f"lock-step run stopped at sample {k} (t = {k * self.ts:g} s)")
+                self._fail(
+                    names,
+                    f"{what} within {self.step_timeout_s:g} s",
+                    f"lock-step run stopped at sample {k} (t = {k * self.ts:g} s)",
+                )
                 return self._end()
             # A robot's sample record comes after everything else of its sample: wake on the records
             # alone, then take all that has arrived at once; only if something is still missing wait on
@@ -448,78 +506,6 @@ class Supervisor(GraphNode):
                 return self._end("interrupted", f"interrupted at sample {k}")
 
     # --- real-time ---------------------------------------------------------
-
-    def _start_realtime(self) -> bool:
-        """Wait (bounded by startup_timeout_s) for every node to be ready, then announce the start."""
-        names = {r: robot_node_name(r) for r in range(1, self.m + 1)}
-        names[RELAY_ID] = RELAY_NODE
-        self.loop.spin_until(lambda: set(names) <= self.ready, self.startup_timeout_s)
-        if not self.loop.ok():
-            return False
-        absent = [names[n] for n in names if n not in self.ready]
-        start = self.announce_start(self.start_time_ns)
-        self.wall_start_ns = time.time_ns() - (time.monotonic_ns() - start)
-        atomic_write_text(Path(self.status_path).with_name("graph_start.json"), json.dumps(
-            {"start_time_ns": start, "not_ready": absent}) + "\n")
-        log = self.get_logger()
-        if absent:
-            log.warning(f"starting after {self.startup_timeout_s:g} s without {', '.join(absent)} (not ready)")
-        log.info(f"real-time run starts at {start} ns (CLOCK_MONOTONIC)")
-        return True
-
-    def _run_realtime(self) -> int:
-        if not self._start_realtime():
-            return self._end("interrupted", "stopped before the start")
-        t = self.ticker
-        next_k = None
-        self.t_start = time.monotonic()
-        while True:
-            now = time.monotonic_ns()
-            kn = t.k_now(now)
-            if next_k is None:
-                if kn < 0:
-                    if not self.loop.spin_once((t.deadline_ns(0) - now) / 1e9):
-                        return self._end("interrupted", "stopped before the start")
-                    continue
-                next_k = kn
-            deadline = t.deadline_ns(next_k)
-            if now < deadline:
-                # woken by the robots' records only (each robot's tracking error comes just before its
-                # record and is taken with it), not by every message
-                if not self.loop.spin_once((deadline - now) / 1e9, wake_on=self.wake_on):
-                    return self._end("interrupted", f"interrupted at sample {next_k}")
-                continue
-            next_k = t.catch_up(next_k, kn, now)
-            self.k = min(next_k, self.N)
-            if next_k <= self.N:
-                self.sample(next_k)
-                self.publish_clock(next_k)
-            # take what has queued up before judging samples complete (matters after a stall)
-            if not self.loop.spin_once(0.0):
-                return self._end("interrupted", f"interrupted at sample {next_k}")
-            now = time.monotonic_ns()
-            for k in range(self.finalised + 1, self.N + 1):
-                if not self._settled(k, now):
-                    break
-                if not self.finalise(k):
-                    return self._end()
-            if self.finalised >= self.N:
-                self.status = "incomplete" if self.gaps else "completed"
-                if self.gaps:
-                    self.message = "missing samples: " + gaps_text(self.gaps)
-                return self._end()
-            next_k += 1
-            self.write_pending()
-            self.bag.maybe_flush()
-            if not self.loop.spin_once(0.0):
-                return self._end("interrupted", f"interrupted at sample {next_k}")
-
-    def _settled(self, k: int, now_ns: int) -> bool:
-        """Real time: whether sample k can be finalised at ``now_ns`` (see the module's docstring)."""
-        return settled(self.sample(k), k, self.N, self.newest_te, self.newest_record,
-                       now_ns - self.ticker.deadline_ns(k), self.lag_ns, self.lag_samples)
-
-    # --- the end -----------------------------------------------------------
 
     def run(self) -> int:
         self.record(self.bag.topics[SCENARIO_TOPIC], _string_cdr(self.sc.to_yaml()), 0)
@@ -549,7 +535,8 @@ class Supervisor(GraphNode):
                 pass
         log = self.get_logger()
         {"completed": log.info, "incomplete": log.warning}.get(self.status, log.error)(
-            f"run {self.status}" + (f": {self.message}" if self.message else ""))
+            f"run {self.status}" + (f": {self.message}" if self.message else "")
+        )
         status = self.status_dict()
         if not self.bag.closed:
             self.write_pending()
@@ -565,17 +552,32 @@ class Supervisor(GraphNode):
     def status_dict(self) -> dict:
         wall = (self.t_end - self.t_start) if self.t_start is not None and self.t_end is not None else None
         done = self.finalised + 1
-        out = {"status": self.status, "message": self.message, "mode": self.mode, "engine": self.engine,
-               "samples": done, "steps": self.N, "robots": self.m, "wall_s": wall,
-               "samples_per_s": (done / wall) if wall and not self.realtime else None, "p_form": self.metrics.p_form(),
-               "missing_nodes": self.missing_nodes, "bag": str(self.bag_path),
-               "tf_messages": self.view.tf_count, "marker_arrays": self.view.marker_count}
+        out = {
+            "status": self.status,
+            "message": self.message,
+            "mode": self.mode,
+            "engine": self.engine,
+            "samples": done,
+            "steps": self.N,
+            "robots": self.m,
+            "wall_s": wall,
+            "samples_per_s": (done / wall) if wall and not self.realtime else None,
+            "p_form": self.metrics.p_form(),
+            "missing_nodes": self.missing_nodes,
+            "bag": str(self.bag_path),
+            "tf_messages": self.view.tf_count,
+            "marker_arrays": self.view.marker_count,
+        }
         out["complete_samples"] = int(self.metrics.samples)
         if self.realtime:
-            out.update(gaps={str(r): rs for r, rs in sorted(self.gaps.items())},
-                       missing_samples={str(r): sum(b - a + 1 for a, b in rs) for r, rs in sorted(self.gaps.items())},
-                       late_messages=self.late, overruns=self.ticker.overruns,
-                       late_ticks=self.ticker.late, skipped_ticks=self.ticker.skipped)
+            out.update(
+                gaps={str(r): rs for r, rs in sorted(self.gaps.items())},
+                missing_samples={str(r): sum(b - a + 1 for a, b in rs) for r, rs in sorted(self.gaps.items())},
+                late_messages=self.late,
+                overruns=self.ticker.overruns,
+                late_ticks=self.ticker.late,
+                skipped_ticks=self.ticker.skipped,
+            )
         else:
             out["off_sample_messages"] = self.off_sample
         return out

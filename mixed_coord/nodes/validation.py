@@ -73,8 +73,17 @@ class EntryChecker:
         self.frames = {j: sent_frame(sc, j, prefix) for j in self.accepted}
         self.counts = {r: 0 for r in REASONS}
 
-    def check(self, sender_id: int, sample_index: int, e_x: float, e_y: float, e_theta: float,
-              frame: int, frame_id: str, now_k: int) -> str | None:
+    def check(
+        self,
+        sender_id: int,
+        sample_index: int,
+        e_x: float,
+        e_y: float,
+        e_theta: float,
+        frame: int,
+        frame_id: str,
+        now_k: int,
+    ) -> str | None:
         """None if the entry may be used, else the reason (also counted).
 
         ``sender_id`` is 1-based, as in the message; ``now_k`` is the

@@ -47,8 +47,8 @@ class FleetView:
         self._accepts = [{} for _ in range(self.m)]
         for n, (r, s) in enumerate(self.links):
             self._accepts[r][s] = (n, sent_frame(sc, s, prefix))
-        self.held = [-1] * len(self.links)   # per link: the newest sample the receiver holds (-1: none)
-        self._arrived: dict = {}             # delivery sample -> [(link, sample), ...] not yet applied
+        self.held = [-1] * len(self.links)  # per link: the newest sample the receiver holds (-1: none)
+        self._arrived: dict = {}  # delivery sample -> [(link, sample), ...] not yet applied
         self.trails = [deque(maxlen=mk.trail_length(sc.ts_s, self.every)) for _ in range(self.m)]
         self.trail_every = mk.trail_every(sc.ts_s, self.every)
         self._visualised = 0
@@ -72,10 +72,14 @@ class FleetView:
             return
         accepts = self._accepts[i]
         isfinite = math.isfinite
-        for (_t, frame_id, sender, _seq, ks, ex, ey, eth, frame) in entries:
+        for _t, frame_id, sender, _seq, ks, ex, ey, eth, frame in entries:
             got = accepts.get(sender - 1)
-            if got is None or ks > kn or (frame, frame_id) != got[1] or not (isfinite(ex) and isfinite(ey)
-                                                                              and isfinite(eth)):
+            if (
+                got is None
+                or ks > kn
+                or (frame, frame_id) != got[1]
+                or not (isfinite(ex) and isfinite(ey) and isfinite(eth))
+            ):
                 continue
             self._arrived.setdefault(kn, []).append((got[0], ks))
 
@@ -122,8 +126,11 @@ class FleetView:
         else:
             args = (pick(q), pick(q_ref), pick(self.body_frames), pick(self.ref_frames), pf)
             tf_bag = tf_cdr(t_ns, mk.transforms(*args, driver_edges=True), self._tf_cache)
-            tf_live = tf_bag if all(f == WORLD_FRAME for f in pf) else \
-                tf_cdr(t_ns, mk.transforms(*args, driver_edges=False), self._tf_cache)
+            tf_live = (
+                tf_bag
+                if all(f == WORLD_FRAME for f in pf)
+                else tf_cdr(t_ns, mk.transforms(*args, driver_edges=False), self._tf_cache)
+            )
         self.tf_count += 1
         if not mk.viz_sample(k, self.every, self.N):
             return tf_live, tf_bag, None
@@ -146,9 +153,16 @@ class FleetView:
         else:  # the robots present and the links between them, with their own ids
             at = {i: n for n, i in enumerate(present)}
             sub = [(n, (at[r], at[s])) for n, (r, s) in enumerate(self.links) if r in at and s in at]
-            markers = mk.scene_markers(pick(self.models), pick(q), pick(q_ref), pick(e), pick(trails),
-                                       [lk for _, lk in sub], [states[n] for n, _ in sub], self.lifetime_s,
-                                       ids=[i + 1 for i in present])
+            markers = mk.scene_markers(
+                pick(self.models),
+                pick(q),
+                pick(q_ref),
+                pick(e),
+                pick(trails),
+                [lk for _, lk in sub],
+                [states[n] for n, _ in sub],
+                self.lifetime_s,
+                ids=[i + 1 for i in present],
+            )
         self.marker_count += 1
         return tf_live, tf_bag, self._markers.encode(t_ns, markers)
-

@@ -12,9 +12,11 @@ from numba import njit, prange
 PI = math.pi
 TWO_PI = 2.0 * math.pi
 
+
 @njit(inline="always")
 def sinc(z):
     return 1.0 if z == 0.0 else math.sin(z) / z
+
 
 @njit(inline="always")
 def wrap(a):
@@ -24,6 +26,7 @@ def wrap(a):
     if -TWO_PI < t < TWO_PI:
         return PI - (t + TWO_PI if t < 0.0 else t)
     return PI - (t % TWO_PI)
+
 
 @njit(inline="always")
 def coupling(e, enb, k, law, sat):
@@ -37,6 +40,7 @@ def coupling(e, enb, k, law, sat):
         return k * (e - enb)
     return k * (sat * math.tanh((e - enb) / sat))
 
+
 @njit(inline="always")
 def held_slot(slot, d, D):
     """Ring slot of the sample held over a link of delay d when the current sample is in ``slot``.
@@ -46,10 +50,12 @@ def held_slot(slot, d, D):
     sl = slot - d
     return sl + (D + 1) if sl < 0 else sl
 
+
 @njit(inline="always")
 def sat_scale(val, lim):
     mag = abs(val)
     return lim / mag if mag > lim else 1.0
+
 
 @njit(parallel=True, cache=True, error_model="numpy")
 def ref_pair_distances(REF, pa, pb):
@@ -71,11 +77,62 @@ def ref_pair_distances(REF, pa, pb):
 
 # error_model='numpy': no zero-divisor checks (every divisor here is nonzero or guarded), same results.
 @njit(parallel=True, cache=True, error_model="numpy")
-def kernel(x0, uni, ts, ug, og, world, wheelinj, Bm, Bi, limited, u_lim, u_wheel, u_r, u_b, o_lim,
-           nb, kxf, kyf, nb_d, nb_cnt, D, p_cnt, p_robot, p_start, p_stop, p_drive, p_twist, p_push,
-           w_cnt, w_k0, w_k1, max_err, REF, REFD, use_refd, ref_id, pa, pb, N,
-           law, satv, chan, src, max_age, predict,
-           sum_d2, sum_pe2, max_pe, samples, status, bad_robot, bad_step, bad_dist, last_out):
+def kernel(
+    x0,
+    uni,
+    ts,
+    gains,
+    world,
+    wheelinj,
+    Bm,
+    Bi,
+    limited,
+    u_lim,
+    u_wheel,
+    u_r,
+    u_b,
+    o_lim,
+    nb,
+    kxf,
+    kyf,
+    nb_d,
+    nb_cnt,
+    D,
+    p_cnt,
+    p_robot,
+    p_start,
+    p_stop,
+    p_drive,
+    p_twist,
+    p_push,
+    w_cnt,
+    w_k0,
+    w_k1,
+    max_err,
+    REF,
+    REFD,
+    use_refd,
+    ref_id,
+    pa,
+    pb,
+    N,
+    law,
+    satv,
+    chan,
+    src,
+    max_age,
+    predict,
+    settle,
+    sum_d2,
+    sum_pe2,
+    max_pe2,
+    samples,
+    status,
+    bad_robot,
+    bad_step,
+    bad_dist,
+    last_out,
+):
     B, m = uni.shape
     for b in prange(B):
         x = x0[b, :, 0].copy()
@@ -98,7 +155,7 @@ def kernel(x0, uni, ts, ug, og, world, wheelinj, Bm, Bi, limited, u_lim, u_wheel
         Gp = nb.shape[2]
         h = ts[b]
         rid = ref_id[b]
-        slot = 0                                  # k mod (D + 1), the ring slot of sample k
+        slot = 0  # k mod (D + 1), the ring slot of sample k
         for k in range(N + 1):
             # errors
             for i in range(m):
@@ -124,8 +181,14 @@ def kernel(x0, uni, ts, ug, og, world, wheelinj, Bm, Bi, limited, u_lim, u_wheel
                 # imply the check below passes (hypot is accurate to 1 ulp).
                 if math.isfinite(th[i]) and ex[i] * ex[i] + ey[i] * ey[i] < lim2:
                     continue
-                fin = (math.isfinite(x[i]) and math.isfinite(y[i]) and math.isfinite(th[i])
-                       and math.isfinite(ex[i]) and math.isfinite(ey[i]) and math.isfinite(eth[i]))
+                fin = (
+                    math.isfinite(x[i])
+                    and math.isfinite(y[i])
+                    and math.isfinite(th[i])
+                    and math.isfinite(ex[i])
+                    and math.isfinite(ey[i])
+                    and math.isfinite(eth[i])
+                )
                 if not fin:
                     bad = 1
                 else:
@@ -140,12 +203,12 @@ def kernel(x0, uni, ts, ug, og, world, wheelinj, Bm, Bi, limited, u_lim, u_wheel
             for i in range(m):
                 dx = REF[rid, k, i, 0] - x[i]
                 dy = REF[rid, k, i, 1] - y[i]
-                pe = math.sqrt(dx * dx + dy * dy)
-                sum_pe2[b, i] += pe * pe
-                if pe > max_pe[b, i]:
-                    max_pe[b, i] = pe
+                pe2 = dx * dx + dy * dy
+                sum_pe2[b, i] += pe2
+                if pe2 > max_pe2[b, i]:
+                    max_pe2[b, i] = pe2
                 for n in range(w_cnt[b]):
-                    if w_k0[b, n] <= k and k <= w_k1[b, n] and pe > 0.05:
+                    if w_k0[b, n] <= k and k <= w_k1[b, n] and pe2 > settle:
                         last_out[b, n, i] = k - w_k0[b, n]
             for p in range(pa.shape[0]):
                 i = pa[p]
@@ -185,7 +248,7 @@ def kernel(x0, uni, ts, ug, og, world, wheelinj, Bm, Bi, limited, u_lim, u_wheel
                 cy = 0.0
                 for g in range(nb_cnt[b, i]):
                     j = nb[b, i, g]
-                    if chan:                          # held sample from the channel realisation
+                    if chan:  # held sample from the channel realisation
                         ks = np.int64(src[b, i, g, k])
                         if ks < 0:
                             continue
@@ -198,20 +261,20 @@ def kernel(x0, uni, ts, ug, og, world, wheelinj, Bm, Bi, limited, u_lim, u_wheel
                         ay = heldy[i, g]
                     else:
                         d = nb_d[b, i, g]
-                        if k < d:                     # nothing arrived yet over this link: no term
+                        if k < d:  # nothing arrived yet over this link: no term
                             continue
                         sl = held_slot(slot, d, D)
                         ks = k - d
                         ax = ring[sl, j, 0]
                         ay = ring[sl, j, 1]
-                    if age_max >= 0 and k - ks > age_max:   # stale policy drop-after-age
+                    if age_max >= 0 and k - ks > age_max:  # stale policy drop-after-age
                         continue
-                    if pred and uni[b, j] and ks != k:      # stale policy predict: turn with θ_r,j
+                    if pred and uni[b, j] and ks != k:  # stale policy predict: turn with θ_r,j
                         dth = REF[rid, k, j, 2] - REF[rid, ks, j, 2]
                         c = math.cos(dth)
                         s = math.sin(dth)
                         ax, ay = c * ax + s * ay, -s * ax + c * ay
-                    if rot:                           # world-frame values into a unicycle's body frame
+                    if rot:  # world-frame values into a unicycle's body frame
                         c = math.cos(th[i])
                         s = math.sin(th[i])
                         ax, ay = c * ax + s * ay, -s * ax + c * ay
@@ -244,13 +307,15 @@ def kernel(x0, uni, ts, ug, og, world, wheelinj, Bm, Bi, limited, u_lim, u_wheel
                     else:
                         vr = REF[rid, k, i, 6]
                         wr = REF[rid, k, i, 7]
-                        v = vr * math.cos(eth[i]) + ug[b, 0] * ex[i] + cx
-                        w = wr + ug[b, 1] * vr * ey[i] * sinc(eth[i]) + ug[b, 2] * eth[i] + cy
+                        v = vr * math.cos(eth[i]) + gains[b, i, 0] * ex[i] + cx
+                        w = wr + gains[b, i, 1] * vr * ey[i] * sinc(eth[i]) + gains[b, i, 2] * eth[i] + cy
                     if limited:
                         sc = min(sat_scale(v, u_lim[b, i, 0]), sat_scale(w, u_lim[b, i, 1]))
                         half = 0.5 * u_b[b, i] * w
-                        sw = min(sat_scale((v + half) / u_r[b, i], u_wheel[b, i, 0]),
-                                 sat_scale((v - half) / u_r[b, i], u_wheel[b, i, 1]))
+                        sw = min(
+                            sat_scale((v + half) / u_r[b, i], u_wheel[b, i, 0]),
+                            sat_scale((v - half) / u_r[b, i], u_wheel[b, i, 1]),
+                        )
                         sc = min(sc, sw)
                         v = v * sc
                         w = w * sc
@@ -265,9 +330,9 @@ def kernel(x0, uni, ts, ug, og, world, wheelinj, Bm, Bi, limited, u_lim, u_wheel
                     else:
                         tcx = 0.0 if wheelinj[b] else cx
                         tcy = 0.0 if wheelinj[b] else cy
-                        vx = (REF[rid, k, i, 3] + og[b, 0] * ex[i]) + tcx
-                        vy = (REF[rid, k, i, 4] + og[b, 1] * ey[i]) + tcy
-                        vt = REF[rid, k, i, 5] + og[b, 2] * eth[i]
+                        vx = (REF[rid, k, i, 3] + gains[b, i, 0] * ex[i]) + tcx
+                        vy = (REF[rid, k, i, 4] + gains[b, i, 1] * ey[i]) + tcy
+                        vt = REF[rid, k, i, 5] + gains[b, i, 2] * eth[i]
                         c = math.cos(th[i])
                         s = math.sin(th[i])
                         bx = c * vx + s * vy
@@ -279,8 +344,9 @@ def kernel(x0, uni, ts, ug, og, world, wheelinj, Bm, Bi, limited, u_lim, u_wheel
                             w1 = w1 + cx
                             w2 = w2 + cy
                     if limited:
-                        sc = min(sat_scale(w1, o_lim[b, i, 0]), sat_scale(w2, o_lim[b, i, 1]),
-                                 sat_scale(w3, o_lim[b, i, 2]))
+                        sc = min(
+                            sat_scale(w1, o_lim[b, i, 0]), sat_scale(w2, o_lim[b, i, 1]), sat_scale(w3, o_lim[b, i, 2])
+                        )
                         w1 = w1 * sc
                         w2 = w2 * sc
                         w3 = w3 * sc
@@ -299,4 +365,3 @@ def kernel(x0, uni, ts, ug, og, world, wheelinj, Bm, Bi, limited, u_lim, u_wheel
                 x[i] = nx[i]
                 y[i] = ny[i]
                 th[i] = nth[i]
-

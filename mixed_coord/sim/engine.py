@@ -32,8 +32,9 @@ def check_error(sc: Scenario, i: int, k: int, q, e) -> None:
         raise SimulationDiverged(i + 1, k * sc.ts_s, k, "its state is not finite")
     dist = float(np.hypot(e[0], e[1]))
     if dist > sc.max_error_m:
-        raise SimulationDiverged(i + 1, k * sc.ts_s, k,
-                                 f"its position error {dist:.4g} m exceeds safety.max_error_m = {sc.max_error_m} m")
+        raise SimulationDiverged(
+            i + 1, k * sc.ts_s, k, f"its position error {dist:.4g} m exceeds safety.max_error_m = {sc.max_error_m} m"
+        )
 
 
 def simulate(sc: Scenario) -> Result:
@@ -56,8 +57,9 @@ def simulate(sc: Scenario) -> Result:
     m, N = sc.m, sc.steps
     agents = [RobotAgent(sc, i) for i in range(m)]
     links = sc.topology.links
-    line = DelayLine(links, sc.link_delay_steps,
-                     arrivals=sc.channels.realisation.arrival if sc.channels.random else None)
+    line = DelayLine(
+        links, sc.link_delay_steps, arrivals=sc.channels.realisation.arrival if sc.channels.random else None
+    )
     inboxes = [Inbox(a.neighbours) for a in agents]
     T = N + 1
     q = np.full((T, m, 3), np.nan)
@@ -92,7 +94,7 @@ def simulate(sc: Scenario) -> Result:
                     rk[li[j]] = val
                 cmd = a.command(k, errs[i], held)
                 cmds.append(cmd)
-                inputs[k, i, :len(cmd.inp)] = cmd.inp
+                inputs[k, i, : len(cmd.inp)] = cmd.inp
             twists[k] = [c.twist for c in cmds]
             coupling[k] = [c.coupling for c in cmds]
             for a, cmd in zip(agents, cmds):
@@ -101,8 +103,21 @@ def simulate(sc: Scenario) -> Result:
         status, message, last = "diverged", str(exc), exc.step
     Tk = last + 1
     nk = min(last, N)
-    return Result(t=sc.times[:Tk].copy(), q=q[:Tk], q_ref=sc.reference.q_ref[:Tk].copy(), e=e[:Tk],
-                  inputs=inputs[:nk], twists=twists[:nk], coupling=coupling[:nk], received=received[:nk],
-                  links=np.array(links, dtype=np.int64).reshape(-1, 2),
-                  meta={"scenario": sc.data, "types": list(sc.types), "status": status, "message": message,
-                        "engine": "reference"})
+    return Result(
+        t=sc.times[:Tk].copy(),
+        q=q[:Tk],
+        q_ref=sc.reference.q_ref[:Tk].copy(),
+        e=e[:Tk],
+        inputs=inputs[:nk],
+        twists=twists[:nk],
+        coupling=coupling[:nk],
+        received=received[:nk],
+        links=np.array(links, dtype=np.int64).reshape(-1, 2),
+        meta={
+            "scenario": sc.data,
+            "types": list(sc.types),
+            "status": status,
+            "message": message,
+            "engine": "reference",
+        },
+    )

@@ -77,7 +77,7 @@ class Result:
         return path
 
     @classmethod
-    def load(cls, path) -> "Result":
+    def load(cls, path) -> Result:
         """Read a Result written by :meth:`save`; an unknown schema version is refused."""
         from ..core.errors import ConfigError
 

@@ -26,9 +26,10 @@ class Claim:
     support: float
     cases: int
     verdict: str
-    deciding: list = field(default_factory=list)   # rows of (case, figures...) for the report
+    deciding: list = field(default_factory=list)  # rows of (case, figures...) for the report
     deciding_header: tuple = ()
     summary: str = ""
+    hits: list = field(default_factory=list)  # per case (in the order of ``deciding``): does it agree?
 
 
 def verdict_of(support: float) -> str:
@@ -69,40 +70,62 @@ def check_claims(rows, formations, types, topologies, taus) -> list[Claim]:
     claims = []
 
     # 1. with every robot communicating, P_T^form is smallest
-    dec, hits = [], 0
+    dec, hits, hit = [], 0, []
     for f in formations:
         for ty in types:
             vals = {to: P[(f, ty, to, tau0)] for to in topologies}
             best = min(vals, key=vals.get)
-            hits += best == "complete"
+            hit.append(best == "complete")
+            hits += hit[-1]
             rank = sorted(vals.values()).index(vals["complete"]) + 1
             dec.append((f, ty, vals["complete"], best, vals[best], rank))
     n = len(dec)
-    claims.append(Claim(1, "with every robot communicating, P_T^form is smallest",
-                        "per formation and robot types, delay-free: the complete topology has the smallest "
-                        "P_T^form of the seven topologies", hits / n, n, verdict_of(hits / n), dec,
-                        ("formation", "types", "P complete", "best topology", "P best", "rank of complete (1-7)"),
-                        f"complete is the best topology in {hits} of {n} cases"))
+    claims.append(
+        Claim(
+            1,
+            "with every robot communicating, P_T^form is smallest",
+            "per formation and robot types, delay-free: the complete topology has the smallest "
+            "P_T^form of the seven topologies",
+            hits / n,
+            n,
+            verdict_of(hits / n),
+            dec,
+            ("formation", "types", "P complete", "best topology", "P best", "rank of complete (1-7)"),
+            f"complete is the best topology in {hits} of {n} cases",
+            hits=hit,
+        )
+    )
 
     # 2. with less sharing, P_T^form tends to grow
-    dec, hits = [], 0
+    dec, hits, hit = [], 0, []
     edges = [TOPOLOGY_EDGES[t] for t in topologies]
     for f in formations:
         for ty in types:
             vals = [P[(f, ty, to, tau0)] for to in topologies]
             rho = spearman(edges, vals)
-            hits += rho < 0
+            hit.append(bool(rho < 0))
+            hits += hit[-1]
             dec.append((f, ty, rho, vals[topologies.index("complete")], vals[topologies.index("none")]))
     n = len(dec)
-    claims.append(Claim(2, "with less sharing, P_T^form tends to grow",
-                        "per formation and robot types, delay-free: the Spearman rank correlation between the "
-                        "number of shared links (complete 6, ring 4, path 3, star 3, pairs 2, cross-pairs 2, none 0) "
-                        "and P_T^form is negative", hits / n, n, verdict_of(hits / n), dec,
-                        ("formation", "types", "Spearman rho", "P complete", "P none"),
-                        f"negative in {hits} of {n} cases; mean rho = {np.mean([d[2] for d in dec]):+.2f}"))
+    claims.append(
+        Claim(
+            2,
+            "with less sharing, P_T^form tends to grow",
+            "per formation and robot types, delay-free: the Spearman rank correlation between the "
+            "number of shared links (complete 6, ring 4, path 3, star 3, pairs 2, cross-pairs 2, none 0) "
+            "and P_T^form is negative",
+            hits / n,
+            n,
+            verdict_of(hits / n),
+            dec,
+            ("formation", "types", "Spearman rho", "P complete", "P none"),
+            f"negative in {hits} of {n} cases; mean rho = {np.mean([d[2] for d in dec]):+.2f}",
+            hits=hit,
+        )
+    )
 
     # 3. with tau = 0.5 Ts, performance is close to that of no sharing at all
-    dec, hits, closer, within = [], 0, 0, 0
+    dec, hits, closer, within, hit = [], 0, 0, 0, []
     for f in formations:
         for ty in types:
             p_none = P[(f, ty, "none", tau1)]
@@ -114,35 +137,65 @@ def check_claims(rows, formations, types, topologies, taus) -> list[Claim]:
                 near = abs(pd - p_none) < abs(pd - p0)
                 within += rel <= CLOSE_REL
                 closer += near
-                hits += rel <= CLOSE_REL and near
+                hit.append(bool(rel <= CLOSE_REL and near))
+                hits += hit[-1]
                 dec.append((f, ty, to, pd, p_none, rel, p0, "yes" if near else "no"))
     n = len(dec)
-    claims.append(Claim(3, "with tau = 0.5 Ts, performance is close to that of no sharing at all",
-                        f"per formation, robot types and topology other than none: P_T^form with tau = 0.5 Ts is "
-                        f"within {CLOSE_REL:.0%} of P_T^form without sharing and closer to it than to the "
-                        f"delay-free P_T^form of the same topology (the delay, not the topology, makes the sharing "
-                        f"useless)", hits / n, n, verdict_of(hits / n), dec,
-                        ("formation", "types", "topology", "P delayed", "P none", "|rel. diff| to none",
-                         "P delay-free", "closer to none"),
-                        f"both in {hits} of {n} cases: within {CLOSE_REL:.0%} of no sharing in {within}, closer to "
-                        f"no sharing than to the delay-free value in {closer}; median change from delay-free "
-                        f"{np.median([abs(d[3] - d[6]) / d[6] for d in dec]):.1%}"))
+    claims.append(
+        Claim(
+            3,
+            "with tau = 0.5 Ts, performance is close to that of no sharing at all",
+            f"per formation, robot types and topology other than none: P_T^form with tau = 0.5 Ts is "
+            f"within {CLOSE_REL:.0%} of P_T^form without sharing and closer to it than to the "
+            f"delay-free P_T^form of the same topology (the delay, not the topology, makes the sharing "
+            f"useless)",
+            hits / n,
+            n,
+            verdict_of(hits / n),
+            dec,
+            (
+                "formation",
+                "types",
+                "topology",
+                "P delayed",
+                "P none",
+                "|rel. diff| to none",
+                "P delay-free",
+                "closer to none",
+            ),
+            f"both in {hits} of {n} cases: within {CLOSE_REL:.0%} of no sharing in {within}, closer to "
+            f"no sharing than to the delay-free value in {closer}; median change from delay-free "
+            f"{np.median([abs(d[3] - d[6]) / d[6] for d in dec]):.1%}",
+            hits=hit,
+        )
+    )
 
     # 4. mixed groups tend to do better than all-unicycle or all-omni groups
-    dec, hits, either = [], 0, 0
+    dec, hits, either, hit = [], 0, 0, []
     mixed = [t for t in types if t not in HOMOGENEOUS]
     for f in formations:
         for to in topologies:
             hom = {h: P[(f, h, to, tau0)] for h in HOMOGENEOUS if h in types}
             for ty in mixed:
                 p = P[(f, ty, to, tau0)]
-                hits += p < min(hom.values())
+                hit.append(bool(p < min(hom.values())))
+                hits += hit[-1]
                 either += p < max(hom.values())
                 dec.append((f, to, ty, p, hom.get("u-u-u-u"), hom.get("o-o-o-o")))
     n = len(dec)
-    claims.append(Claim(4, "mixed groups tend to do better than all-unicycle or all-omni groups",
-                        "per formation and topology, delay-free: a mixed group's P_T^form is below both the "
-                        "all-unicycle and the all-omni group's", hits / n, n, verdict_of(hits / n), dec,
-                        ("formation", "topology", "types", "P mixed", "P u-u-u-u", "P o-o-o-o"),
-                        f"below both in {hits} of {n} cases, below at least one in {either} of {n}"))
+    claims.append(
+        Claim(
+            4,
+            "mixed groups tend to do better than all-unicycle or all-omni groups",
+            "per formation and topology, delay-free: a mixed group's P_T^form is below both the "
+            "all-unicycle and the all-omni group's",
+            hits / n,
+            n,
+            verdict_of(hits / n),
+            dec,
+            ("formation", "topology", "types", "P mixed", "P u-u-u-u", "P o-o-o-o"),
+            f"below both in {hits} of {n} cases, below at least one in {either} of {n}",
+            hits=hit,
+        )
+    )
     return claims

@@ -39,8 +39,9 @@ def state_difference(a, b) -> float:
     return float(max(dq, dth, de, deth))
 
 
-def ros_check(study, out: Path, rows: list[dict], sample: int | None, progress: bool = True,
-              timeout_s: float = 900.0) -> list[dict]:
+def ros_check(
+    study, out: Path, rows: list[dict], sample: int | None, progress: bool = True, timeout_s: float = 900.0
+) -> list[dict]:
     from ..sim.engine import simulate
     from ..sim.result import Result
     from .runner import Progress
@@ -59,15 +60,24 @@ def ros_check(study, out: Path, rows: list[dict], sample: int | None, progress: 
         p = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout_s)
         if p.returncode != 0 or not (d / "result.npz").is_file():
             tail = (p.stderr or p.stdout).strip().splitlines()[-3:]
-            raise ConfigError("--ros", f"run {idx}", f"the ROS 2 graph run failed (exit {p.returncode}): "
-                              + " | ".join(tail))
+            raise ConfigError(
+                "--ros", f"run {idx}", f"the ROS 2 graph run failed (exit {p.returncode}): " + " | ".join(tail)
+            )
         ros = Result.load(d / "result.npz")
         ref = simulate(sc)
         p_in, p_ros = p_form(ref.q, ref.q_ref, sc.metric_pairs), p_form(ros.q, ros.q_ref, sc.metric_pairs)
         diff = max(state_difference(ref, ros), abs(p_in - p_ros))
         bag = next((str(x.relative_to(out)) for x in sorted(d.iterdir()) if (x / "metadata.yaml").is_file()), "")
-        checks.append({"run": idx, **{k: run.columns.get(k) for k in ("formation", "types", "topology", "tau")},
-                       "p_in_process": p_in, "p_ros": p_ros, "max_abs_diff": diff, "bag": bag})
+        checks.append(
+            {
+                "run": idx,
+                **{k: run.columns.get(k) for k in ("formation", "types", "topology", "tau")},
+                "p_in_process": p_in,
+                "p_ros": p_ros,
+                "max_abs_diff": diff,
+                "bag": bag,
+            }
+        )
         bar.update(1)
     atomic_write_text(Path(out) / "ros_check.json", json.dumps(checks, indent=2) + "\n")
     return checks

@@ -19,7 +19,6 @@ import json
 import os
 import sys
 import time
-from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 from ..core.errors import ConfigError, quote
@@ -31,35 +30,21 @@ DEFAULT_BATCH = 49
 
 
 def metric_rows(scenarios, engine: str = "batched") -> list[dict]:
-    """Every metric of each scenario (same m and steps), one dict per run: a study's ``metrics`` rows.
+    """Every metric of each scenario (same m and steps), one dict per run: a study's ``metrics`` rows, from the
+    engine of that name (:data:`mixed_coord.sim.engines.ENGINES`).
 
     (:func:`mixed_coord.analysis.runs.p_form_batch` gives only P_T^form and status, as arrays.)
     """
-    if engine in ("batched", "numba"):
-        from ..sim.batched import simulate_batch
+    from ..sim.engines import engine as named_engine
 
-        bm = simulate_batch(list(scenarios), kernel="numba" if engine == "numba" else "numpy")
-        out = []
-        for b, sc in enumerate(scenarios):
-            row = {"p_form": float(bm.p_form[b]), "status": bm.status[b], "samples": int(bm.samples[b])}
-            if bm.message[b]:
-                row["message"] = bm.message[b]
-            _per_robot(row, sc, bm.rms_position_error_m[b], bm.max_position_error_m[b], bm.resettling_time_s[b])
-            out.append(row)
-        return out
-    from ..core.metrics import max_position_error, position_errors, resettling_times, rms_position_error, \
-        settle_windows, p_form
-    from ..sim.engine import simulate
-
+    scenarios = list(scenarios)
+    bm = named_engine(engine)(scenarios)
     out = []
-    for sc in scenarios:
-        r = simulate(sc)
-        row = {"p_form": p_form(r.q, r.q_ref, sc.metric_pairs), "status": r.meta["status"],
-               "samples": int(r.q.shape[0])}
-        if r.meta.get("message"):
-            row["message"] = r.meta["message"]
-        rs = resettling_times(position_errors(r.q, r.q_ref), sc.ts_s, settle_windows(sc.perturbations, sc.steps))
-        _per_robot(row, sc, rms_position_error(r.q, r.q_ref), max_position_error(r.q, r.q_ref), rs)
+    for b, sc in enumerate(scenarios):
+        row = {"p_form": float(bm.p_form[b]), "status": bm.status[b], "samples": int(bm.samples[b])}
+        if bm.message[b]:
+            row["message"] = bm.message[b]
+        _per_robot(row, sc, bm.rms_position_error_m[b], bm.max_position_error_m[b], bm.resettling_time_s[b])
         out.append(row)
     return out
 
@@ -76,7 +61,10 @@ def _per_robot(row, sc, rms, mx, rs):
 
 def _worker(args):
     scenarios, engine = args
-    return metric_rows(scenarios, engine)
+    rows = metric_rows(scenarios, engine)
+    for sc in scenarios:  # a run's channel realisation is not needed again (kept, a large sweep would fill memory)
+        sc.channels.__dict__.pop("realisation", None)
+    return rows
 
 
 class Journal:
@@ -178,15 +166,30 @@ def prepare_dir(study: Study, out: Path) -> Journal:
         except json.JSONDecodeError:
             old = {}
         if old.get("fingerprint") != study.fingerprint:
-            raise ConfigError("--out", str(out),
-                              f"this folder holds results of a different study ({quote(old.get('name', '?'))} from "
-                              f"{old.get('source', '?')}, fingerprint {str(old.get('fingerprint', '?'))[:12]}); "
-                              "the study file or its base scenario changed since: use another --out folder or "
-                              "remove this one")
+            raise ConfigError(
+                "--out",
+                str(out),
+                f"this folder holds results of a different study ({quote(old.get('name', '?'))} from "
+                f"{old.get('source', '?')}, fingerprint {str(old.get('fingerprint', '?'))[:12]}); "
+                "the study file or its base scenario changed since: use another --out folder or "
+                "remove this one",
+            )
     else:
-        atomic_write_text(meta, json.dumps({"name": study.name, "source": study.source,
-                                            "fingerprint": study.fingerprint, "runs": len(study.runs),
-                                            "study": study.data}, indent=2, default=str) + "\n")
+        atomic_write_text(
+            meta,
+            json.dumps(
+                {
+                    "name": study.name,
+                    "source": study.source,
+                    "fingerprint": study.fingerprint,
+                    "runs": len(study.runs),
+                    "study": study.data,
+                },
+                indent=2,
+                default=str,
+            )
+            + "\n",
+        )
     return Journal(out / "runs.jsonl")
 
 
@@ -196,42 +199,64 @@ def _batches(study: Study, runs, size: int) -> list[list]:
     for r in runs:
         sc = study.scenarios[r.index]
         groups.setdefault((sc.m, sc.steps, sc.metric_pairs.tobytes()), []).append(r)
-    return [g[i:i + size] for g in groups.values() for i in range(0, len(g), size)]
+    return [g[i : i + size] for g in groups.values() for i in range(0, len(g), size)]
 
 
-def run_study(study: Study, out: Path, jobs: int = 1, batch_size: int | None = None, engine: str = "batched",
-              progress: bool = True) -> list[dict]:
-    """Run every pending grid point of ``study`` into ``out``; returns the journal rows (sorted)."""
+def run_study(
+    study: Study,
+    out: Path,
+    jobs: int = 1,
+    batch_size: int | None = None,
+    engine: str = "batched",
+    progress: bool = True,
+    cluster: str | None = None,
+) -> list[dict]:
+    """Run every pending grid point of ``study`` into ``out``; returns the journal rows (sorted).
+
+    The batches run in this process, in ``jobs`` local worker processes, or on the Dask cluster
+    ``cluster`` (:mod:`mixed_coord.study.pool`); this process alone writes the journal and results.csv.
+    """
+    from ..sim.engines import engine as named_engine
+
+    eng = named_engine(engine)  # an unknown engine, or runs it cannot do, refused before writing
+    eng.check([study.scenarios[r.index] for r in study.runs])
     out = Path(out)
     size = batch_size or DEFAULT_BATCH
     # Refuse a study that would not fit in memory before writing anything (every run counted, done or not).
-    check_study([[study.scenarios[r.index] for r in b] for b in _batches(study, study.runs, size)], jobs, engine,
-                study.source)
+    local = int(cluster.split(":")[1]) if cluster and cluster.startswith("local:") else (1 if cluster else jobs)
+    check_study(
+        [[study.scenarios[r.index] for r in b] for b in _batches(study, study.runs, size)], local, engine, study.source
+    )
+    from .pool import open_pool
+
+    with open_pool(jobs, cluster) as pool:  # a cluster is reached (or refused) before anything is written
+        return _run(study, out, pool, size, engine, progress)
+
+
+def _run(study: Study, out: Path, pool, size: int, engine: str, progress: bool) -> list[dict]:
     journal = prepare_dir(study, out)
     pending = [r for r in study.runs if r.run_id not in journal.rows]
     bar = Progress(f"study {study.name}", len(study.runs), len(study.runs) - len(pending), progress)
     batches = _batches(study, pending, size)
 
     def record(batch, metrics):
-        recs = [{"run_id": r.run_id, "index": r.index, "columns": r.columns, "overrides": r.overrides,
-                 "metrics": {k: jsonable(v) for k, v in mtr.items()}} for r, mtr in zip(batch, metrics)]
+        recs = [
+            {
+                "run_id": r.run_id,
+                "index": r.index,
+                "columns": r.columns,
+                "overrides": r.overrides,
+                "metrics": {k: jsonable(v) for k, v in mtr.items()},
+            }
+            for r, mtr in zip(batch, metrics)
+        ]
         journal.append(recs)
         atomic_write_text(out / "results.csv", results_csv(study, list(journal.rows.values())))
         bar.update(len(batch))
 
-    if batches and jobs > 1:
-        import multiprocessing as mp
-
-        ctx = mp.get_context("fork" if "fork" in mp.get_all_start_methods() else "spawn")
-        with ProcessPoolExecutor(max_workers=jobs, mp_context=ctx) as pool:
-            futs = {pool.submit(_worker, ([study.scenarios[r.index] for r in b], engine)): b for b in batches}
-            from concurrent.futures import as_completed
-
-            for f in as_completed(futs):
-                record(futs[f], f.result())
-    else:
-        for b in batches:
-            record(b, metric_rows([study.scenarios[r.index] for r in b], engine))
+    work = [([study.scenarios[r.index] for r in b], engine) for b in batches]
+    for i, metrics in pool.as_completed(_worker, work):
+        record(batches[i], metrics)
     if not (out / "results.csv").exists():
         atomic_write_text(out / "results.csv", results_csv(study, list(journal.rows.values())))
     return sorted(journal.rows.values(), key=lambda r: r["index"])

@@ -10,13 +10,26 @@ from mixed_coord.core.metrics import coupling_power
 from mixed_coord.core.scenario import load_scenario
 from mixed_coord.sim.engine import simulate
 
-SHORT = {"time.steps": 300, "perturbations": [{"kind": "drive-away", "robot": 2, "start_step": 100, "stop_step": 150,
-                                               "twist": [0.5, 0.0, 0.0]}]}
+SHORT = {
+    "time.steps": 300,
+    "perturbations": [
+        {"kind": "drive-away", "robot": 2, "start_step": 100, "stop_step": 150, "twist": [0.5, 0.0, 0.0]}
+    ],
+}
 
 
 def test_strong_consensus_margin_separates_converging_from_diverging_nonlinear_runs():
-    sc = load_scenario("paper", {"robots.types": "o-o-o-o", "coupling.law": "consensus", "coupling.k_x": 40.0,
-                                 "coupling.k_y": 40.0, "time.steps": 200, "perturbations": []})
+    sc = load_scenario(
+        "paper",
+        {
+            "robots.types": "o-o-o-o",
+            "coupling.law": "consensus",
+            "coupling.k_x": 40.0,
+            "coupling.k_y": 40.0,
+            "time.steps": 200,
+            "perturbations": [],
+        },
+    )
     mg = delay_margin(FrozenLoop(sc, grid=4), max_delay=20, check=True, check_steps=800)
     assert mg["found"] and mg["margin_samples"] is not None and mg["margin_samples"] <= 5
     assert mg["lambda_at_margin"] < 0.0 <= mg["lambda_beyond"]
@@ -42,7 +55,7 @@ def test_theorem1_identity_holds_without_delay_and_fails_with_delay():
     sc = load_scenario("paper", {"time.steps": 300, "perturbations": []})
     th = theorem_runs(sc)
     t1, t2 = th["theorem1"], th["theorem2"]
-    assert t1["holds"] and t1["max_abs_phi"] < 1e-15 and t1["scale"] > 1e-3   # coupling is active, φ cancels
+    assert t1["holds"] and t1["max_abs_phi"] < 1e-15 and t1["scale"] > 1e-3  # coupling is active, φ cancels
     assert not t2["holds"] and t2["max_abs_phi"] > 1e-6 and t2["delay_samples"] == 1
     # independent: φ straight from a run at τ = 0.5 Ts
     r = simulate(load_scenario("paper", {"time.steps": 300, "perturbations": [], "communication.tau_s": 0.005}))
@@ -53,7 +66,7 @@ def test_energy_excludes_perturbation_windows():
     sc = load_scenario("paper", SHORT)
     en = energy_of(sc, simulate(sc))
     assert en["quiet_samples"] == 300 - 50
-    assert en["holds"] and en["max_abs_phi"] > 1e-6      # a drive-away robot drops its term: φ ≠ 0 only then
+    assert en["holds"] and en["max_abs_phi"] > 1e-6  # a drive-away robot drops its term: φ ≠ 0 only then
 
 
 def test_tune_is_at_least_as_good_as_no_coupling():

@@ -24,8 +24,7 @@ def main(path):
     deadline = time.monotonic() + 60.0
     k = 0
     while time.monotonic() < deadline:
-        w.write_msg(h, Twist(linear=Vec3(x=float(k), y=0.0, z=0.0), angular=Vec3(x=0.0, y=0.0, z=-1.0)),
-                    k * 10_000_000)
+        w.write_msg(h, Twist(linear=Vec3(x=float(k), y=0.0, z=0.0), angular=Vec3(x=0.0, y=0.0, z=-1.0)), k * 10_000_000)
         k += 1
         if w.flushed_message_count != reported:
             reported = w.flushed_message_count

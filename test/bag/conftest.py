@@ -4,8 +4,7 @@ import pytest
 
 SHORT_OVERRIDES = {
     "time.steps": 300,
-    "perturbations": [{"kind": "drive-away", "robot": 2, "start_step": 50, "stop_step": 120,
-                       "twist": [0.5, 0, 0]}],
+    "perturbations": [{"kind": "drive-away", "robot": 2, "start_step": 50, "stop_step": 120, "twist": [0.5, 0, 0]}],
     "communication.tau_s": 0.03,
 }
 

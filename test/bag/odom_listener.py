@@ -22,8 +22,12 @@ def main(topic, count, timeout_s):
     rclpy.init()
     node = rclpy.create_node("odom_listener")
     got = []
-    qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.RELIABLE,
-                     durability=DurabilityPolicy.VOLATILE)
+    qos = QoSProfile(
+        history=HistoryPolicy.KEEP_LAST,
+        depth=1000,
+        reliability=ReliabilityPolicy.RELIABLE,
+        durability=DurabilityPolicy.VOLATILE,
+    )
     node.create_subscription(Odometry, topic, got.append, qos)
     print("READY", flush=True)
     deadline = time.monotonic() + timeout_s
@@ -32,11 +36,21 @@ def main(topic, count, timeout_s):
             rclpy.spin_once(node, timeout_sec=0.05)
         for m in got:
             p, tw = m.pose.pose, m.twist.twist
-            print(json.dumps({
-                "stamp_ns": m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec,
-                "frame_id": m.header.frame_id, "child_frame_id": m.child_frame_id,
-                "x": p.position.x, "y": p.position.y, "qz": p.orientation.z, "qw": p.orientation.w,
-                "twist": [tw.linear.x, tw.linear.y, tw.angular.z]}), flush=True)
+            print(
+                json.dumps(
+                    {
+                        "stamp_ns": m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec,
+                        "frame_id": m.header.frame_id,
+                        "child_frame_id": m.child_frame_id,
+                        "x": p.position.x,
+                        "y": p.position.y,
+                        "qz": p.orientation.z,
+                        "qw": p.orientation.w,
+                        "twist": [tw.linear.x, tw.linear.y, tw.angular.z],
+                    }
+                ),
+                flush=True,
+            )
         return 0 if len(got) >= count else 3
     finally:
         node.destroy_node()

@@ -35,8 +35,13 @@ def test_analyze_equals_summarize_of_the_in_process_result(short_run, short_bag)
     assert expected["resettling_time_s"]  # the drive-away of robot 2 is in it
     assert_close(report, expected)
     assert report["p_form_complete_samples"] == pytest.approx(expected["p_form"], rel=1e-12)
-    assert (report["scenario"], report["types"], report["topology"], report["tau_s"], report["engine"]) == \
-        ("paper", "o-u-u-o", "complete", 0.03, "reference")
+    assert (report["scenario"], report["types"], report["topology"], report["tau_s"], report["engine"]) == (
+        "paper",
+        "o-u-u-o",
+        "complete",
+        0.03,
+        "reference",
+    )
     V, phi = lyapunov(orig.e), coupling_power(orig.e[:-1], orig.coupling)
     assert_close(report["lyapunov"], series_stats(orig.t, V))
     assert report["lyapunov"]["max"] == pytest.approx(V.max(), rel=1e-12)
@@ -59,7 +64,7 @@ def test_running_p_form_is_p_form_of_each_prefix(short_run):
     _, orig = short_run
     run = running_p_form(orig.q, orig.q_ref)
     for k in (0, 1, 77, orig.q.shape[0] - 1):
-        assert run[k] == pytest.approx(p_form(orig.q[:k + 1], orig.q_ref[:k + 1]), rel=1e-12, abs=1e-15)
+        assert run[k] == pytest.approx(p_form(orig.q[: k + 1], orig.q_ref[: k + 1]), rel=1e-12, abs=1e-15)
 
 
 def test_a_wrong_recording_shows_as_a_difference(short_bag, tmp_path):

@@ -34,8 +34,10 @@ def test_info_table_and_json(capsys, short_run, short_bag):
 def test_missing_bag_is_one_line_and_exit_2(capsys, tmp_path, action):
     code, out, err = run_cli(capsys, "bag", action, str(tmp_path / "nope"))
     assert code == 2 and out == ""
-    assert err.strip().splitlines() == [f"mixed-coord: error: BAG: invalid value '{tmp_path / 'nope'}'; "
-                                        "no such bag (neither a rosbag2 folder nor an .mcap file)"]
+    assert err.strip().splitlines() == [
+        f"mixed-coord: error: BAG: invalid value '{tmp_path / 'nope'}'; "
+        "no such bag (neither a rosbag2 folder nor an .mcap file)"
+    ]
 
 
 def test_unreadable_bag_exit_2(capsys, tmp_path):

@@ -45,8 +45,12 @@ def test_round_trip_gives_the_result_back(short_run, short_bag):
     assert np.max(np.abs(back.q[..., 2] - orig.q[..., 2])) < 1e-12  # anchored: not only modulo 2π
     assert np.max(np.abs(np.diff(back.q[..., 2], axis=0))) < 0.5  # continuous
     assert back.meta["scenario"] == orig.meta["scenario"] and back.meta["types"] == orig.meta["types"]
-    assert (back.meta["status"], back.meta["message"], back.meta["engine"], back.meta["gaps"]) == \
-        ("completed", "", "reference", {})
+    assert (back.meta["status"], back.meta["message"], back.meta["engine"], back.meta["gaps"]) == (
+        "completed",
+        "",
+        "reference",
+        {},
+    )
     assert back.completed
 
 
@@ -54,8 +58,15 @@ def test_headings_beyond_pi_stay_continuous(tmp_path):
     from mixed_coord.sim.engine import simulate
 
     # robot 2 (a unicycle) spins 8 rad/s for 0.7 s: its θ passes π and stays a turn away.
-    sc = load_scenario("paper", {"time.steps": 150, "perturbations": [
-        {"kind": "drive-away", "robot": 2, "start_step": 20, "stop_step": 90, "twist": [0.2, 0, 8.0]}]})
+    sc = load_scenario(
+        "paper",
+        {
+            "time.steps": 150,
+            "perturbations": [
+                {"kind": "drive-away", "robot": 2, "start_step": 20, "stop_step": 90, "twist": [0.2, 0, 8.0]}
+            ],
+        },
+    )
     orig = simulate(sc)
     assert orig.q[:, 1, 2].max() > math.pi + 1.0
     back = bag_to_result(result_to_bag(orig, sc, tmp_path / "spin"))
@@ -100,9 +111,9 @@ def test_tf_and_markers_with_rosbags_anyreader(short_run, short_bag):
             got.setdefault(c.topic, []).append((t, r.deserialize(raw, c.msgtype)))
     assert [t for t, _ in got[tp.TF_TOPIC]] == [round(k * sc.ts_s * 1e9) for k in range(T)]
     for k, (_, tf) in enumerate(got[tp.TF_TOPIC]):
-        assert [(x.header.frame_id, x.child_frame_id) for x in tf.transforms] == \
-            [("map", f"robot_{i}/base_link") for i in range(1, m + 1)] + [("map", f"robot_{i}/reference")
-                                                                         for i in range(1, m + 1)]
+        assert [(x.header.frame_id, x.child_frame_id) for x in tf.transforms] == [
+            ("map", f"robot_{i}/base_link") for i in range(1, m + 1)
+        ] + [("map", f"robot_{i}/reference") for i in range(1, m + 1)]
         for i in range(m):
             for x, q in ((tf.transforms[i], orig.q[k, i]), (tf.transforms[m + i], orig.q_ref[k, i])):
                 tr, rot = x.transform.translation, x.transform.rotation
@@ -133,8 +144,11 @@ def test_message_values_with_rosbags_anyreader(short_run, short_bag):
     sc, orig = short_run
     T = orig.q.shape[0]
     with AnyReader([Path(short_bag)]) as r:
-        conns = [c for c in r.connections if c.topic in ("/robot_3/odom", "/robot_1/reference",
-                                                         "/mixed_coord/scenario", "/robot_4/coupling")]
+        conns = [
+            c
+            for c in r.connections
+            if c.topic in ("/robot_3/odom", "/robot_1/reference", "/mixed_coord/scenario", "/robot_4/coupling")
+        ]
         got = {}
         for c, t, raw in r.messages(connections=conns):
             got.setdefault(c.topic, []).append((t, r.deserialize(raw, c.msgtype)))
@@ -155,7 +169,7 @@ def test_message_values_with_rosbags_anyreader(short_run, short_bag):
     assert (ref.header.frame_id, ref.pose.position.x, ref.pose.position.y) == ("map", *orig.q_ref[100, 0, :2])
     cp = got["/robot_4/coupling"][60][1]
     assert (cp.header.frame_id, cp.vector.x, cp.vector.y, cp.vector.z) == ("map", *orig.coupling[60, 3], 0.0)
-    (_, scen), = got["/mixed_coord/scenario"]
+    ((_, scen),) = got["/mixed_coord/scenario"]
     assert scenario_from_dict(yaml.safe_load(scen.data)).data == sc.data
 
 
@@ -212,8 +226,9 @@ def test_rosbags_and_mcap_decode_the_same_values(short_bag):
     assert {k: len(v) for k, v in via_mcap.items()} == {k: len(v) for k, v in via_rosbags.items()}
     for (t1, a), (t2, b) in zip(via_mcap["/robot_3/neighbour_errors"], via_rosbags["/robot_3/neighbour_errors"]):
         assert t1 == t2 and a.sample_index == b.sample_index
-        assert [(x.robot_id, x.sample_index, x.e_x, x.e_y, x.e_theta) for x in a.errors] == \
-            [(x.robot_id, x.sample_index, x.e_x, x.e_y, x.e_theta) for x in b.errors]
+        assert [(x.robot_id, x.sample_index, x.e_x, x.e_y, x.e_theta) for x in a.errors] == [
+            (x.robot_id, x.sample_index, x.e_x, x.e_y, x.e_theta) for x in b.errors
+        ]
     for (t1, a), (t2, b) in zip(via_mcap["/formation/metrics"], via_rosbags["/formation/metrics"]):
         assert t1 == t2 and a.p_form == b.p_form and list(a.pair_distance_errors) == b.pair_distance_errors.tolist()
     for (t1, a), (t2, b) in zip(via_mcap["/robot_1/odom"], via_rosbags["/robot_1/odom"]):
@@ -253,8 +268,9 @@ def copy_bag_without(src, dst, drop):
 def test_a_gap_is_nan_filled_and_recorded(short_run, short_bag, tmp_path):
     sc, orig = short_run
     ns = round(sc.ts_s * 1e9)
-    bag = copy_bag_without(short_bag, tmp_path / "gap", lambda topic, t: topic.startswith("/robot_2/")
-                           and 100 * ns <= t <= 120 * ns)
+    bag = copy_bag_without(
+        short_bag, tmp_path / "gap", lambda topic, t: topic.startswith("/robot_2/") and 100 * ns <= t <= 120 * ns
+    )
     back = bag_to_result(bag)
     assert back.meta["gaps"] == {2: [(100, 120)]}
     assert back.meta["status"] == "incomplete" and "robot 2 100..120" in back.meta["message"]
@@ -319,9 +335,17 @@ def test_a_bag_without_scenario_needs_one(short_run, short_bag, tmp_path):
 
 def test_result_to_bag_refuses_another_scenario(short_run, tmp_path):
     sc, orig = short_run
-    other = load_scenario("paper", {"time.steps": 300, "perturbations": [], "robots.types": "u-u-u",
-                                    "robots.initial_offsets_m": [[0, 0]] * 3,
-                                    "reference.formation": {"kind": "line"}, "communication.topology": "complete"})
+    other = load_scenario(
+        "paper",
+        {
+            "time.steps": 300,
+            "perturbations": [],
+            "robots.types": "u-u-u",
+            "robots.initial_offsets_m": [[0, 0]] * 3,
+            "reference.formation": {"kind": "line"},
+            "communication.topology": "complete",
+        },
+    )
     with pytest.raises(ConfigError, match="3 robots"):
         result_to_bag(orig, other, tmp_path / "x")
     fewer = load_scenario("paper", {"time.steps": 200, "perturbations": []})
@@ -335,12 +359,20 @@ def test_world_frame_sharing_round_trip(tmp_path):
 
     from mixed_coord.bag.convert import bag_to_result, result_to_bag
     from mixed_coord.bag.reader import open_bag
-    from mixed_coord.core.step import shared_errors
     from mixed_coord.core.scenario import load_scenario
+    from mixed_coord.core.step import shared_errors
     from mixed_coord.sim.engine import simulate
 
-    sc = load_scenario("paper", {"time.steps": 120, "perturbations": [], "coupling.sharing": "world-frame",
-                                 "robots.types": "u-o-u-o", "communication.tau_s": 0.02})
+    sc = load_scenario(
+        "paper",
+        {
+            "time.steps": 120,
+            "perturbations": [],
+            "coupling.sharing": "world-frame",
+            "robots.types": "u-o-u-o",
+            "communication.tau_s": 0.02,
+        },
+    )
     r = simulate(sc)
     result_to_bag(r, sc, tmp_path / "b")
     sent = shared_errors(r.e, r.q[..., 2], sc.body_frame[None, :], sc.sharing)
@@ -350,7 +382,7 @@ def test_world_frame_sharing_round_trip(tmp_path):
         assert (te.e_x, te.e_y) == tuple(sent[te.sample_index, te.robot_id - 1])
         n += 1
     assert n == 2 * 121
-    assert not np.allclose(sent[..., 0, :], r.e[..., 0, :2])   # the rotation is not the identity here
+    assert not np.allclose(sent[..., 0, :], r.e[..., 0, :2])  # the rotation is not the identity here
     back = bag_to_result(tmp_path / "b")
     np.testing.assert_allclose(back.e, r.e, rtol=0, atol=1e-12)
     np.testing.assert_array_equal(back.received, r.received)
@@ -365,9 +397,19 @@ def test_bag_markers_give_back_the_view_and_draw(short_run, short_bag, tmp_path)
     sc, orig = short_run
     k, got = bag_markers(short_bag, 57)
     assert k == 50
-    want = {(x.ns, x.id): x for x in mk.scene_markers(sc.models, orig.q[k], orig.q_ref[k], orig.e[k],
-                                                      [()] * sc.m, sc.topology.links,
-                                                      [mk.DELAYED] * len(sc.topology.links), 0.5)}
+    want = {
+        (x.ns, x.id): x
+        for x in mk.scene_markers(
+            sc.models,
+            orig.q[k],
+            orig.q_ref[k],
+            orig.e[k],
+            [()] * sc.m,
+            sc.topology.links,
+            [mk.DELAYED] * len(sc.topology.links),
+            0.5,
+        )
+    }
     assert [(x.ns, x.id) for x in got] == list(want)
     for x in got:
         w = want[x.ns, x.id]

@@ -5,8 +5,8 @@ private ROS domain (the ros_env fixture). Every wait is bounded and both
 processes are stopped by pid.
 """
 
-import math
 import json
+import math
 import re
 import sys
 
@@ -23,8 +23,20 @@ def test_replayed_odometry_arrives_with_the_recorded_values(short_run, short_bag
     with start_python("bag/odom_listener.py", "/robot_1/odom", T, 40, env=ros_env, name="listener") as sub:
         assert wait_until(lambda: "READY" in sub.stdout() or sub.proc.poll() is not None, 30), sub.describe()
         assert sub.proc.poll() is None, sub.describe()
-        argv = [sys.executable, "-m", "mixed_coord.cli", "bag", "replay", str(short_bag), "--rate", "4",
-                "--topics", "/robot_1/odom", "--wait-for-subscribers", "20"]
+        argv = [
+            sys.executable,
+            "-m",
+            "mixed_coord.cli",
+            "bag",
+            "replay",
+            str(short_bag),
+            "--rate",
+            "4",
+            "--topics",
+            "/robot_1/odom",
+            "--wait-for-subscribers",
+            "20",
+        ]
         with ChildProcess(argv, env=ros_env, name="replay") as rep:
             assert rep.wait(timeout_s=60) == 0, rep.describe()
             out = rep.stdout()
@@ -53,11 +65,27 @@ def test_replay_republishes_tf_globally_and_markers_under_the_namespace(short_ru
     T = orig.q.shape[0]
     recorded = {t: [m.message for m in open_bag(short_bag, [t])] for t in ("/tf", "/markers")}
     seen = tmp_path / "seen.json"
-    with start_python("nodes/view_listener.py", seen, 60, 2, "/tf", "/fleet_r/markers", env=ros_env,
-                      name="view_listener") as sub:
+    with start_python(
+        "nodes/view_listener.py", seen, 60, 2, "/tf", "/fleet_r/markers", env=ros_env, name="view_listener"
+    ) as sub:
         assert wait_until(lambda: "READY" in sub.stdout() or sub.proc.poll() is not None, 30), sub.describe()
-        argv = [sys.executable, "-m", "mixed_coord.cli", "bag", "replay", str(short_bag), "--rate", "4",
-                "--topics", "/tf", "/markers", "--namespace", "fleet_r", "--wait-for-subscribers", "20"]
+        argv = [
+            sys.executable,
+            "-m",
+            "mixed_coord.cli",
+            "bag",
+            "replay",
+            str(short_bag),
+            "--rate",
+            "4",
+            "--topics",
+            "/tf",
+            "/markers",
+            "--namespace",
+            "fleet_r",
+            "--wait-for-subscribers",
+            "20",
+        ]
         with ChildProcess(argv, env=ros_env, name="replay") as rep:
             assert rep.wait(timeout_s=60) == 0, rep.describe()
             assert f"published {T + len(recorded['/markers'])} messages on 2 topics" in rep.stdout(), rep.describe()
@@ -67,8 +95,10 @@ def test_replay_republishes_tf_globally_and_markers_under_the_namespace(short_ru
     for (_, transforms), msg in zip(got["tf"], recorded["/tf"]):
         assert [(p, c, x, y) for p, c, x, y, *_ in transforms] == [
             (r.header.frame_id, r.child_frame_id, r.transform.translation.x, r.transform.translation.y)
-            for r in msg.transforms]
+            for r in msg.transforms
+        ]
     assert len(got["markers"]) == len(recorded["/markers"])
     for (_, arr), msg in zip(got["markers"], recorded["/markers"]):
         assert [(ns, i, x, y) for _, ns, i, _, _, _, x, y, *_ in arr] == [
-            (r.ns, r.id, r.pose.position.x, r.pose.position.y) for r in msg.markers]
+            (r.ns, r.id, r.pose.position.x, r.pose.position.y) for r in msg.markers
+        ]

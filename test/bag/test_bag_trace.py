@@ -11,9 +11,14 @@ from mixed_coord.bag.trace import delay_trace
 from mixed_coord.core.scenario import load_scenario
 from mixed_coord.sim.engine import simulate
 
-JITTERED = {"time.steps": 200, "perturbations": [], "communication.tau_s": 0.02,
-            "communication.jitter": {"kind": "uniform", "max_s": 0.04}, "communication.seed": 3,
-            "communication.loss": {"kind": "bernoulli", "p": 0.2}}
+JITTERED = {
+    "time.steps": 200,
+    "perturbations": [],
+    "communication.tau_s": 0.02,
+    "communication.jitter": {"kind": "uniform", "max_s": 0.04},
+    "communication.seed": 3,
+    "communication.loss": {"kind": "bernoulli", "p": 0.2},
+}
 
 
 def test_constant_delay_trace(short_run, short_bag):
@@ -34,7 +39,7 @@ def test_jittered_run_round_trips_and_its_trace_is_the_realisation(tmp_path):
     tr = delay_trace(bag)
     real = sc.channels.realisation
     for n, (r, s) in enumerate(sc.topology.links):
-        src = real.src[n, :sc.steps]
+        src = real.src[n, : sc.steps]
         held = sorted(set(src[src >= 0].tolist()))
         want = [(real.arrival[n, k] - k) * sc.ts_s for k in held]
         assert np.allclose(tr["links"][f"{r + 1}<-{s + 1}"], want, atol=1e-9)
@@ -42,18 +47,35 @@ def test_jittered_run_round_trips_and_its_trace_is_the_realisation(tmp_path):
 
 def test_trace_cli_writes_a_file_a_scenario_replays(tmp_path, short_bag):
     out = tmp_path / "trace.yaml"
-    p = subprocess.run([sys.executable, "-m", "mixed_coord.cli", "bag", "trace", str(short_bag), "--out", str(out)],
-                       capture_output=True, text=True, timeout=120)
+    p = subprocess.run(
+        [sys.executable, "-m", "mixed_coord.cli", "bag", "trace", str(short_bag), "--out", str(out)],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert p.returncode == 0, p.stderr
     assert "median 30.000 ms" in p.stdout
     data = yaml.safe_load(out.read_text())
     assert np.allclose(data["delays_s"], 0.03)
-    sc = load_scenario("paper", {"time.steps": 100, "perturbations": [], "communication.jitter": {"kind": "trace", "file": str(out)}})
+    sc = load_scenario(
+        "paper", {"time.steps": 100, "perturbations": [], "communication.jitter": {"kind": "trace", "file": str(out)}}
+    )
     assert sc.channels.random
     assert (sc.channels.realisation.arrival - np.arange(100) == 3).all()
-    bad = subprocess.run([sys.executable, "-m", "mixed_coord.cli", "run", "paper", "--set",
-                          f"communication.jitter={{kind: trace, file: {tmp_path / 'nope.yaml'}}}"],
-                         capture_output=True, text=True, timeout=120)
+    bad = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "mixed_coord.cli",
+            "run",
+            "paper",
+            "--set",
+            f"communication.jitter={{kind: trace, file: {tmp_path / 'nope.yaml'}}}",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert bad.returncode == 2 and "communication.jitter.file" in bad.stderr and "Traceback" not in bad.stderr
 
 
@@ -64,14 +86,27 @@ def test_per_link_trace_replays_each_links_own_delays(tmp_path):
     from mixed_coord.bag.trace import write_trace
 
     f = write_trace(tr, tmp_path / "t.yaml")
-    rp = load_scenario("paper", {"time.steps": 200, "perturbations": [], "communication.jitter": {
-        "kind": "trace", "file": str(f), "per_link": True, "order": "sample"}})
+    rp = load_scenario(
+        "paper",
+        {
+            "time.steps": 200,
+            "perturbations": [],
+            "communication.jitter": {"kind": "trace", "file": str(f), "per_link": True, "order": "sample"},
+        },
+    )
     real = rp.channels.realisation
     for n, (r, s) in enumerate(rp.topology.links):
         own = {int(round(x / 0.01)) for x in tr["links"][f"{r + 1}<-{s + 1}"]}
         assert set((real.arrival[n] - np.arange(200)).tolist()) <= own
-    ring = load_scenario("paper", {"time.steps": 50, "perturbations": [], "communication.topology": "ring",
-                                   "communication.jitter": {"kind": "trace", "file": str(f), "per_link": True}})
+    ring = load_scenario(
+        "paper",
+        {
+            "time.steps": 50,
+            "perturbations": [],
+            "communication.topology": "ring",
+            "communication.jitter": {"kind": "trace", "file": str(f), "per_link": True},
+        },
+    )
     assert ring.channels.random
     import pytest
 
@@ -80,5 +115,6 @@ def test_per_link_trace_replays_each_links_own_delays(tmp_path):
     f2 = tmp_path / "few.yaml"
     f2.write_text("delays_s: [0.01]\nlinks: {'1<-2': [0.01]}\n")
     with pytest.raises(ConfigError, match="no delays for link"):
-        load_scenario("paper", {"time.steps": 50, "communication.jitter": {"kind": "trace", "file": str(f2),
-                                                                           "per_link": True}})
+        load_scenario(
+            "paper", {"time.steps": 50, "communication.jitter": {"kind": "trace", "file": str(f2), "per_link": True}}
+        )

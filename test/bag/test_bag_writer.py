@@ -63,21 +63,41 @@ def installed_hash(msgtype):
     return hashes[msgtype]
 
 
-@pytest.mark.parametrize("msgtype", [
-    "mixed_coord_msgs/msg/TrackingError", "mixed_coord_msgs/msg/NeighbourErrors",
-    "mixed_coord_msgs/msg/FormationMetrics", "mixed_coord_msgs/msg/StepDone", "mixed_coord_msgs/msg/LinkStats",
-    "nav_msgs/msg/Odometry", "geometry_msgs/msg/Twist", "geometry_msgs/msg/PoseStamped",
-    "geometry_msgs/msg/Vector3Stamped", "rosgraph_msgs/msg/Clock", "std_msgs/msg/String",
-    "mixed_coord_msgs/msg/SampleRecord", "mixed_coord_msgs/msg/PlantState", "tf2_msgs/msg/TFMessage",
-    "visualization_msgs/msg/MarkerArray"])
+@pytest.mark.parametrize(
+    "msgtype",
+    [
+        "mixed_coord_msgs/msg/TrackingError",
+        "mixed_coord_msgs/msg/NeighbourErrors",
+        "mixed_coord_msgs/msg/FormationMetrics",
+        "mixed_coord_msgs/msg/StepDone",
+        "mixed_coord_msgs/msg/LinkStats",
+        "nav_msgs/msg/Odometry",
+        "geometry_msgs/msg/Twist",
+        "geometry_msgs/msg/PoseStamped",
+        "geometry_msgs/msg/Vector3Stamped",
+        "rosgraph_msgs/msg/Clock",
+        "std_msgs/msg/String",
+        "mixed_coord_msgs/msg/SampleRecord",
+        "mixed_coord_msgs/msg/PlantState",
+        "tf2_msgs/msg/TFMessage",
+        "visualization_msgs/msg/MarkerArray",
+    ],
+)
 def test_type_hash_equals_rosidl(msgtype):
     assert make_typestore().hash_rihs01(msgtype) == installed_hash(msgtype)
 
 
 def test_msg_dir_holds_every_interface():
     names = sorted(p.stem for p in msg_dir().glob("*.msg"))
-    assert names == ["FormationMetrics", "LinkStats", "NeighbourErrors", "PlantState", "SampleRecord", "StepDone",
-                     "TrackingError"]
+    assert names == [
+        "FormationMetrics",
+        "LinkStats",
+        "NeighbourErrors",
+        "PlantState",
+        "SampleRecord",
+        "StepDone",
+        "TrackingError",
+    ]
 
 
 # --- metadata.yaml -----------------------------------------------------------
@@ -116,18 +136,37 @@ def test_metadata_matches_rosbag2_jazzy_layout(tmp_path):
     bag = tmp_path / "run"
     with BagWriter(bag, custom_data={"mixed_coord.engine": "ros"}) as w:
         a = w.add_topic("/robot_2/odom", "nav_msgs/msg/Odometry", qos_profiles_yaml(depth=7))
-        b = w.add_topic("/mixed_coord/scenario", "std_msgs/msg/String",
-                        [{"reliability": "reliable", "durability": "transient_local", "depth": 1}])
-        w.write(b, bytes(w.typestore.serialize_cdr(w.typestore.types["std_msgs/msg/String"](data="x: 1"),
-                                                   "std_msgs/msg/String")), 0)
+        b = w.add_topic(
+            "/mixed_coord/scenario",
+            "std_msgs/msg/String",
+            [{"reliability": "reliable", "durability": "transient_local", "depth": 1}],
+        )
+        w.write(
+            b,
+            bytes(
+                w.typestore.serialize_cdr(w.typestore.types["std_msgs/msg/String"](data="x: 1"), "std_msgs/msg/String")
+            ),
+            0,
+        )
         w.set_custom_data("mixed_coord.status", "completed")
         assert w.add_topic("/robot_2/odom", "nav_msgs/msg/Odometry") is a
         with pytest.raises(ValueError, match="was added with type"):
             w.add_topic("/robot_2/odom", TWIST)
     meta = read_meta(bag)
-    assert set(meta) == {"version", "storage_identifier", "duration", "starting_time", "message_count",
-                         "topics_with_message_count", "compression_format", "compression_mode",
-                         "relative_file_paths", "files", "custom_data", "ros_distro"}
+    assert set(meta) == {
+        "version",
+        "storage_identifier",
+        "duration",
+        "starting_time",
+        "message_count",
+        "topics_with_message_count",
+        "compression_format",
+        "compression_mode",
+        "relative_file_paths",
+        "files",
+        "custom_data",
+        "ros_distro",
+    }
     assert meta["custom_data"] == {"mixed_coord.engine": "ros", "mixed_coord.status": "completed"}
     assert meta["ros_distro"] == "jazzy" and meta["compression_mode"] == ""
     odom, scen = meta["topics_with_message_count"]
@@ -139,8 +178,14 @@ def test_metadata_matches_rosbag2_jazzy_layout(tmp_path):
     prof = scen["topic_metadata"]["offered_qos_profiles"][0]
     assert (prof["durability"], prof["depth"], prof["history"]) == ("transient_local", 1, "keep_last")
     assert prof["deadline"] == {"sec": 9223372036, "nsec": 854775807}
-    assert meta["files"] == [{"path": "run_0.mcap", "starting_time": {"nanoseconds_since_epoch": 0},
-                              "duration": {"nanoseconds": 0}, "message_count": 1}]
+    assert meta["files"] == [
+        {
+            "path": "run_0.mcap",
+            "starting_time": {"nanoseconds_since_epoch": 0},
+            "duration": {"nanoseconds": 0},
+            "message_count": 1,
+        }
+    ]
 
 
 def test_rosbags_and_mcap_read_the_writer_bag(tmp_path):
@@ -339,9 +384,11 @@ def test_threads_may_share_a_writer(tmp_path):
 def test_bag_modules_but_replay_import_no_rclpy():
     import subprocess
 
-    code = ("import sys, mixed_coord.bag.types, mixed_coord.bag.writer, mixed_coord.bag.reader, "
-            "mixed_coord.bag.convert, mixed_coord.bag.analyze, mixed_coord.bag.replay, mixed_coord.commands.bag; "
-            "bad = sorted(m for m in sys.modules if m.split('.')[0] in ('rclpy', 'matplotlib')); "
-            "print(bad); sys.exit(1 if bad else 0)")
+    code = (
+        "import sys, mixed_coord.bag.types, mixed_coord.bag.writer, mixed_coord.bag.reader, "
+        "mixed_coord.bag.convert, mixed_coord.bag.analyze, mixed_coord.bag.replay, mixed_coord.commands.bag; "
+        "bad = sorted(m for m in sys.modules if m.split('.')[0] in ('rclpy', 'matplotlib')); "
+        "print(bad); sys.exit(1 if bad else 0)"
+    )
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
     assert proc.returncode == 0, proc.stdout + proc.stderr

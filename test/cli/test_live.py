@@ -50,8 +50,18 @@ def bag_records(bag):
 
 
 def start_view(bag, info: Path, *args) -> ChildProcess:
-    argv = [sys.executable, "-m", "mixed_coord.cli", "view", str(bag), "--port", "0", "--info-file", str(info),
-            *map(str, args)]
+    argv = [
+        sys.executable,
+        "-m",
+        "mixed_coord.cli",
+        "view",
+        str(bag),
+        "--port",
+        "0",
+        "--info-file",
+        str(info),
+        *map(str, args),
+    ]
     return ChildProcess(argv, env=None, name="view")
 
 
@@ -59,8 +69,9 @@ def connect(child: ChildProcess, info: Path) -> tuple:
     assert wait_until(info.is_file, 60), child.describe()
     doc = json.loads(info.read_text())
     client = FoxgloveClient(doc["url"])
-    assert client.wait_for(lambda: client.server_info is not None and client.channel(ODOM) is not None, 10), \
+    assert client.wait_for(lambda: client.server_info is not None and client.channel(ODOM) is not None, 10), (
         child.describe()
+    )
     return client, doc
 
 
@@ -87,8 +98,10 @@ def test_view_serves_a_bag_with_its_own_schemas_and_playback_controls(bag, tmp_p
             si = c.server_info
             assert {"playbackControl", "time"} <= set(si["capabilities"])
             end_ns = STEPS * TS_NS
-            assert (si["dataStartTime"], si["dataEndTime"]) == ({"sec": 0, "nsec": 0},
-                                                                 {"sec": end_ns // 10**9, "nsec": end_ns % 10**9})
+            assert (si["dataStartTime"], si["dataEndTime"]) == (
+                {"sec": 0, "nsec": 0},
+                {"sec": end_ns // 10**9, "nsec": end_ns % 10**9},
+            )
             # one channel per topic, with the bag's own schema record
             assert sorted(ch["topic"] for ch in c.channels.values()) == sorted(schemas)
             for ch in c.channels.values():
@@ -97,8 +110,9 @@ def test_view_serves_a_bag_with_its_own_schemas_and_playback_controls(bag, tmp_p
             assert c.channel(ODOM)["schemaName"] == "nav_msgs/msg/Odometry"
 
             c.subscribe([ODOM, METRICS])  # playback starts with the first subscription
-            assert c.wait_for(lambda: len(c.messages[ODOM]) >= 20 and len(c.messages[METRICS]) >= 20, 20), \
+            assert c.wait_for(lambda: len(c.messages[ODOM]) >= 20 and len(c.messages[METRICS]) >= 20, 20), (
                 child.describe()
+            )
             assert c.states and c.states[0]["status"] == "Playing"
             for topic in (ODOM, METRICS):
                 for t, payload in c.messages[topic]:
@@ -128,8 +142,9 @@ def test_view_serves_a_bag_with_its_own_schemas_and_playback_controls(bag, tmp_p
             assert s["status"] == "Playing" and s["did_seek"] and s["speed"] == 4.0
             assert seek <= s["current_time"] < seek + 200 * TS_NS
             # the Ended state comes on the server's control queue, the data on its data queue: wait for both
-            assert c.wait_for(lambda: any(x["status"] == "Ended" for x in c.states)
-                              and c.messages[ODOM][-1][0] == end_ns, 10), c.states
+            assert c.wait_for(
+                lambda: any(x["status"] == "Ended" for x in c.states) and c.messages[ODOM][-1][0] == end_ns, 10
+            ), c.states
             after = [t for t, _ in c.messages[ODOM][n:]]
             assert after and min(after) >= seek and after[0] <= seek + 300 * TS_NS and max(after) == end_ns
             assert c.times and max(c.times) == end_ns  # the time capability: the playback clock reached the end
@@ -180,8 +195,9 @@ def test_without_foxglove_view_and_launch_live_exit_2_with_one_line(bag, tmp_pat
     out = tmp_path / "run"
     assert main(["launch", "paper", "--live", "--out", str(out)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and err[0].startswith("mixed-coord: error: --live needs the optional package "
-                                               "foxglove-sdk"), err
+    assert len(err) == 1 and err[0].startswith("mixed-coord: error: --live needs the optional package foxglove-sdk"), (
+        err
+    )
     assert not out.exists()  # nothing was written or started
 
 
@@ -302,8 +318,12 @@ def test_view_streams_tf_and_markers_and_the_layout_shows_them(bag, tmp_path):
         c, _ = connect(child, info)
         with c:
             c.subscribe(["/tf", *markers, ODOM])
-            assert c.wait_for(lambda: len(c.messages["/tf"]) >= 5 and all(len(c.messages[m]) >= 2 for m in markers)
-                              and c.messages[ODOM], 20), child.describe()
+            assert c.wait_for(
+                lambda: (
+                    len(c.messages["/tf"]) >= 5 and all(len(c.messages[m]) >= 2 for m in markers) and c.messages[ODOM]
+                ),
+                20,
+            ), child.describe()
             assert_tf_and_markers(c, markers, exact_odom=True)
     finally:
         child.close()
@@ -319,7 +339,8 @@ def test_launch_live_on_a_busy_port_exits_2_before_any_node_starts(tmp_path, cap
         assert main(["launch", "paper", "--live", "--port", str(port), "--out", str(out)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1, err
-    assert err[0].startswith(f"mixed-coord: error: --port: invalid value '127.0.0.1:{port}'; the live view cannot "
-                             f"listen on 127.0.0.1:{port}"), err
+    assert err[0].startswith(
+        f"mixed-coord: error: --port: invalid value '127.0.0.1:{port}'; the live view cannot listen on 127.0.0.1:{port}"
+    ), err
     assert "Address already in use" in err[0]
     assert not (out / "graph.json").exists() and not (out / "bag").exists()  # no node was started

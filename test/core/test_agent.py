@@ -13,8 +13,12 @@ from mixed_coord.core.scenario import load_scenario
 
 
 def sc(**over):
-    base = {"time.steps": 300, "perturbations": [], "robots.types": "o-u-m-c",
-            "reference.formation": {"kind": "line", "spacing_m": 0.5}}
+    base = {
+        "time.steps": 300,
+        "perturbations": [],
+        "robots.types": "o-u-m-c",
+        "reference.formation": {"kind": "line", "spacing_m": 0.5},
+    }
     base.update({k.replace("__", "."): v for k, v in over.items()})
     return load_scenario("paper", base)
 
@@ -40,26 +44,51 @@ def array_command(s, i: int, k: int, q, e, received: dict, prev):
     c = tuple(np.zeros(1) + x for x in c)
     ref = s.reference
     r = (ref.v_ref[k, i], ref.omega_ref[k, i], *ref.qdot_ref[k, i])
-    inp = step.command(model, tuple(a1(x) for x in e), tuple(a1(x) for x in r), s.law_gains(i), c, th,
-                       np.array([s.omni_injection == "wheel"]), tuple(a1(p) for p in prev), s.ts_s, mo.has_limits)
+    inp = step.command(
+        model,
+        tuple(a1(x) for x in e),
+        tuple(a1(x) for x in r),
+        s.law_gains(i),
+        c,
+        th,
+        np.array([s.omni_injection == "wheel"]),
+        tuple(a1(p) for p in prev),
+        s.ts_s,
+        mo.has_limits,
+    )
     twist = model.twist_of(inp)
-    return ([float(np.asarray(x)[0]) for x in inp], [float(np.broadcast_to(x, (1,))[0]) for x in twist],
-            [float(x[0]) for x in c])
+    return (
+        [float(np.asarray(x)[0]) for x in inp],
+        [float(np.broadcast_to(x, (1,))[0]) for x in twist],
+        [float(x[0]) for x in c],
+    )
 
 
-LIMITS = {"models.unicycle.v_max_mps": 0.3, "models.unicycle.omega_max_radps": 1.0,
-          "models.unicycle.wheel_speed_max_radps": 8.0, "models.omni3.wheel_speed_max_mps": 0.25,
-          "models.mecanum.wheel_speed_max_radps": 6.0, "models.carlike.v_max_mps": 0.3,
-          "models.carlike.steering_rate_max_radps": 2.0}
+LIMITS = {
+    "models.unicycle.v_max_mps": 0.3,
+    "models.unicycle.omega_max_radps": 1.0,
+    "models.unicycle.wheel_speed_max_radps": 8.0,
+    "models.omni3.wheel_speed_max_mps": 0.25,
+    "models.mecanum.wheel_speed_max_radps": 6.0,
+    "models.carlike.v_max_mps": 0.3,
+    "models.carlike.steering_rate_max_radps": 2.0,
+}
 
 
-@pytest.mark.parametrize("over", [
-    {},
-    {"coupling.law": "consensus", "coupling.sharing": "world-frame"},
-    {"coupling.law": "consensus-saturated", "robots.types": "o-u-o-u", "coupling.omni_injection": "wheel",
-     **LIMITS},
-    {"coupling.law": "consensus-saturated", **LIMITS},
-])
+@pytest.mark.parametrize(
+    "over",
+    [
+        {},
+        {"coupling.law": "consensus", "coupling.sharing": "world-frame"},
+        {
+            "coupling.law": "consensus-saturated",
+            "robots.types": "o-u-o-u",
+            "coupling.omni_injection": "wheel",
+            **LIMITS,
+        },
+        {"coupling.law": "consensus-saturated", **LIMITS},
+    ],
+)
 def test_agent_equals_the_step_on_arrays(over):
     s = sc(**over)
     rng = np.random.default_rng(3)
@@ -84,7 +113,7 @@ def test_agent_equals_the_step_on_arrays(over):
 
 def test_world_frame_sharing_rotates():
     s = sc(**{"coupling.sharing": "world-frame"})
-    a = RobotAgent(s, 1)   # a unicycle
+    a = RobotAgent(s, 1)  # a unicycle
     assert a.body
     e = a.measure(0)
     c, sn = math.cos(a.q[2]), math.sin(a.q[2])
@@ -96,8 +125,12 @@ def test_world_frame_sharing_rotates():
 
 
 def test_perturbations_fix_the_command_and_push():
-    s = sc(perturbations=[{"kind": "drive-away", "robot": 2, "start_step": 5, "stop_step": 10, "twist": [0.5, 0.0, 0.1]},
-                          {"kind": "push", "robot": 1, "start_step": 5, "stop_step": 10, "velocity_mps": [0.3, -0.2]}])
+    s = sc(
+        perturbations=[
+            {"kind": "drive-away", "robot": 2, "start_step": 5, "stop_step": 10, "twist": [0.5, 0.0, 0.1]},
+            {"kind": "push", "robot": 1, "start_step": 5, "stop_step": 10, "velocity_mps": [0.3, -0.2]},
+        ]
+    )
     a, b = RobotAgent(s, 1), RobotAgent(s, 0)
     cmd = a.command(5, a.measure(5), {})
     assert isinstance(cmd, Command) and cmd.twist == (0.5, 0.0, 0.1) and cmd.coupling == (0.0, 0.0)

@@ -8,7 +8,6 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from integrators import rk4
-
 from mixed_coord.core import step
 from mixed_coord.core.agent import RobotAgent
 from mixed_coord.core.errors import ConfigError
@@ -62,11 +61,18 @@ def test_steering_angle_rate_and_speed_limits():
     v, d = car.limit((-2.0, -0.9), (0.0, -0.49), h)
     assert v == -1.0 and d == -0.5
     # through the agent, a step command is ramped at the rate limit over successive samples
-    s = load_scenario("paper", {"robots.types": "c-c-c-c", "time.steps": 50, "perturbations": [],
-                                "models.carlike.steering_rate_max_radps": 0.5,
-                                "reference.formation": {"kind": "line", "spacing_m": 0.5}})
+    s = load_scenario(
+        "paper",
+        {
+            "robots.types": "c-c-c-c",
+            "time.steps": 50,
+            "perturbations": [],
+            "models.carlike.steering_rate_max_radps": 0.5,
+            "reference.formation": {"kind": "line", "spacing_m": 0.5},
+        },
+    )
     a = RobotAgent(s, 0)
-    a.q = (a.q[0], a.q[1] + 0.3, a.q[2])       # a large lateral error: the law asks for a sharp turn
+    a.q = (a.q[0], a.q[1] + 0.3, a.q[2])  # a large lateral error: the law asks for a sharp turn
     ds = []
     for k in range(5):
         cmd = a.command(k, a.measure(k), {})
@@ -78,8 +84,10 @@ def test_steering_angle_rate_and_speed_limits():
 
 def test_a_reference_too_sharp_for_the_steering_is_refused_naming_robot_and_time():
     with pytest.raises(ConfigError) as exc:
-        load_scenario("paper", {"robots.types": "u-c-u-u", "models.carlike.steering_max_rad": 0.1,
-                                "models.carlike.wheelbase_m": 0.5})
+        load_scenario(
+            "paper",
+            {"robots.types": "u-c-u-u", "models.carlike.steering_max_rad": 0.1, "models.carlike.wheelbase_m": 0.5},
+        )
     msg = str(exc.value)
     assert exc.value.field == "reference" and "robot 2 is car-like" in msg and "at t = " in msg
     assert "exceeds tan(steering_max_rad)/wheelbase_m = 0.2007 1/m" in msg
@@ -87,16 +95,26 @@ def test_a_reference_too_sharp_for_the_steering_is_refused_naming_robot_and_time
 
 def test_a_drive_away_twist_the_car_cannot_produce_is_refused():
     with pytest.raises(ConfigError) as exc:
-        load_scenario("paper", {"robots.types": "u-c-u-u", "perturbations": [
-            {"kind": "drive-away", "robot": 2, "start_step": 10, "stop_step": 20, "twist": [0.0, 0.0, 1.0]}]})
+        load_scenario(
+            "paper",
+            {
+                "robots.types": "u-c-u-u",
+                "perturbations": [
+                    {"kind": "drive-away", "robot": 2, "start_step": 10, "stop_step": 20, "twist": [0.0, 0.0, 1.0]}
+                ],
+            },
+        )
     assert exc.value.field == "perturbations[0].twist" and "robot 2 is a carlike" in str(exc.value)
 
 
-@pytest.mark.parametrize("key,value,msg", [
-    ("steering_max_rad", 1.6, "must be an angle in (0, pi/2) rad"),
-    ("wheelbase_m", 0.0, "must be a finite number > 0"),
-    ("steering_rate_max_radps", -1.0, "must be a finite number > 0 or null (no limit)"),
-])
+@pytest.mark.parametrize(
+    "key,value,msg",
+    [
+        ("steering_max_rad", 1.6, "must be an angle in (0, pi/2) rad"),
+        ("wheelbase_m", 0.0, "must be a finite number > 0"),
+        ("steering_rate_max_radps", -1.0, "must be a finite number > 0 or null (no limit)"),
+    ],
+)
 def test_bad_parameters_are_refused_naming_the_field(key, value, msg):
     with pytest.raises(ConfigError) as exc:
         load_scenario("paper", {"robots.types": "c-u-u-c", f"models.carlike.{key}": value})

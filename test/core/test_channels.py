@@ -34,8 +34,9 @@ def test_constant_channel_is_the_constant_delay():
 def test_same_seed_same_realisation_other_seed_other():
     a = sc(communication__jitter=JIT, communication__loss={"kind": "bernoulli", "p": 0.2}).channels.realisation
     b = sc(communication__jitter=JIT, communication__loss={"kind": "bernoulli", "p": 0.2}).channels.realisation
-    c = sc(communication__jitter=JIT, communication__loss={"kind": "bernoulli", "p": 0.2},
-           communication__seed=1).channels.realisation
+    c = sc(
+        communication__jitter=JIT, communication__loss={"kind": "bernoulli", "p": 0.2}, communication__seed=1
+    ).channels.realisation
     assert np.array_equal(a.arrival, b.arrival) and np.array_equal(a.src, b.src)
     assert not np.array_equal(a.arrival, c.arrival)
     # links differ from each other (each has its own spawned stream)
@@ -89,8 +90,9 @@ def test_held_source_is_the_newest_arrived_sample():
 
 
 def test_held_table_equals_the_delay_line_and_inbox():
-    s = sc(communication__jitter=JIT, communication__loss={"kind": "gilbert-elliott", "p_good_bad": 0.1,
-                                                           "p_bad_good": 0.3})
+    s = sc(
+        communication__jitter=JIT, communication__loss={"kind": "gilbert-elliott", "p_good_bad": 0.1, "p_bad_good": 0.3}
+    )
     r = s.channels.realisation
     line = DelayLine(s.topology.links, s.link_delay_steps, arrivals=r.arrival)
     boxes = [Inbox(s.topology.neighbours(i)) for i in range(s.m)]
@@ -123,16 +125,19 @@ def test_stale_policies():
     assert np.array_equal(p.held_values(200, box)[2], [0.1, 0.2])
 
 
-@pytest.mark.parametrize("over, field", [
-    ({"communication.jitter": {"kind": "gaussian"}}, "communication.jitter.kind"),
-    ({"communication.jitter": {"kind": "uniform"}}, "communication.jitter"),
-    ({"communication.loss": {"kind": "bernoulli", "p": 1.5}}, "communication.loss.p"),
-    ({"communication.stale": {"policy": "drop-after-age"}}, "communication.stale.max_age_s"),
-    ({"communication.reordering": "yes"}, "communication.reordering"),
-    ({"communication.link_channels": [{"between": [1, 9], "loss": None}]}, "communication.link_channels[0]"),
-    ({"communication.jitter": {"kind": "trace", "delays_s": []}}, "communication.jitter.delays_s"),
-    ({"coupling.saturation_m": 0.0}, "coupling.saturation_m"),
-])
+@pytest.mark.parametrize(
+    "over, field",
+    [
+        ({"communication.jitter": {"kind": "gaussian"}}, "communication.jitter.kind"),
+        ({"communication.jitter": {"kind": "uniform"}}, "communication.jitter"),
+        ({"communication.loss": {"kind": "bernoulli", "p": 1.5}}, "communication.loss.p"),
+        ({"communication.stale": {"policy": "drop-after-age"}}, "communication.stale.max_age_s"),
+        ({"communication.reordering": "yes"}, "communication.reordering"),
+        ({"communication.link_channels": [{"between": [1, 9], "loss": None}]}, "communication.link_channels[0]"),
+        ({"communication.jitter": {"kind": "trace", "delays_s": []}}, "communication.jitter.delays_s"),
+        ({"coupling.saturation_m": 0.0}, "coupling.saturation_m"),
+    ],
+)
 def test_bad_channel_fields_are_named(over, field):
     with pytest.raises(ConfigError) as exc:
         load_scenario("paper", over)

@@ -14,8 +14,8 @@ def test_delay_samples_is_a_robust_ceiling():
     assert delay_samples(0.005, 0.01) == 1
     assert delay_samples(1e-12, 0.01) == 1
     assert delay_samples(0.01, 0.01) == 1
-    assert delay_samples(0.03, 0.01) == 3       # 0.03 / 0.01 = 2.9999999999999996
-    assert delay_samples(0.07, 0.01) == 7       # 0.07 / 0.01 = 7.000000000000001
+    assert delay_samples(0.03, 0.01) == 3  # 0.03 / 0.01 = 2.9999999999999996
+    assert delay_samples(0.07, 0.01) == 7  # 0.07 / 0.01 = 7.000000000000001
     assert delay_samples(0.0301, 0.01) == 4
     with pytest.raises(ConfigError, match="tau_s"):
         delay_samples(-0.01, 0.01)
@@ -36,7 +36,7 @@ def test_delay_line_releases_at_arrival_and_inbox_keeps_newest():
                 box.offer(1, ks, val)
         held = box.latest(1)
         if k < 2:
-            assert held is None          # nothing yet: no coupling term
+            assert held is None  # nothing yet: no coupling term
         else:
             assert held == (k - 2, f"v{k - 2}")
     # Reordered (jittered) messages: the newest by sample index wins, older ones are dropped.
@@ -61,7 +61,7 @@ def test_inbox_rejects_strangers_and_duplicates():
 
 def _received_against_sent(r, d_per_link):
     shared = r.e[:, :, :2]  # as-measured sharing sends (e_x, e_y)
-    for n, (recv, send) in enumerate(r.links):
+    for n, (_recv, send) in enumerate(r.links):
         d = d_per_link[n]
         for k in range(r.received.shape[0]):
             got = r.received[k, n]
@@ -73,16 +73,23 @@ def _received_against_sent(r, d_per_link):
 
 @pytest.mark.parametrize("tau, d", [(0.0, 0), (0.005, 1), (0.03, 3)])
 def test_engine_uses_the_sample_k_minus_d(tau, d):
-    sc = load_scenario("paper", {"communication.tau_s": tau, "time.steps": 60, "communication.topology": "ring",
-                                 "perturbations": []})
+    sc = load_scenario(
+        "paper", {"communication.tau_s": tau, "time.steps": 60, "communication.topology": "ring", "perturbations": []}
+    )
     r = simulate(sc)
     _received_against_sent(r, [d] * len(r.links))
 
 
 def test_per_link_delays():
-    sc = load_scenario("paper", {"time.steps": 40, "communication.topology": "path", "perturbations": [],
-                                 "communication.link_tau_s": [{"between": [1, 2], "tau_s": 0.05},
-                                                              {"to": 3, "from": 2, "tau_s": 0.02}]})
+    sc = load_scenario(
+        "paper",
+        {
+            "time.steps": 40,
+            "communication.topology": "path",
+            "perturbations": [],
+            "communication.link_tau_s": [{"between": [1, 2], "tau_s": 0.05}, {"to": 3, "from": 2, "tau_s": 0.02}],
+        },
+    )
     r = simulate(sc)
     links = [tuple(x) for x in r.links]
     want = {(0, 1): 5, (1, 0): 5, (2, 1): 2, (1, 2): 0, (2, 3): 0, (3, 2): 0}

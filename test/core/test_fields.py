@@ -43,11 +43,13 @@ def test_defaults_are_the_declared_ones_in_file_order():
     assert tuple(DEFAULTS) == SECTIONS
     for path, f in FIELDS.items():
         assert lookup(DEFAULTS, path) == f.default, path
+
     # every key of the normalised paper scenario is a declared field (or inside one)
     def leaves(d, prefix=""):
         for k, v in d.items():
             p = f"{prefix}.{k}" if prefix else k
             yield from (leaves(v, p) if isinstance(v, dict) and p not in FIELDS else [p])
+
     for p in leaves(load_scenario("paper").data):
         assert any(p == f or p.startswith(f + ".") for f in FIELDS), p
 
@@ -90,14 +92,17 @@ def test_param_docs_reads_numpy_parameters():
     assert param_docs(C) == {"a_m": "The a (m).", "b_s": "b_s, c_s: Two times.", "c_s": "b_s, c_s: Two times.", "d": ""}
 
 
-@pytest.mark.parametrize("raw, field", [
-    # checks run in declaration order: the time and the models before the initial offsets and headings
-    ({"time": {"ts_s": -1}, "robots": {"initial_offsets_m": [[0, 0]]}}, "time.ts_s"),
-    ({"models": {"omni3": {"L_m": -1}}, "robots": {"initial_heading": "x"}}, "models.omni3.L_m"),
-    # unknown keys anywhere before any value; the version before both
-    ({"time": {"ts_s": -1}, "gains": {"omni": {"k_th": 1}}}, "gains.omni.k_th"),
-    ({"schema_version": 2, "time": {"x": 1}}, "schema_version"),
-])
+@pytest.mark.parametrize(
+    "raw, field",
+    [
+        # checks run in declaration order: the time and the models before the initial offsets and headings
+        ({"time": {"ts_s": -1}, "robots": {"initial_offsets_m": [[0, 0]]}}, "time.ts_s"),
+        ({"models": {"omni3": {"L_m": -1}}, "robots": {"initial_heading": "x"}}, "models.omni3.L_m"),
+        # unknown keys anywhere before any value; the version before both
+        ({"time": {"ts_s": -1}, "gains": {"omni": {"k_th": 1}}}, "gains.omni.k_th"),
+        ({"schema_version": 2, "time": {"x": 1}}, "schema_version"),
+    ],
+)
 def test_several_mistakes_report_the_first_checked(raw, field):
     with pytest.raises(ConfigError) as exc:
         scenario_from_dict(raw)

@@ -11,30 +11,30 @@ from mixed_coord.core.io import ConfigLoader, load_yaml, read_yaml
 # (text, expected value): the YAML 1.2 core-schema float forms, hand-evaluated, and
 # the forms whose reading stays as SafeLoader's (YAML 1.1) today.
 TABLE = [
-    ("1e6", 1000000.0),        # YAML 1.2: a float (1.1: the string '1e6')
+    ("1e6", 1000000.0),  # YAML 1.2: a float (1.1: the string '1e6')
     ("5e-3", 0.005),
     ("-2E+3", -2000.0),
     ("+1e+2", 100.0),
     ("2e0", 2.0),
-    ("1.0e5", 100000.0),       # 1.1 needs a sign in the exponent
-    ("-.5", -0.5),             # 1.1 allows no sign before '.5'
+    ("1.0e5", 100000.0),  # 1.1 needs a sign in the exponent
+    ("-.5", -0.5),  # 1.1 allows no sign before '.5'
     (".5", 0.5),
     ("1.", 1.0),
     ("0.005", 0.005),
     ("-.inf", -math.inf),
     (".Inf", math.inf),
-    ("1_000", 1000),           # kept from YAML 1.1 (1.2 reads a string): an int, as today
-    ("1_000.5", 1000.5),       # kept from YAML 1.1, as today
-    ("0x1F", 31),              # an int, as today
-    ("12", 12),                # ints stay ints
+    ("1_000", 1000),  # kept from YAML 1.1 (1.2 reads a string): an int, as today
+    ("1_000.5", 1000.5),  # kept from YAML 1.1, as today
+    ("0x1F", 31),  # an int, as today
+    ("12", 12),  # ints stay ints
     ("-7", -7),
-    ("089", "089"),            # neither a 1.1 int nor a float: a string, as today
+    ("089", "089"),  # neither a 1.1 int nor a float: a string, as today
     ("e5", "e5"),
     ("1e", "1e"),
     ("1.5.2", "1.5.2"),
     ("1 e6", "1 e6"),
-    ("'5e-3'", "5e-3"),        # quoted: a string
-    ("yes", True),             # booleans are YAML 1.1's, as today
+    ("'5e-3'", "5e-3"),  # quoted: a string
+    ("yes", True),  # booleans are YAML 1.1's, as today
     ("none", "none"),
     ("~", None),
 ]
@@ -79,8 +79,13 @@ def test_jsonable_pins_the_one_rule_for_non_finite_numbers_numpy_and_containers(
     assert jsonable(np.float64("-inf")) == "-inf" and jsonable(np.float32("inf")) == "inf"
     assert jsonable(np.float64("nan")) is None and jsonable(1.5) == 1.5 and jsonable(-0.0) == 0.0
     # numpy scalars become the Python types, arrays nested lists (with the rule inside)
-    for value, want in [(np.int64(3), 3), (np.int8(-2), -2), (np.float32(0.5), 0.5), (np.bool_(True), True),
-                        (np.bool_(False), False)]:
+    for value, want in [
+        (np.int64(3), 3),
+        (np.int8(-2), -2),
+        (np.float32(0.5), 0.5),
+        (np.bool_(True), True),
+        (np.bool_(False), False),
+    ]:
         got = jsonable(value)
         assert got == want and type(got) is type(want), (value, got)
     assert jsonable(np.array([[1.0, -np.inf], [np.nan, np.inf]])) == [[1.0, "-inf"], [None, "inf"]]
@@ -92,10 +97,15 @@ def test_jsonable_pins_the_one_rule_for_non_finite_numbers_numpy_and_containers(
         x: float
         tags: tuple
 
-    data = {"a": (1, -math.inf), 2: True, "s": "inf", "n": None, "p": Point(math.inf, ("u", np.int64(1))),
-            "_private": [math.nan]}
-    want = {"a": [1, "-inf"], "2": True, "s": "inf", "n": None, "p": {"x": "inf", "tags": ["u", 1]},
-            "_private": [None]}
+    data = {
+        "a": (1, -math.inf),
+        2: True,
+        "s": "inf",
+        "n": None,
+        "p": Point(math.inf, ("u", np.int64(1))),
+        "_private": [math.nan],
+    }
+    want = {"a": [1, "-inf"], "2": True, "s": "inf", "n": None, "p": {"x": "inf", "tags": ["u", 1]}, "_private": [None]}
     assert jsonable(data) == want
     json.dumps(jsonable(data), allow_nan=False)  # plain JSON: no NaN / Infinity tokens
     # skip_private leaves out "_" keys at every depth (mixed-coord analyze's plotting series)

@@ -68,8 +68,12 @@ def test_unicycle_law_is_feedforward_at_zero_error_and_matches_eq4():
     assert math.isclose(w, 0.1 + 100 * 0.2 * -0.02 * math.sin(0.3) / 0.3 + 0.5 * 0.3 - 0.2, rel_tol=1e-14)
 
 
-@given(st.floats(-7, 7), arrays(float, 3, elements=small), arrays(float, 3, elements=small),
-       arrays(float, 2, elements=small))
+@given(
+    st.floats(-7, 7),
+    arrays(float, 3, elements=small),
+    arrays(float, 3, elements=small),
+    arrays(float, 2, elements=small),
+)
 @settings(max_examples=40)
 def test_omni_law_task_space_gives_the_commanded_world_velocity(theta, e, qdot, c):
     model = OmniWheel3(L_m=0.2)
@@ -107,8 +111,9 @@ def test_consensus_couplings_hand_values_bound_and_first_order():
     big = consensus_saturated_coupling(np.array([100.0, -100.0]), np.zeros(2), k, 0.1)
     assert np.all(np.abs(big) <= k * 0.1) and np.allclose(np.abs(big), k * 0.1)
     small = np.array([1e-6, -2e-6])
-    assert np.allclose(consensus_saturated_coupling(small, np.zeros(2), k, 0.1), consensus_coupling(small, 0, k),
-                       rtol=1e-9)
+    assert np.allclose(
+        consensus_saturated_coupling(small, np.zeros(2), k, 0.1), consensus_coupling(small, 0, k), rtol=1e-9
+    )
 
 
 def test_consensus_is_zero_on_agreement_and_pulls_towards_the_neighbour():

@@ -16,8 +16,9 @@ from mixed_coord.core.scenario import load_scenario
 
 @pytest.fixture(scope="module")
 def sc():
-    return load_scenario("paper", {"time.steps": 50, "perturbations": [], "robots.types": "u-o-m-c",
-                                   "communication.topology": "ring"})
+    return load_scenario(
+        "paper", {"time.steps": 50, "perturbations": [], "robots.types": "u-o-m-c", "communication.topology": "ring"}
+    )
 
 
 def test_frames_and_transforms_of_a_fleet():
@@ -28,31 +29,42 @@ def test_frames_and_transforms_of_a_fleet():
     assert ref == ["fleet_a/robot_1/reference", "fleet_a/robot_2/reference"]
     assert mk.robot_frames(1) == (["robot_1/base_link"], ["robot_1/reference"])
     tfs = mk.transforms(q, qr, body, ref)
-    assert [(t.parent, t.child) for t in tfs] == [("map", body[0]), ("map", body[1]), ("map", ref[0]),
-                                                  ("map", ref[1])]
+    assert [(t.parent, t.child) for t in tfs] == [("map", body[0]), ("map", body[1]), ("map", ref[0]), ("map", ref[1])]
     assert [(t.x, t.y, t.theta) for t in tfs] == q + qr
     # robot 2's poses come in its driver's odometry frame: map -> odom (identity), odom -> base_link
     tfs = mk.transforms(q, qr, body, ref, pose_frames=["map", "fleet_a/robot_2/odom"])
-    assert [(t.parent, t.child) for t in tfs] == [("map", body[0]), ("map", "fleet_a/robot_2/odom"),
-                                                  ("fleet_a/robot_2/odom", body[1]), ("map", ref[0]), ("map", ref[1])]
+    assert [(t.parent, t.child) for t in tfs] == [
+        ("map", body[0]),
+        ("map", "fleet_a/robot_2/odom"),
+        ("fleet_a/robot_2/odom", body[1]),
+        ("map", ref[0]),
+        ("map", ref[1]),
+    ]
     assert tfs[1][2:] == (0.0, 0.0, 0.0) and tfs[2][2:] == q[1]
     live = mk.transforms(q, qr, body, ref, pose_frames=["map", "fleet_a/robot_2/odom"], driver_edges=False)
-    assert [(t.parent, t.child) for t in live] == [("map", body[0]), ("map", "fleet_a/robot_2/odom"),
-                                                   ("map", ref[0]), ("map", ref[1])]
+    assert [(t.parent, t.child) for t in live] == [
+        ("map", body[0]),
+        ("map", "fleet_a/robot_2/odom"),
+        ("map", ref[0]),
+        ("map", ref[1]),
+    ]
 
 
-@pytest.mark.parametrize("k,held,delay,policy,max_age,want", [
-    (10, -1, 0, "hold", None, mk.LOST),              # nothing held yet
-    (10, 10, 0, "hold", None, mk.FRESH),             # this very sample
-    (10, 9, 0, "hold", None, mk.DELAYED),            # d + 1 (the slack)
-    (10, 8, 0, "hold", None, mk.STALE),
-    (10, 7, 3, "hold", None, mk.DELAYED),            # d = 3: exactly the nominal delay
-    (10, 6, 3, "hold", None, mk.DELAYED),            # d + 1
-    (10, 5, 3, "hold", None, mk.STALE),              # d + 2
-    (10, 5, 3, "drop-after-age", 5, mk.STALE),       # age 5 <= max_age: kept, but stale
-    (10, 4, 3, "drop-after-age", 5, mk.LOST),        # age 6 > max_age: the policy drops it
-    (10, 4, 3, "predict", None, mk.STALE),
-])
+@pytest.mark.parametrize(
+    "k,held,delay,policy,max_age,want",
+    [
+        (10, -1, 0, "hold", None, mk.LOST),  # nothing held yet
+        (10, 10, 0, "hold", None, mk.FRESH),  # this very sample
+        (10, 9, 0, "hold", None, mk.DELAYED),  # d + 1 (the slack)
+        (10, 8, 0, "hold", None, mk.STALE),
+        (10, 7, 3, "hold", None, mk.DELAYED),  # d = 3: exactly the nominal delay
+        (10, 6, 3, "hold", None, mk.DELAYED),  # d + 1
+        (10, 5, 3, "hold", None, mk.STALE),  # d + 2
+        (10, 5, 3, "drop-after-age", 5, mk.STALE),  # age 5 <= max_age: kept, but stale
+        (10, 4, 3, "drop-after-age", 5, mk.LOST),  # age 6 > max_age: the policy drops it
+        (10, 4, 3, "predict", None, mk.STALE),
+    ],
+)
 def test_link_state(k, held, delay, policy, max_age, want):
     assert mk.link_state(k, held, delay, policy, max_age) == want
 
@@ -67,8 +79,8 @@ def test_rates_lifetimes_and_trails_with_a_non_unit_sampling_time():
     assert mk.viz_every(ts, 10.0) == 25 and mk.viz_every(ts, 1000.0) == 1 and mk.viz_every(ts, 0.0) == 0
     assert [k for k in range(120) if mk.viz_sample(k, 25, 119)] == [0, 25, 50, 75, 100, 119]
     assert not any(mk.viz_sample(k, 0, 119) for k in range(120))
-    assert mk.marker_lifetime_s(ts, 25) == 0.5                      # 3 periods = 0.3 s < the minimum
-    assert mk.marker_lifetime_s(0.05, 10) == pytest.approx(1.5)      # 3 periods of 0.5 s
+    assert mk.marker_lifetime_s(ts, 25) == 0.5  # 3 periods = 0.3 s < the minimum
+    assert mk.marker_lifetime_s(0.05, 10) == pytest.approx(1.5)  # 3 periods of 0.5 s
     # trail points every 0.1 s over 2 s: 21 points
     assert mk.trail_every(ts, 25) == 1 and mk.trail_length(ts, 25) == 21
     assert mk.trail_every(0.01, 2) == 5 and mk.trail_length(0.01, 2) == 21
@@ -89,8 +101,13 @@ def test_markers_namespaces_ids_counts_and_glyphs(sc):
     got = _markers(sc, q, qr, e)
     assert len(got) == 4 * m + 2
     assert [(x.ns, x.id) for x in got] == (
-        [("robots", i) for i in range(1, m + 1)] + [("headings", 0)] + [("references", i) for i in range(1, m + 1)]
-        + [("trails", i) for i in range(1, m + 1)] + [("errors", i) for i in range(1, m + 1)] + [("links", 0)])
+        [("robots", i) for i in range(1, m + 1)]
+        + [("headings", 0)]
+        + [("references", i) for i in range(1, m + 1)]
+        + [("trails", i) for i in range(1, m + 1)]
+        + [("errors", i) for i in range(1, m + 1)]
+        + [("links", 0)]
+    )
     assert all(x.lifetime_s == 0.7 for x in got)
     by = {(x.ns, x.id): x for x in got}
     # u-o-m-c: arrow, disc, disc, box
@@ -129,6 +146,7 @@ def test_link_arrows_run_from_sender_to_receiver_right_of_their_direction(sc):
     assert lk.colors == tuple(c for n in range(len(links)) for c in [mk.LINK_COLOURS[states[n]]] * 6)
     segs = mk.link_segments(lk)
     assert len(segs) == len(links)
+
     def cross(a, b):
         return a[0] * b[1] - a[1] * b[0]
 
@@ -136,7 +154,7 @@ def test_link_arrows_run_from_sender_to_receiver_right_of_their_direction(sc):
         d = q[r, :2] - q[s, :2]
         u = d / np.linalg.norm(d)
         v = np.subtract(b, a)
-        assert np.dot(v, u) > 0 and abs(cross(u, v)) < 1e-12            # along sender -> receiver
+        assert np.dot(v, u) > 0 and abs(cross(u, v)) < 1e-12  # along sender -> receiver
         assert cross(u, np.subtract(a, q[s, :2])) == pytest.approx(-0.025)  # 2.5 cm to its right
     assert segs[0][2] == mk.LINK_COLOURS[states[0]]
 
@@ -148,5 +166,5 @@ def test_error_text_and_short_trails(sc):
     q = np.zeros((4, 3))
     got = _markers(sc, q, q, [(0.0, 0.0, 0.0)] * 4, trails=[(), (mk.trail_point(1.0, 2.0),), (), ()])
     trails = [x for x in got if x.ns == "trails"]
-    assert trails[1].points == ((1.0, 2.0, 0.005),) * 2          # a LINE_STRIP needs two points
-    assert trails[0].points == ((0.0, 0.0, 0.005),) * 2          # none yet: the robot's position
+    assert trails[1].points == ((1.0, 2.0, 0.005),) * 2  # a LINE_STRIP needs two points
+    assert trails[0].points == ((0.0, 0.0, 0.005),) * 2  # none yet: the robot's position

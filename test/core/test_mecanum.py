@@ -8,7 +8,6 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from integrators import rk4
-
 from mixed_coord.core import step
 from mixed_coord.core.errors import ConfigError
 from mixed_coord.core.models import MODELS, Mecanum
@@ -54,11 +53,11 @@ def test_the_zoh_step_is_the_exact_solution(u, s, r, th0):
 
 def test_limits_scale_all_four_wheels_by_one_factor():
     m = Mecanum(wheel_radius_m=0.05, half_length_m=0.2, half_width_m=0.1, wheel_speed_max_radps=5.0)
-    inp = m.input_of(0.5, 0.25, 0.0)   # wheels (5, 15, 15, 5) rad/s
+    inp = m.input_of(0.5, 0.25, 0.0)  # wheels (5, 15, 15, 5) rad/s
     out = m.limit(inp, None, 0.01)
     assert max(abs(w) for w in out) == pytest.approx(5.0, rel=1e-15)
     assert np.allclose(np.array(out) / np.array(inp), 1 / 3, rtol=1e-15)
-    tw = m.twist_of(out)                    # the direction of the twist is kept
+    tw = m.twist_of(out)  # the direction of the twist is kept
     assert np.allclose(np.array(tw) / np.array([0.5, 0.25, 0.0]).clip(1e-300), [1 / 3, 1 / 3, 0.0], atol=1e-15)
     assert m.limit(m.input_of(0.1, 0.0, 0.0), None, 0.01) == m.input_of(0.1, 0.0, 0.0)
 
@@ -75,11 +74,14 @@ def test_law_commands_the_task_space_velocity():
     assert np.allclose(world, want, rtol=0, atol=1e-14)
 
 
-@pytest.mark.parametrize("key,value,msg", [
-    ("wheel_radius_m", 0.0, "must be a finite number > 0"),
-    ("half_width_m", -0.1, "must be a finite number > 0"),
-    ("wheel_speed_max_radps", float("nan"), "finite"),
-])
+@pytest.mark.parametrize(
+    "key,value,msg",
+    [
+        ("wheel_radius_m", 0.0, "must be a finite number > 0"),
+        ("half_width_m", -0.1, "must be a finite number > 0"),
+        ("wheel_speed_max_radps", float("nan"), "finite"),
+    ],
+)
 def test_bad_parameters_are_refused_naming_the_field(key, value, msg):
     with pytest.raises(ConfigError) as exc:
         load_scenario("paper", {"robots.types": "m-u-u-m", f"models.mecanum.{key}": value})

@@ -8,13 +8,23 @@ from mixed_coord.core import memory
 from mixed_coord.core.errors import ConfigError
 from mixed_coord.core.scenario import _shared_reference, load_scenario, scenario_from_dict
 
-GiB, MiB, KiB = 2 ** 30, 2 ** 20, 2 ** 10
+GiB, MiB, KiB = 2**30, 2**20, 2**10
 
 
-@pytest.mark.parametrize("text, want", [
-    ("1048576", 1048576), ("2G", 2 * GiB), ("512M", 512 * MiB), ("512m", 512 * MiB), ("1.5k", 1536),
-    ("2GiB", 2 * GiB), ("3 MB", 3 * MiB), (" 1T ", 2 ** 40), ("0.5G", GiB // 2),
-])
+@pytest.mark.parametrize(
+    "text, want",
+    [
+        ("1048576", 1048576),
+        ("2G", 2 * GiB),
+        ("512M", 512 * MiB),
+        ("512m", 512 * MiB),
+        ("1.5k", 1536),
+        ("2GiB", 2 * GiB),
+        ("3 MB", 3 * MiB),
+        (" 1T ", 2**40),
+        ("0.5G", GiB // 2),
+    ],
+)
 def test_sizes_parse_in_powers_of_1024(text, want):
     assert memory.parse_size(text) == want
 
@@ -78,20 +88,23 @@ def test_check_refuses_above_the_safety_fraction_with_one_line_naming_everything
     est = memory.Estimate("the run").plus("Result arrays", 30 * MiB).plus("reference tables", 10 * MiB)
     assert est.total == 40 * MiB
     lim = memory.Limit(int(57.5 * MiB), "MIXED_COORD_MEMORY_LIMIT=57.5M")
-    fits = memory.check(est, lim, "time.steps", 200000)        # 40 MiB + 15 % slack = 80 % of 57.5 MiB
+    fits = memory.check(est, lim, "time.steps", 200000)  # 40 MiB + 15 % slack = 80 % of 57.5 MiB
     assert fits.total == 46 * MiB and dict(fits.parts)["allocator slack"] == 6 * MiB
     big = est.plus("messages in flight", 10)
     with pytest.raises(ConfigError) as exc:
         memory.check(big, lim, "time.steps", 200000, "--set time.steps")
     msg = str(exc.value)
     assert "\n" not in msg
-    assert msg == ("--set time.steps: time.steps: invalid value 200000; the run needs about 46 MiB (Result arrays "
-                   "30 MiB, reference tables 10 MiB, allocator slack 6 MiB, messages in flight 10 B) but 57.5 MiB are "
-                   "available (MIXED_COORD_MEMORY_LIMIT=57.5M) and at most 80 % of it may be used "
-                   "(use fewer steps or robots)")
-    disk = memory.check(big, memory.Limit(10 ** 9, "free disk space at /x"), fraction=memory.DISK_FRACTION,
-                        resource="free")
-    assert disk is big                                          # no slack on disk
+    assert msg == (
+        "--set time.steps: time.steps: invalid value 200000; the run needs about 46 MiB (Result arrays "
+        "30 MiB, reference tables 10 MiB, allocator slack 6 MiB, messages in flight 10 B) but 57.5 MiB are "
+        "available (MIXED_COORD_MEMORY_LIMIT=57.5M) and at most 80 % of it may be used "
+        "(use fewer steps or robots)"
+    )
+    disk = memory.check(
+        big, memory.Limit(10**9, "free disk space at /x"), fraction=memory.DISK_FRACTION, resource="free"
+    )
+    assert disk is big  # no slack on disk
 
 
 def test_a_scenario_that_does_not_fit_is_refused_before_its_tables_are_built(monkeypatch):
@@ -99,13 +112,13 @@ def test_a_scenario_that_does_not_fit_is_refused_before_its_tables_are_built(mon
     tracemalloc.start()
     try:
         with pytest.raises(ConfigError) as exc:
-            load_scenario("paper", {"time.steps": 10 ** 7})
+            load_scenario("paper", {"time.steps": 10**7})
         peak = tracemalloc.get_traced_memory()[1]
     finally:
         tracemalloc.stop()
-    assert exc.value.field == "time.steps" and exc.value.value == 10 ** 7
+    assert exc.value.field == "time.steps" and exc.value.value == 10**7
     assert "building the scenario needs about" in str(exc.value) and "reference tables 2.46 GiB" in str(exc.value)
-    assert peak < 20 * MiB            # nothing of the 2.5 GiB was allocated
+    assert peak < 20 * MiB  # nothing of the 2.5 GiB was allocated
 
 
 def traced(fn):
@@ -120,22 +133,39 @@ def traced(fn):
     return out, peak - base, cur - base
 
 
-@pytest.mark.parametrize("raw", [
-    {"time": {"steps": 20000}},
-    {"time": {"steps": 20000}, "robots": {"types": "o-u-u-o-u-o-o-u"}, "communication": {"topology": "ring"},
-     "reference": {"formation": {"kind": "line", "frame": "path"}}},
-    {"time": {"steps": 20000}, "communication": {"loss": {"kind": "bernoulli", "p": 0.2},
-                                                  "jitter": {"kind": "uniform", "max_s": 0.03}}},
-    {"time": {"steps": 20000}, "robots": {"types": "u-o"}, "communication": {"topology": "path"}, "perturbations": [],
-     "reference": {"formation": {"kind": "line", "frame": "path"}, "path": {"kind": "circle", "radius_m": 2.0,
-                                                                           "period_s": 40.0}}},
-])
+@pytest.mark.parametrize(
+    "raw",
+    [
+        {"time": {"steps": 20000}},
+        {
+            "time": {"steps": 20000},
+            "robots": {"types": "o-u-u-o-u-o-o-u"},
+            "communication": {"topology": "ring"},
+            "reference": {"formation": {"kind": "line", "frame": "path"}},
+        },
+        {
+            "time": {"steps": 20000},
+            "communication": {"loss": {"kind": "bernoulli", "p": 0.2}, "jitter": {"kind": "uniform", "max_s": 0.03}},
+        },
+        {
+            "time": {"steps": 20000},
+            "robots": {"types": "u-o"},
+            "communication": {"topology": "path"},
+            "perturbations": [],
+            "reference": {
+                "formation": {"kind": "line", "frame": "path"},
+                "path": {"kind": "circle", "radius_m": 2.0, "period_s": 40.0},
+            },
+        },
+    ],
+)
 def test_scenario_tables_are_estimated_within_a_factor_2_and_exactly_what_they_keep(raw):
-    _shared_reference.cache_clear()         # a reference another test built would be shared, not built
+    _shared_reference.cache_clear()  # a reference another test built would be shared, not built
 
     def build():
         sc = scenario_from_dict(raw)
-        sc.channels.realisation if sc.channels.random else None
+        if sc.channels.random:
+            _ = sc.channels.realisation  # built here, as a run would
         return sc
 
     sc, peak, _ = traced(build)
@@ -144,8 +174,9 @@ def test_scenario_tables_are_estimated_within_a_factor_2_and_exactly_what_they_k
     assert peak <= est.total <= 2 * peak, (peak, est.describe())
     ref = sc.reference
     parts = dict(est.parts)
-    assert parts["reference tables"] == sum(a.nbytes for a in (ref.t, ref.q_ref, ref.qdot_ref, ref.v_ref,
-                                                                 ref.omega_ref))
+    assert parts["reference tables"] == sum(
+        a.nbytes for a in (ref.t, ref.q_ref, ref.qdot_ref, ref.v_ref, ref.omega_ref)
+    )
     if sc.channels.random:
         real = sc.channels.realisation
         assert parts["channel realisation"] == real.arrival.nbytes + real.src.nbytes
@@ -155,9 +186,9 @@ def test_launch_disk_estimate_is_within_a_factor_1_6_of_the_graph_tests_bags():
     # Measured: lock-step launches of m = 4 robots; 300 steps on the complete graph (12 links) wrote a
     # 400 730-byte bag, 3000 steps on a 3-edge graph (6 links) 3 673 135 bytes.
     for N, L, size in ((300, 12, 400730), (3000, 6, 3673135)):
-        bag = dict(memory.bag_estimate(N, 4, L).parts)["bag"] - 2 ** 20
+        bag = dict(memory.bag_estimate(N, 4, L).parts)["bag"] - 2**20
         assert size <= bag <= 1.6 * size, (N, L, bag / size)
 
 
 def test_two_hundred_million_steps_exceed_this_machine_many_times():
-    assert memory.scenario_estimate(2 * 10 ** 8, 4, 12).total > 100 * GiB
+    assert memory.scenario_estimate(2 * 10**8, 4, 12).total > 100 * GiB

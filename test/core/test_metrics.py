@@ -3,9 +3,17 @@ import math
 import numpy as np
 import pytest
 
-from mixed_coord.core.metrics import (MetricsAccumulator, coupling_power, lyapunov, max_position_error,
-                                      pair_distance_errors, p_form, resettling_times, rms_position_error,
-                                      settle_windows)
+from mixed_coord.core.metrics import (
+    MetricsAccumulator,
+    coupling_power,
+    lyapunov,
+    max_position_error,
+    p_form,
+    pair_distance_errors,
+    resettling_times,
+    rms_position_error,
+    settle_windows,
+)
 from mixed_coord.core.scenario import Perturbation
 
 
@@ -44,10 +52,10 @@ def test_errors_lyapunov_and_coupling_power_hand_values():
 def test_resettling_times():
     ts = 0.5
     err = np.zeros((12, 2))
-    err[3:6, 0] = 1.0   # perturbed during [3, 5); out of the band until step 5
-    err[5, 1] = 0.2     # robot 2 reacts
-    err[8, 1] = 0.06    # and leaves the band once more at step 8
-    err[9:, 0] = 0.07   # robot 1 leaves the band for good before the run ends
+    err[3:6, 0] = 1.0  # perturbed during [3, 5); out of the band until step 5
+    err[5, 1] = 0.2  # robot 2 reacts
+    err[8, 1] = 0.06  # and leaves the band once more at step 8
+    err[9:, 0] = 0.07  # robot 1 leaves the band for good before the run ends
     win = settle_windows([Perturbation("drive-away", 0, 3, 5)], 11)
     assert win == [(5, 11)]
     rs = resettling_times(err, ts, win)
@@ -95,7 +103,7 @@ def test_p_form_over_the_graph_edges_only():
     assert sc.metric_pairs.tolist() == [[0, 1], [1, 2], [2, 3]]
     rng = np.random.default_rng(5)
     q_ref, q = rng.normal(size=(30, 4, 2)), rng.normal(size=(30, 4, 2))
-    full = pair_distance_errors(q, q_ref)          # pairs (0,1) (0,2) (0,3) (1,2) (1,3) (2,3)
+    full = pair_distance_errors(q, q_ref)  # pairs (0,1) (0,2) (0,3) (1,2) (1,3) (2,3)
     want = sum(math.sqrt(np.mean(full[:, n] ** 2)) for n in (0, 3, 5))
     assert math.isclose(p_form(q, q_ref, sc.metric_pairs), want, rel_tol=1e-14)
     assert load_scenario("paper").metric_pairs.shape == (6, 2)

@@ -95,8 +95,9 @@ def test_path_frame_offsets_turn_with_the_path_and_have_exact_derivatives():
     assert np.allclose(s.a, (f.sample(path, t + h).v - f.sample(path, t - h).v) / (2 * h), atol=1e-7)
     fig = formation_from_config({"kind": "wedge", "frame": "path"}, 5)
     s8 = fig.sample(FigureEight(), t)
-    assert np.allclose(s8.a, (fig.sample(FigureEight(), t + h).v - fig.sample(FigureEight(), t - h).v) / (2 * h),
-                       atol=1e-7)
+    assert np.allclose(
+        s8.a, (fig.sample(FigureEight(), t + h).v - fig.sample(FigureEight(), t - h).v) / (2 * h), atol=1e-7
+    )
 
 
 def test_unicycle_reference_quantities():

@@ -4,8 +4,14 @@ import pytest
 
 from mixed_coord.core.errors import ConfigError
 from mixed_coord.core.resources import config_dir
-from mixed_coord.core.topology import (PAPER_TOPOLOGY_IDS, TOPOLOGIES, AsymmetricGainsWarning, generate,
-                                       load_topology_file, topology_from_dict)
+from mixed_coord.core.topology import (
+    PAPER_TOPOLOGY_IDS,
+    TOPOLOGIES,
+    AsymmetricGainsWarning,
+    generate,
+    load_topology_file,
+    topology_from_dict,
+)
 
 G = (0.06, 10.0)
 
@@ -50,16 +56,19 @@ def test_asymmetric_gains_refused_unless_allowed():
     assert t.links == ((0, 1),)
 
 
-@pytest.mark.parametrize("cfg, field, msg", [
-    ({"robots": 3, "edges": [[1, 1]]}, "edges[0]", "self-loops"),
-    ({"robots": 3, "edges": [[1, 4]]}, "edges[0].between[1]", "must name a robot 1..3"),
-    ({"robots": 3, "edges": [[1, 2], [2, 1]]}, "edges[1]", "listed twice"),
-    ({"robots": 3, "edges": [{"between": [1, 2], "k_y": -1.0}]}, "edges[0].k_y", ">= 0"),
-    ({"robots": 3, "edges": [{"between": [1, 2], "kx": 1.0}]}, "edges[0].kx", "did you mean 'k_x'"),
-    ({"robots": 0}, "robots", "> 0"),
-    ({"robots": 3, "edgse": []}, "edgse", "did you mean 'edges'"),
-    ({"robots": 3, "edges": [{"between": [1, 2], "k_x": float("nan")}]}, "edges[0].k_x", "finite"),
-])
+@pytest.mark.parametrize(
+    "cfg, field, msg",
+    [
+        ({"robots": 3, "edges": [[1, 1]]}, "edges[0]", "self-loops"),
+        ({"robots": 3, "edges": [[1, 4]]}, "edges[0].between[1]", "must name a robot 1..3"),
+        ({"robots": 3, "edges": [[1, 2], [2, 1]]}, "edges[1]", "listed twice"),
+        ({"robots": 3, "edges": [{"between": [1, 2], "k_y": -1.0}]}, "edges[0].k_y", ">= 0"),
+        ({"robots": 3, "edges": [{"between": [1, 2], "kx": 1.0}]}, "edges[0].kx", "did you mean 'k_x'"),
+        ({"robots": 0}, "robots", "> 0"),
+        ({"robots": 3, "edgse": []}, "edgse", "did you mean 'edges'"),
+        ({"robots": 3, "edges": [{"between": [1, 2], "k_x": float("nan")}]}, "edges[0].k_x", "finite"),
+    ],
+)
 def test_bad_topologies_name_field_and_value(cfg, field, msg):
     with pytest.raises(ConfigError, match=msg) as exc:
         topology_from_dict(cfg, G, field="topo")

@@ -76,6 +76,7 @@ def main(argv) -> int:
             cmds[i].append((s.sec * 1_000_000_000 + s.nanosec, *twist[i]))
             if first_cmd[i] is None:
                 first_cmd[i] = t
+
         return cb
 
     pubs = []
@@ -83,11 +84,20 @@ def main(argv) -> int:
         base = f"{ns}/robot_{i + 1}"
         node.create_subscription(TwistStamped, f"{base}/cmd_vel", on_cmd(i), RELIABLE)
         pubs.append(node.create_publisher(Odometry, f"{base}/odom", BEST_EFFORT))
-    node.create_subscription(DiagnosticArray, f"{ns}/diagnostics",
-                             lambda m: diags.extend((m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec,
-                                                     s.name, int.from_bytes(s.level, "little")
-                                                     if isinstance(s.level, bytes) else int(s.level), s.message)
-                                                    for s in m.status), RELIABLE)
+    node.create_subscription(
+        DiagnosticArray,
+        f"{ns}/diagnostics",
+        lambda m: diags.extend(
+            (
+                m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec,
+                s.name,
+                int.from_bytes(s.level, "little") if isinstance(s.level, bytes) else int(s.level),
+                s.message,
+            )
+            for s in m.status
+        ),
+        RELIABLE,
+    )
 
     def publish(i, t):
         step_to(i, t)

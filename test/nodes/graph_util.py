@@ -106,6 +106,7 @@ def wait_for_log(out: Path, node: str, text: str, timeout_s: float) -> bool:
             return text in log.read_text(errors="replace")
         except OSError:
             return False
+
     return bool(wait_until(found, timeout_s))
 
 

@@ -23,12 +23,15 @@ import time
 from pathlib import Path
 
 import rclpy
+from mixed_coord_msgs.msg import NeighbourErrors, TrackingError
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-from mixed_coord_msgs.msg import NeighbourErrors, TrackingError
-
-QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.RELIABLE,
-                 durability=DurabilityPolicy.VOLATILE)
+QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=1000,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.VOLATILE,
+)
 TOPIC = "/robot_1/neighbour_errors"
 MARK = "injected"  # header.frame_id of everything this process publishes (the relay's is empty)
 
@@ -45,10 +48,12 @@ def bad_messages():
     m = NeighbourErrors()
     m.header.frame_id = MARK
     m.receiver, m.sample_index = 1, 0
-    m.errors = [entry(2, 0, math.nan, 0.0, *body2),
-                entry(2, 0, 0.01, 0.02, TrackingError.FRAME_WORLD, "map"),
-                entry(3, 0, 0.01, 0.02, TrackingError.FRAME_BODY, "robot_3/base_link"),
-                entry(2, 10**9, 0.01, 0.02, *body2)]
+    m.errors = [
+        entry(2, 0, math.nan, 0.0, *body2),
+        entry(2, 0, 0.01, 0.02, TrackingError.FRAME_WORLD, "map"),
+        entry(3, 0, 0.01, 0.02, TrackingError.FRAME_BODY, "robot_3/base_link"),
+        entry(2, 10**9, 0.01, 0.02, *body2),
+    ]
     other = NeighbourErrors()
     other.header.frame_id = MARK
     other.receiver, other.sample_index = 2, 0

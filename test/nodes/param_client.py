@@ -42,8 +42,7 @@ def main(argv) -> int:
             if res is None or not res.values:
                 ok = False
                 continue
-            value = Parameter.from_parameter_msg(
-                type("P", (), {"name": rest, "value": res.values[0]})()).value
+            value = Parameter.from_parameter_msg(type("P", (), {"name": rest, "value": res.values[0]})()).value
             print(json.dumps({"action": action, "value": value}), flush=True)
         else:
             name, _, text = rest.partition("=")

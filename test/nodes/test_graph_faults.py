@@ -11,8 +11,16 @@ import time
 import numpy as np
 import pytest
 
-from graph_util import (assert_equals_simulate, assert_no_node_left, graph_nodes, read_json, run_launch,
-                        start_launch, wait_for_log, write_scenario)
+from graph_util import (
+    assert_equals_simulate,
+    assert_no_node_left,
+    graph_nodes,
+    read_json,
+    run_launch,
+    start_launch,
+    wait_for_log,
+    write_scenario,
+)
 from rosutil import start_python, wait_until
 
 pytestmark = pytest.mark.ros
@@ -25,11 +33,18 @@ def test_malformed_and_foreign_deliveries_are_counted_and_change_nothing(graph_e
     # ~3000 samples (several seconds at the graph's speed): the injector's writer must be matched with
     # robot 1's reader for a good part of the run, and the graph waits for its own nodes only
     steps = 3000
-    scenario = write_scenario(tmp_path / "input.yaml", {
-        "time.steps": steps, "robots.types": "o-u-u-o", "communication.topology": "path",
-        "communication.tau_s": 0.01,
-        "perturbations": [{"kind": "drive-away", "robot": 2, "start_step": 200, "stop_step": 260,
-                           "twist": [0.5, 0.0, 0.0]}]})
+    scenario = write_scenario(
+        tmp_path / "input.yaml",
+        {
+            "time.steps": steps,
+            "robots.types": "o-u-u-o",
+            "communication.topology": "path",
+            "communication.tau_s": 0.01,
+            "perturbations": [
+                {"kind": "drive-away", "robot": 2, "start_step": 200, "stop_step": 260, "twist": [0.5, 0.0, 0.0]}
+            ],
+        },
+    )
     with start_python("nodes/injector.py", 120, env=graph_env, name="injector") as inj:
         assert wait_until(lambda: "READY" in inj.stdout() or inj.proc.poll() is not None, 30), inj.describe()
         rc, summary, child = run_launch(tmp_path / "run", graph_env, scenario, timeout_s=150)
@@ -134,10 +149,16 @@ def test_divergence_stops_where_the_reference_engine_stops(graph_env, tmp_path):
     from mixed_coord.sim.engine import simulate
     from mixed_coord.sim.result import Result
 
-    scenario = write_scenario(tmp_path / "input.yaml", {
-        "time.steps": 300, "safety.max_error_m": 0.3,
-        "perturbations": [{"kind": "drive-away", "robot": 2, "start_step": 50, "stop_step": 200,
-                           "twist": [0.5, 0.0, 0.0]}]})
+    scenario = write_scenario(
+        tmp_path / "input.yaml",
+        {
+            "time.steps": 300,
+            "safety.max_error_m": 0.3,
+            "perturbations": [
+                {"kind": "drive-away", "robot": 2, "start_step": 50, "stop_step": 200, "twist": [0.5, 0.0, 0.0]}
+            ],
+        },
+    )
     out = tmp_path / "run"
     rc, summary, child = run_launch(out, graph_env, scenario, timeout_s=120)
     assert rc == 1, child.describe()
@@ -149,7 +170,7 @@ def test_divergence_stops_where_the_reference_engine_stops(graph_env, tmp_path):
     assert got.meta["status"] == "diverged" and summary["status"] == "diverged"
     T = ref.q.shape[0]
     assert got.q.shape[0] == T and got.twists.shape[0] >= T - 1
-    np.testing.assert_array_equal(got.q[:T - 1, :, :2], ref.q[:T - 1, :, :2])
+    np.testing.assert_array_equal(got.q[: T - 1, :, :2], ref.q[: T - 1, :, :2])
     np.testing.assert_array_equal(got.q[T - 1, :2, :2], ref.q[T - 1, :2, :2])  # robots 1..2 were measured
-    np.testing.assert_array_equal(got.twists[:T - 1], ref.twists)
+    np.testing.assert_array_equal(got.twists[: T - 1], ref.twists)
     assert_no_node_left(out)

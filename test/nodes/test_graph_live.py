@@ -57,8 +57,9 @@ def live_run(ros_env, tmp_path_factory):
     child = start_launch(out, env, sc, "--mode", "realtime", "--start-delay", 2, "--live", "--port", 0, name="live")
     client = None
     try:
-        assert wait_until(lambda: (out / "live.json").is_file() or child.child.proc.poll() is not None, 120), \
+        assert wait_until(lambda: (out / "live.json").is_file() or child.child.proc.poll() is not None, 120), (
             child.describe()
+        )
         assert (out / "live.json").is_file(), child.describe()
         info = json.loads((out / "live.json").read_text())
         client = FoxgloveClient(info["url"])
@@ -107,8 +108,9 @@ def test_a_live_launch_streams_odometry_and_metrics_decoded_with_the_advertised_
 
     # the bridge subscribed to what the client asked for, and only to that; it left with the graph
     log = (live_run.out / "logs" / "foxglove_live.log").read_text()
-    stats = json.loads(next(line for line in log.splitlines() if line.startswith(tp.STATS_PREFIX))
-                       [len(tp.STATS_PREFIX):])
+    stats = json.loads(
+        next(line for line in log.splitlines() if line.startswith(tp.STATS_PREFIX))[len(tp.STATS_PREFIX) :]
+    )
     wanted = set(_wanted(c))
     assert all(n == 0 for t, n in stats["forwarded"].items() if t not in wanted), stats
     assert stats["forwarded"][ODOM] >= len(c.messages[ODOM])
@@ -120,8 +122,9 @@ def test_a_live_launch_streams_tf_and_markers(live_run):
     """Waits on the graph's /tf (tf2_msgs/TFMessage) and <fleet>/markers (visualization_msgs/MarkerArray)."""
     c = live_run.client
     markers = c.topics_of_type(MARKER_TYPE)
-    assert c.channel(TF) is not None and c.channel(TF)["schemaName"] == "tf2_msgs/msg/TFMessage", \
-        sorted(x["topic"] for x in c.channels.values())
+    assert c.channel(TF) is not None and c.channel(TF)["schemaName"] == "tf2_msgs/msg/TFMessage", sorted(
+        x["topic"] for x in c.channels.values()
+    )
     assert markers == ["/markers"], markers
     assert len(c.messages[TF]) >= ENOUGH and all(len(c.messages[m]) >= ENOUGH for m in markers)
     assert_tf_and_markers(c, markers, exact_odom=False)
@@ -148,8 +151,9 @@ def test_view_of_the_launch_bag_streams_odometry_and_metrics(live_run, tmp_path)
         with c:
             assert {"playbackControl", "time"} <= set(c.server_info["capabilities"])
             c.subscribe([ODOM, METRICS])
-            assert c.wait_for(lambda: len(c.messages[ODOM]) >= ENOUGH and len(c.messages[METRICS]) >= ENOUGH, 30), \
+            assert c.wait_for(lambda: len(c.messages[ODOM]) >= ENOUGH and len(c.messages[METRICS]) >= ENOUGH, 30), (
                 child.describe()
+            )
             odom = c.last(ODOM)
             assert odom.child_frame_id == tp.body_frame(1) and odom.header.frame_id == tp.WORLD_FRAME
             m = c.last(METRICS)
@@ -170,8 +174,9 @@ def test_view_of_the_launch_bag_streams_tf_and_markers(live_run, tmp_path):
             topics = sorted(x["topic"] for x in c.channels.values())
             assert c.channel(TF) is not None and markers == ["/markers"], topics
             c.subscribe([TF, ODOM, *markers])
-            assert c.wait_for(lambda: len(c.messages[TF]) >= ENOUGH and all(len(c.messages[t]) >= 2 for t in markers),
-                              30), child.describe()
+            assert c.wait_for(
+                lambda: len(c.messages[TF]) >= ENOUGH and all(len(c.messages[t]) >= 2 for t in markers), 30
+            ), child.describe()
             assert_tf_and_markers(c, markers, exact_odom=True)
     finally:
         child.close()

@@ -20,41 +20,62 @@ STEPS = 300
 SCENARIOS = {
     # tau = 0: same-sample values; all four robot models, with input limits; a drive-away inside the run
     "uomc-complete-tau0": {
-        "robots.types": "u-o-m-c", "communication.topology": "complete", "communication.tau_s": 0.0,
+        "robots.types": "u-o-m-c",
+        "communication.topology": "complete",
+        "communication.tau_s": 0.0,
         "models.carlike": {"steering_max_rad": 0.7, "steering_rate_max_radps": 3.0, "v_max_mps": 1.0},
         "models.mecanum": {"wheel_speed_max_radps": 20.0},
-        "perturbations": [{"kind": "drive-away", "robot": 2, "start_step": 100, "stop_step": 150,
-                           "twist": [0.5, 0.0, 0.0]}]},
+        "perturbations": [
+            {"kind": "drive-away", "robot": 2, "start_step": 100, "stop_step": 150, "twist": [0.5, 0.0, 0.0]}
+        ],
+    },
     # tau = 0.5 Ts: d = 1; platoon on a ring; a push
     "ouuo-ring-tau5ms-platoon": {
-        "robots.types": "o-u-u-o", "communication.topology": "ring", "communication.tau_s": 0.005,
+        "robots.types": "o-u-u-o",
+        "communication.topology": "ring",
+        "communication.tau_s": 0.005,
         "reference.formation": {"kind": "platoon"},
-        "perturbations": [{"kind": "push", "robot": 3, "start_step": 80, "stop_step": 140,
-                           "velocity_mps": [0.2, -0.1]}]},
+        "perturbations": [
+            {"kind": "push", "robot": 3, "start_step": 80, "stop_step": 140, "velocity_mps": [0.2, -0.1]}
+        ],
+    },
     # tau = 3 Ts (d = 3), one link pair at d = 5, world-frame sharing, a star
     "uuoo-star-tau30ms-world": {
-        "robots.types": "u-u-o-o", "communication.topology": "star", "communication.tau_s": 0.03,
+        "robots.types": "u-u-o-o",
+        "communication.topology": "star",
+        "communication.tau_s": 0.03,
         "communication.link_tau_s": [{"between": [1, 2], "tau_s": 0.05}],
         "coupling.sharing": "world-frame",
-        "perturbations": [{"kind": "drive-away", "robot": 4, "start_step": 150, "stop_step": 220,
-                           "twist": [0.5, 0.0, 0.0]}]},
+        "perturbations": [
+            {"kind": "drive-away", "robot": 4, "start_step": 150, "stop_step": 220, "twist": [0.5, 0.0, 0.0]}
+        ],
+    },
     # consensus coupling over a jittered, lossy, reordering channel (seeded): the relay follows the same
     # realisation as the in-process engines
     "ouuo-complete-consensus-channels": {
-        "robots.types": "o-u-u-o", "communication.topology": "complete", "coupling.law": "consensus",
-        "communication.tau_s": 0.01, "communication.jitter": {"kind": "uniform", "max_s": 0.04},
+        "robots.types": "o-u-u-o",
+        "communication.topology": "complete",
+        "coupling.law": "consensus",
+        "communication.tau_s": 0.01,
+        "communication.jitter": {"kind": "uniform", "max_s": 0.04},
         "communication.loss": {"kind": "gilbert-elliott", "p_good_bad": 0.1, "p_bad_good": 0.4},
         "communication.seed": 11,
-        "perturbations": [{"kind": "drive-away", "robot": 3, "start_step": 60, "stop_step": 120,
-                           "twist": [0.5, 0.0, 0.0]}]},
+        "perturbations": [
+            {"kind": "drive-away", "robot": 3, "start_step": 60, "stop_step": 120, "twist": [0.5, 0.0, 0.0]}
+        ],
+    },
     # saturated consensus, Bernoulli loss, the predict stale-data policy (values the law uses are
     # predicted, so only the states are compared with simulate(), not the held raw values)
     "uoou-ring-saturated-predict": {
-        "robots.types": "u-o-o-u", "communication.topology": "ring", "coupling.law": "consensus-saturated",
-        "communication.tau_s": 0.02, "communication.loss": {"kind": "bernoulli", "p": 0.3},
-        "communication.stale": {"policy": "predict"}, "communication.seed": 5,
-        "perturbations": [{"kind": "push", "robot": 1, "start_step": 50, "stop_step": 100,
-                           "velocity_mps": [0.0, 0.3]}]},
+        "robots.types": "u-o-o-u",
+        "communication.topology": "ring",
+        "coupling.law": "consensus-saturated",
+        "communication.tau_s": 0.02,
+        "communication.loss": {"kind": "bernoulli", "p": 0.3},
+        "communication.stale": {"policy": "predict"},
+        "communication.seed": 5,
+        "perturbations": [{"kind": "push", "robot": 1, "start_step": 50, "stop_step": 100, "velocity_mps": [0.0, 0.3]}],
+    },
 }
 #: scenarios whose held raw values differ from the values the laws used (a stale-data policy acts)
 POLICY_ACTS = {"uoou-ring-saturated-predict"}
@@ -98,8 +119,12 @@ def test_relay_delivers_the_seeded_channel_realisation(lockstep_runs, name):
             for x in msg.message.errors:
                 li = sc.topology.link_index(i, int(x.robot_id) - 1)
                 got.add((li, int(x.sample_index), n))
-    want = {(li, k, int(real.arrival[li, k])) for li in range(len(sc.topology.links)) for k in range(STEPS)
-            if 0 <= real.arrival[li, k] < STEPS}
+    want = {
+        (li, k, int(real.arrival[li, k]))
+        for li in range(len(sc.topology.links))
+        for k in range(STEPS)
+        if 0 <= real.arrival[li, k] < STEPS
+    }
     assert got == want
 
 
@@ -154,21 +179,25 @@ def test_relay_delays_by_exactly_d_samples(lockstep_runs):
 def test_external_subscriber_receives_documented_types(graph_env, tmp_path):
     """A separate plain rclpy process, subscribed best-effort like rviz, gets the graph's topics and types."""
     topics = {
-        "/robot_1/odom": "nav_msgs/msg/Odometry", "/robot_1/cmd_vel": "geometry_msgs/msg/TwistStamped",
+        "/robot_1/odom": "nav_msgs/msg/Odometry",
+        "/robot_1/cmd_vel": "geometry_msgs/msg/TwistStamped",
         "/robot_1/reference": "geometry_msgs/msg/PoseStamped",
         "/robot_1/coupling": "geometry_msgs/msg/Vector3Stamped",
         "/robot_2/tracking_error": "mixed_coord_msgs/msg/TrackingError",
         "/robot_2/neighbour_errors": "mixed_coord_msgs/msg/NeighbourErrors",
-        "/formation/metrics": "mixed_coord_msgs/msg/FormationMetrics", "/clock": "rosgraph_msgs/msg/Clock",
+        "/formation/metrics": "mixed_coord_msgs/msg/FormationMetrics",
+        "/clock": "rosgraph_msgs/msg/Clock",
     }
     # long enough (~10 s at the graph's speed) for the listener's discovery to match every writer: the
     # graph waits for its own nodes only
-    scenario = write_scenario(tmp_path / "input.yaml", {"time.steps": 4000, "robots.types": "u-u-o-o",
-                                                        "perturbations": []})
+    scenario = write_scenario(
+        tmp_path / "input.yaml", {"time.steps": 4000, "robots.types": "u-u-o-o", "perturbations": []}
+    )
     spec = [f"{t}={ty}" for t, ty in topics.items()]
     with start_python("nodes/topic_listener.py", 90, *spec, env=graph_env, name="listener") as listener:
-        assert wait_until(lambda: "READY" in listener.stdout() or listener.proc.poll() is not None, 30), \
+        assert wait_until(lambda: "READY" in listener.stdout() or listener.proc.poll() is not None, 30), (
             listener.describe()
+        )
         rc, summary, child = run_launch(tmp_path / "run", graph_env, scenario, timeout_s=150)
         assert rc == 0, child.describe()
         assert listener.wait(timeout_s=30) == 0, listener.describe()
@@ -252,7 +281,7 @@ def _sockets(pid: int) -> tuple[set, set]:
                 if cols[9] in inodes:
                     addr, port = cols[1].split(":")
                     if table == "udp":  # little-endian hex IPv4
-                        addr = ".".join(str(int(addr[i:i + 2], 16)) for i in (6, 4, 2, 0))
+                        addr = ".".join(str(int(addr[i : i + 2], 16)) for i in (6, 4, 2, 0))
                     udp.add((addr, int(port, 16)))
     with open(f"/proc/{pid}/maps") as fh:
         shm = {line.split()[-1] for line in fh if "/dev/shm/fastrtps" in line}

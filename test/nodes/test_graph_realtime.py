@@ -17,7 +17,7 @@ import time
 import numpy as np
 import pytest
 
-from graph_util import (assert_no_node_left, graph_nodes, read_json, run_launch, start_launch, write_scenario)
+from graph_util import assert_no_node_left, graph_nodes, read_json, run_launch, start_launch, write_scenario
 from rosutil import ChildProcess, wait_until
 
 pytestmark = pytest.mark.ros
@@ -56,8 +56,11 @@ def _kill_and_restart(graph_env, tmp_path, victim, want_rc, *launch_args):
         assert rc == want_rc, child.describe()
         # the restarted node leaves by itself once the supervisor announces the end
         assert restarted.wait(40) == 0, restarted.describe()
-        stats = next(json.loads(line.split(" ", 1)[1]) for line in restarted.stdout().splitlines()
-                     if line.startswith("MIXED_COORD_STATS "))
+        stats = next(
+            json.loads(line.split(" ", 1)[1])
+            for line in restarted.stdout().splitlines()
+            if line.startswith("MIXED_COORD_STATS ")
+        )
     finally:
         if restarted is not None:
             restarted.close()
@@ -110,8 +113,7 @@ def test_realtime_under_a_cpu_hog_loses_nothing_and_has_one_truth(graph_env, tmp
     scenario = write_scenario(tmp_path / "input.yaml", {"time.steps": steps, "perturbations": []})
     hog = subprocess.Popen([sys.executable, "-c", "while True: pass"])
     try:
-        rc, s, child = run_launch(tmp_path / "run", graph_env, scenario, "--mode", "realtime", "--json",
-                                  timeout_s=240)
+        rc, s, child = run_launch(tmp_path / "run", graph_env, scenario, "--mode", "realtime", "--json", timeout_s=240)
     finally:
         hog.kill()
         hog.wait()
@@ -121,10 +123,17 @@ def test_realtime_under_a_cpu_hog_loses_nothing_and_has_one_truth(graph_env, tmp
     g = s["graph"]
     assert g["status"] == "completed" and g["gaps"] == {} and g["late_messages"] == 0, g
     for i in range(1, 5):  # one odom, reference, tracking error per sample; one cmd_vel, coupling per command
-        for topic, n in (("odom", steps + 1), ("reference", steps + 1), ("tracking_error", steps + 1),
-                         ("cmd_vel", steps), ("coupling", steps)):
-            ks = [int(round((b.message.header.stamp.sec * 1e9 + b.message.header.stamp.nanosec) / 1e7))
-                  for b in open_bag(out / "bag", topics=[f"/robot_{i}/{topic}"])]
+        for topic, n in (
+            ("odom", steps + 1),
+            ("reference", steps + 1),
+            ("tracking_error", steps + 1),
+            ("cmd_vel", steps),
+            ("coupling", steps),
+        ):
+            ks = [
+                int(round((b.message.header.stamp.sec * 1e9 + b.message.header.stamp.nanosec) / 1e7))
+                for b in open_bag(out / "bag", topics=[f"/robot_{i}/{topic}"])
+            ]
             assert sorted(ks) == list(range(n)), (i, topic, len(ks))
     a = analyze_bag(out / "bag")
     rec = recorded_metrics(out / "bag")
@@ -134,8 +143,12 @@ def test_realtime_under_a_cpu_hog_loses_nothing_and_has_one_truth(graph_env, tmp
         assert value == pytest.approx(s["p_form"], rel=1e-12, abs=0)
     assert np.isfinite(s["p_form"])
     # the printed form says the same (the CLI's bag analyze)
-    p = subprocess.run([sys.executable, "-m", "mixed_coord.cli", "bag", "analyze", str(out / "bag")],
-                       capture_output=True, text=True, timeout=120)
+    p = subprocess.run(
+        [sys.executable, "-m", "mixed_coord.cli", "bag", "analyze", str(out / "bag")],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert p.returncode == 0, p.stderr
     assert f"P_T^form = {s['p_form']:.12g} m recomputed over {steps + 1} samples (completed)" in p.stdout
 
@@ -152,8 +165,9 @@ def test_realtime_delays_saved_as_a_trace_and_replayed(graph_env, tmp_path):
     from mixed_coord.bag.trace import delay_trace
     from mixed_coord.core.scenario import load_scenario
 
-    scenario = write_scenario(tmp_path / "input.yaml", {"time.steps": 300, "perturbations": [],
-                                                        "communication.tau_s": 0.03})
+    scenario = write_scenario(
+        tmp_path / "input.yaml", {"time.steps": 300, "perturbations": [], "communication.tau_s": 0.03}
+    )
     out = tmp_path / "run"
     child = start_launch(out, graph_env, scenario, "--mode", "realtime")
     try:
@@ -168,11 +182,22 @@ def test_realtime_delays_saved_as_a_trace_and_replayed(graph_env, tmp_path):
     # log times are the recorder's (a sender's sample may reach it late); the relay holds each for 30 ms
     assert 0.025 <= np.median(d) <= 1.0 and d.min() >= 0.0, (d.min(), np.median(d))
     trace = tmp_path / "trace.yaml"
-    p = subprocess.run([sys.executable, "-m", "mixed_coord.cli", "bag", "trace", str(out / "bag"), "--out",
-                        str(trace)], capture_output=True, text=True, timeout=120)
+    p = subprocess.run(
+        [sys.executable, "-m", "mixed_coord.cli", "bag", "trace", str(out / "bag"), "--out", str(trace)],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert p.returncode == 0, p.stderr
     assert np.array_equal(yaml.safe_load(trace.read_text())["delays_s"], tr["delays_s"])
-    sc = load_scenario("paper", {"time.steps": 300, "perturbations": [], "communication.tau_s": 0.0,
-                                 "communication.jitter": {"kind": "trace", "file": str(trace)}})
+    sc = load_scenario(
+        "paper",
+        {
+            "time.steps": 300,
+            "perturbations": [],
+            "communication.tau_s": 0.0,
+            "communication.jitter": {"kind": "trace", "file": str(trace)},
+        },
+    )
     lag = sc.channels.realisation.arrival - np.arange(300)
     assert set(np.unique(lag)) <= {int(np.ceil(x / 0.01 - 1e-9)) for x in d}

@@ -11,8 +11,8 @@ import signal
 
 import numpy as np
 import pytest
-from graph_util import (assert_equals_simulate, assert_no_node_left, graph_nodes, read_json, run_launch,
-                        write_scenario)
+
+from graph_util import assert_equals_simulate, assert_no_node_left, graph_nodes, read_json, run_launch, write_scenario
 from rosutil import start_python, wait_until
 
 pytestmark = pytest.mark.ros
@@ -20,18 +20,27 @@ pytestmark = pytest.mark.ros
 STEPS = 300
 LOCKSTEP = {
     # the paper scenario (types o-u-u-o, complete graph) with a drive-away and a push inside the run
-    "paper": {"perturbations": [
-        {"kind": "drive-away", "robot": 2, "start_step": 100, "stop_step": 150, "twist": [0.5, 0.0, 0.0]},
-        {"kind": "push", "robot": 3, "start_step": 80, "stop_step": 140, "velocity_mps": [0.2, -0.1]}]},
+    "paper": {
+        "perturbations": [
+            {"kind": "drive-away", "robot": 2, "start_step": 100, "stop_step": 150, "twist": [0.5, 0.0, 0.0]},
+            {"kind": "push", "robot": 3, "start_step": 80, "stop_step": 140, "velocity_mps": [0.2, -0.1]},
+        ]
+    },
     # delayed, jittered and lossy links on a ring, consensus coupling, all four robot models with limits
     "uomc-ring-jitter": {
-        "robots.types": "u-o-m-c", "communication.topology": "ring", "coupling.law": "consensus",
-        "communication.tau_s": 0.02, "communication.jitter": {"kind": "uniform", "max_s": 0.03},
-        "communication.loss": {"kind": "bernoulli", "p": 0.1}, "communication.seed": 3,
+        "robots.types": "u-o-m-c",
+        "communication.topology": "ring",
+        "coupling.law": "consensus",
+        "communication.tau_s": 0.02,
+        "communication.jitter": {"kind": "uniform", "max_s": 0.03},
+        "communication.loss": {"kind": "bernoulli", "p": 0.1},
+        "communication.seed": 3,
         "models.carlike": {"steering_max_rad": 0.7, "v_max_mps": 1.0},
         "models.mecanum": {"wheel_speed_max_radps": 20.0},
-        "perturbations": [{"kind": "drive-away", "robot": 4, "start_step": 60, "stop_step": 90,
-                           "twist": [0.5, 0.0, 0.0]}]},
+        "perturbations": [
+            {"kind": "drive-away", "robot": 4, "start_step": 60, "stop_step": 90, "twist": [0.5, 0.0, 0.0]}
+        ],
+    },
 }
 
 
@@ -91,10 +100,28 @@ def test_realtime_controllers_driving_plants_keep_the_formation(graph_env, tmp_p
     figures); a loaded machine makes controllers miss ticks (each holds its command through them), which
     costs formation accuracy, so the bound here is 50 %: what it catches is a controller that uses poses
     at the wrong time or in the wrong frame, which moves P_T^form by far more."""
-    scenario = write_scenario(tmp_path / "in.yaml", {"time.steps": 2000, "perturbations": [
-        {"kind": "drive-away", "robot": 2, "start_step": 500, "stop_step": 700, "twist": [0.5, 0.0, 0.0]}]})
-    rc, summary, child = run_launch(tmp_path / "run", graph_env, scenario, "--split", "--mode", "realtime",
-                                    "--odom-rate", 50, "--pose-latency", latency_s, timeout_s=200)
+    scenario = write_scenario(
+        tmp_path / "in.yaml",
+        {
+            "time.steps": 2000,
+            "perturbations": [
+                {"kind": "drive-away", "robot": 2, "start_step": 500, "stop_step": 700, "twist": [0.5, 0.0, 0.0]}
+            ],
+        },
+    )
+    rc, summary, child = run_launch(
+        tmp_path / "run",
+        graph_env,
+        scenario,
+        "--split",
+        "--mode",
+        "realtime",
+        "--odom-rate",
+        50,
+        "--pose-latency",
+        latency_s,
+        timeout_s=200,
+    )
     assert rc == 0, child.describe()
     want = _in_process_p_form(tmp_path / "run" / "scenario.yaml")
     got = summary["p_form"]
@@ -117,13 +144,34 @@ def test_controllers_drive_outside_robots_through_lost_and_bad_poses(graph_env, 
     soon as poses return (OK). A NaN pose of robot 2 is refused and counted, never used."""
     scenario = write_scenario(tmp_path / "in.yaml", {"time.steps": 1500, "perturbations": []})
     timeout_s, ts = 0.1, 0.01
-    with start_python("nodes/fake_robot.py", scenario, "/fleet_x", 60, 50, "--blackout", "1:5:6", "--nan", "2:3",
-                      env=graph_env, name="robots") as robots:
-        assert wait_until(lambda: "READY" in robots.stdout() or robots.proc.poll() is not None, 30), \
-            robots.describe()
-        rc, summary, child = run_launch(tmp_path / "run", graph_env, scenario, "--mode", "realtime", "--plant",
-                                        "external", "--namespace", "fleet_x", "--pose-timeout", timeout_s,
-                                        timeout_s=200)
+    with start_python(
+        "nodes/fake_robot.py",
+        scenario,
+        "/fleet_x",
+        60,
+        50,
+        "--blackout",
+        "1:5:6",
+        "--nan",
+        "2:3",
+        env=graph_env,
+        name="robots",
+    ) as robots:
+        assert wait_until(lambda: "READY" in robots.stdout() or robots.proc.poll() is not None, 30), robots.describe()
+        rc, summary, child = run_launch(
+            tmp_path / "run",
+            graph_env,
+            scenario,
+            "--mode",
+            "realtime",
+            "--plant",
+            "external",
+            "--namespace",
+            "fleet_x",
+            "--pose-timeout",
+            timeout_s,
+            timeout_s=200,
+        )
         assert rc == 0, child.describe()
         robots.proc.send_signal(signal.SIGINT)
         assert wait_until(lambda: robots.proc.poll() is not None, 30)
@@ -144,6 +192,6 @@ def test_controllers_drive_outside_robots_through_lost_and_bad_poses(graph_env, 
     moving = [c[0] for c in cmds[0] if c[0] >= b1 and any(v != 0.0 for v in c[1:])]
     assert moving and moving[0] - b1 <= int(2 * ts * 1e9) + 20_000_000, (moving[0] - b1) / 1e6
     levels = [(t, lvl) for t, name, lvl, _msg in seen["diagnostics"] if name.startswith("/fleet_x/robot_1/")]
-    assert any(lvl == 2 and b0 <= t < b1 for t, lvl in levels), levels          # ERROR while lost
-    assert any(lvl == 0 and t >= b1 for t, lvl in levels), levels               # OK once poses return
+    assert any(lvl == 2 and b0 <= t < b1 for t, lvl in levels), levels  # ERROR while lost
+    assert any(lvl == 0 and t >= b1 for t, lvl in levels), levels  # OK once poses return
     assert_no_node_left(tmp_path / "run")

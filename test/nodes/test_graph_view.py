@@ -20,17 +20,27 @@ pytestmark = pytest.mark.ros
 STEPS = 1500
 M = 4
 FLEET = "fleet_v"
-VIZ_EVERY = 10          # the supervisor's default 10 Hz at Ts = 10 ms
+VIZ_EVERY = 10  # the supervisor's default 10 Hz at Ts = 10 ms
 LIFETIME_NS = 500_000_000
 # the documented (ns, id) of every marker of an array, in order
-MARKER_IDS = ([("robots", i) for i in range(1, M + 1)] + [("headings", 0)]
-              + [("references", i) for i in range(1, M + 1)] + [("trails", i) for i in range(1, M + 1)]
-              + [("errors", i) for i in range(1, M + 1)] + [("links", 0)])
-FRAMES = ([("map", f"{FLEET}/robot_{i}/base_link") for i in range(1, M + 1)]
-          + [("map", f"{FLEET}/robot_{i}/reference") for i in range(1, M + 1)])
+MARKER_IDS = (
+    [("robots", i) for i in range(1, M + 1)]
+    + [("headings", 0)]
+    + [("references", i) for i in range(1, M + 1)]
+    + [("trails", i) for i in range(1, M + 1)]
+    + [("errors", i) for i in range(1, M + 1)]
+    + [("links", 0)]
+)
+FRAMES = [("map", f"{FLEET}/robot_{i}/base_link") for i in range(1, M + 1)] + [
+    ("map", f"{FLEET}/robot_{i}/reference") for i in range(1, M + 1)
+]
 # RGB of the link states (core.markers.LINK_COLOURS): fresh, delayed, stale, lost
-STATE_RGB = {(0.17, 0.63, 0.17): "fresh", (1.0, 0.73, 0.0): "delayed", (1.0, 0.4, 0.0): "stale",
-             (0.84, 0.15, 0.16): "lost"}
+STATE_RGB = {
+    (0.17, 0.63, 0.17): "fresh",
+    (1.0, 0.73, 0.0): "delayed",
+    (1.0, 0.4, 0.0): "stale",
+    (0.84, 0.15, 0.16): "lost",
+}
 
 
 @pytest.fixture(scope="module")
@@ -38,17 +48,27 @@ def viewed_run(ros_env, tmp_path_factory):
     """(output folder, what the outside subscriber received) of one lock-step launch of fleet_v."""
     tmp = tmp_path_factory.mktemp("view")
     env = dict(ros_env, ROS_DOMAIN_ID=str(100 + (int(ros_env["ROS_DOMAIN_ID"]) - 100 + 57) % 101))
-    scenario = write_scenario(tmp / "input.yaml", {
-        "time.steps": STEPS, "robots.types": "u-o-m-c", "communication.topology": "ring",
-        "communication.tau_s": 0.02, "models.carlike": {"steering_max_rad": 0.7, "v_max_mps": 1.0},
-        "perturbations": [{"kind": "drive-away", "robot": 2, "start_step": 300, "stop_step": 360,
-                           "twist": [0.5, 0.0, 0.0]}]})
+    scenario = write_scenario(
+        tmp / "input.yaml",
+        {
+            "time.steps": STEPS,
+            "robots.types": "u-o-m-c",
+            "communication.topology": "ring",
+            "communication.tau_s": 0.02,
+            "models.carlike": {"steering_max_rad": 0.7, "v_max_mps": 1.0},
+            "perturbations": [
+                {"kind": "drive-away", "robot": 2, "start_step": 300, "stop_step": 360, "twist": [0.5, 0.0, 0.0]}
+            ],
+        },
+    )
     seen = tmp / "seen.json"
-    with start_python("nodes/view_listener.py", seen, 240, 5, "/tf", f"/{FLEET}/markers", env=env,
-                      name="view_listener") as sub:
+    with start_python(
+        "nodes/view_listener.py", seen, 240, 5, "/tf", f"/{FLEET}/markers", env=env, name="view_listener"
+    ) as sub:
         assert wait_until(lambda: "READY" in sub.stdout() or sub.proc.poll() is not None, 30), sub.describe()
-        rc, summary, child = run_launch(tmp / "run", env, scenario, "--namespace", FLEET, "--timeout", 30,
-                                        timeout_s=240)
+        rc, summary, child = run_launch(
+            tmp / "run", env, scenario, "--namespace", FLEET, "--timeout", 30, timeout_s=240
+        )
         assert rc == 0, child.describe()
         assert sub.wait(timeout_s=60) == 0, sub.describe()
     return tmp / "run", json.loads(seen.read_text()), summary
@@ -61,8 +81,11 @@ def _bag(out):
 
     got = {}
     with AnyReader([out / "bag"], default_typestore=get_typestore(Stores.ROS2_JAZZY)) as r:
-        conns = [c for c in r.connections if c.topic == "/tf" or c.topic == "/markers"
-                 or c.topic.endswith(("/odom", "/reference"))]
+        conns = [
+            c
+            for c in r.connections
+            if c.topic == "/tf" or c.topic == "/markers" or c.topic.endswith(("/odom", "/reference"))
+        ]
         for c, t, raw in r.messages(connections=conns):
             got.setdefault(c.topic, []).append((t, r.deserialize(raw, c.msgtype)))
     return got
@@ -92,8 +115,15 @@ def test_outside_subscriber_receives_tf_and_markers_with_the_documented_frames_a
         assert [(p, c) for p, c, *_ in transforms] == FRAMES, t
         recorded = bag_tf[t].transforms  # what the graph published is what it recorded
         for (_, _, x, y, z, qx, qy, qz, qw), r in zip(transforms, recorded):
-            assert (x, y, z, qx, qy, qz, qw) == (r.transform.translation.x, r.transform.translation.y, 0.0,
-                                                 0.0, 0.0, r.transform.rotation.z, r.transform.rotation.w)
+            assert (x, y, z, qx, qy, qz, qw) == (
+                r.transform.translation.x,
+                r.transform.translation.y,
+                0.0,
+                0.0,
+                0.0,
+                r.transform.rotation.z,
+                r.transform.rotation.w,
+            )
     for t, arr in markers:
         k = _k(t)
         assert k % VIZ_EVERY == 0 or k == STEPS, k
@@ -112,10 +142,15 @@ def test_outside_subscriber_receives_tf_and_markers_with_the_documented_frames_a
 def test_a_launched_bag_read_with_rosbags_alone_holds_tf_and_markers_at_the_odometry_poses(viewed_run):
     out, _, _ = viewed_run
     bag = _bag(out)
-    odom = {(topic.split("/")[1], _stamp(m.header)): m for topic in bag if topic.endswith("/odom")
-            for _, m in bag[topic]}
-    ref = {(topic.split("/")[1], _stamp(m.header)): m for topic in bag if topic.endswith("/reference")
-           for _, m in bag[topic]}
+    odom = {
+        (topic.split("/")[1], _stamp(m.header)): m for topic in bag if topic.endswith("/odom") for _, m in bag[topic]
+    }
+    ref = {
+        (topic.split("/")[1], _stamp(m.header)): m
+        for topic in bag
+        if topic.endswith("/reference")
+        for _, m in bag[topic]
+    }
     assert len(bag["/tf"]) == STEPS + 1
     for t_log, msg in bag["/tf"]:
         t = _stamp(msg.transforms[0].header)
@@ -141,7 +176,8 @@ def test_a_launched_bag_read_with_rosbags_alone_holds_tf_and_markers_at_the_odom
                 assert g.pose.position.x + half * math.cos(th) == pytest.approx(pose.position.x, abs=1e-12)
                 assert g.pose.position.y + half * math.sin(th) == pytest.approx(pose.position.y, abs=1e-12)
                 assert (g.pose.orientation.z, g.pose.orientation.w) == pytest.approx(
-                    (pose.orientation.z, pose.orientation.w), abs=1e-15)
+                    (pose.orientation.z, pose.orientation.w), abs=1e-15
+                )
             assert by["errors", i].text.startswith(f"robot_{i}: |e| ")
         # glyphs by model: u-o-m-c
         assert [by["robots", i].type for i in range(1, M + 1)] == [0, 3, 3, 1]

@@ -12,11 +12,13 @@ from mixed_coord.nodes.validation import FRAME_BODY, FRAME_WORLD, EntryChecker, 
 
 
 def test_ros_free_node_modules_import_no_rclpy():
-    code = ("import sys\nimport mixed_coord.nodes, mixed_coord.core.topics, mixed_coord.nodes.validation, "
-            "mixed_coord.nodes.processes, mixed_coord.nodes.cdr, mixed_coord.nodes.samples, mixed_coord.nodes.view, "
-            "mixed_coord.nodes.cdr_view, mixed_coord.nodes.records, mixed_coord.core.markers, "
-            "mixed_coord.commands.launch\n"
-            "print(','.join(sorted(m for m in sys.modules if m.split('.')[0] in ('rclpy', 'rosidl_runtime_py'))))")
+    code = (
+        "import sys\nimport mixed_coord.nodes, mixed_coord.core.topics, mixed_coord.nodes.validation, "
+        "mixed_coord.nodes.processes, mixed_coord.nodes.cdr, mixed_coord.nodes.samples, mixed_coord.nodes.view, "
+        "mixed_coord.nodes.cdr_view, mixed_coord.nodes.records, mixed_coord.core.markers, "
+        "mixed_coord.commands.launch\n"
+        "print(','.join(sorted(m for m in sys.modules if m.split('.')[0] in ('rclpy', 'rosidl_runtime_py'))))"
+    )
     p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
     assert p.returncode == 0, p.stderr
     assert p.stdout.strip() == ""
@@ -33,8 +35,10 @@ def test_sample_bookkeeping_blames_settles_and_notes_gaps():
     for i in (1, 2):
         s.mark("tracking_error", i)
     s.mark("record", 1)
-    assert blame(s, 7, 10, 6) == (["delay_relay"], "all tracking errors of sample 7 are in but delay_relay "
-                                                   "delivered nothing to robot_1, robot_3")
+    assert blame(s, 7, 10, 6) == (
+        ["delay_relay"],
+        "all tracking errors of sample 7 are in but delay_relay delivered nothing to robot_1, robot_3",
+    )
     assert blame(s, 7, 10, 7) == (["robot_1", "robot_3"], "robot_1, robot_3 did not finish sample 7")
     # real time: robots 1 and 3 sent later samples on both topics, so nothing more of 7 comes
     assert settled(s, 7, 10, [8, 7, 9], [8, 7, 8], age_ns=0, lag_ns=100, lag_samples=3)
@@ -77,8 +81,8 @@ def test_entry_checker_names_one_reason_per_fault():
     # receiver robot 1 (index 0): its only neighbour is robot 2, a unicycle, over a link of d = 2
     chk = EntryChecker(sc, {1: 2})
     body2 = (FRAME_BODY, "robot_2/base_link")
-    assert chk.check(2, 5, 0.1, -0.2, 0.3, *body2, now_k=7) is None           # due: 5 + 2 <= 7
-    assert chk.check(2, 6, 0.1, -0.2, 0.3, *body2, now_k=7) == "future"       # not due before sample 8
+    assert chk.check(2, 5, 0.1, -0.2, 0.3, *body2, now_k=7) is None  # due: 5 + 2 <= 7
+    assert chk.check(2, 6, 0.1, -0.2, 0.3, *body2, now_k=7) == "future"  # not due before sample 8
     assert chk.check(2, 5, math.nan, 0.0, 0.0, *body2, now_k=7) == "non-finite"
     assert chk.check(2, 5, 0.0, 0.0, math.inf, *body2, now_k=7) == "non-finite"
     assert chk.check(3, 5, 0.0, 0.0, 0.0, FRAME_BODY, "robot_3/base_link", now_k=7) == "foreign"
@@ -94,8 +98,15 @@ def test_cdr_readers_agree_with_rclpy():
     from rclpy.serialization import deserialize_message, serialize_message
 
     from mixed_coord.nodes import cdr
-    from mixed_coord.nodes.messages import (Odometry, TrackingError, Vector3Stamped, coupling_msg, odom_msg,
-                                            tracking_error_msg, yaw_of)
+    from mixed_coord.nodes.messages import (
+        Odometry,
+        TrackingError,
+        Vector3Stamped,
+        coupling_msg,
+        odom_msg,
+        tracking_error_msg,
+        yaw_of,
+    )
 
     for robot, k, frame_id in ((1, 0, "robot_1/base_link"), (12, 123456, "map"), (3, 7, "robot_3/gps_ant")):
         raw = serialize_message(odom_msg(robot, k, 0.01, [1.25, -3.5, 2.9], [0.1, 0.0, -0.4]))
@@ -104,8 +115,9 @@ def test_cdr_readers_agree_with_rclpy():
         assert cdr.odom_pose(raw) == (o.pose.pose.position.x, o.pose.pose.position.y, yaw_of(o.pose.pose.orientation))
         raw = serialize_message(tracking_error_msg(robot, 2**40 + 3, k, 0.01, 0, frame_id, [0.125, -7e-3], -2.5))
         te = deserialize_message(raw, TrackingError)
-        assert cdr.tracking_error_values(raw) == (te.sample_index, te.e_x, te.e_y, te.e_theta) == (k, 0.125, -7e-3,
-                                                                                                   -2.5)
+        assert (
+            cdr.tracking_error_values(raw) == (te.sample_index, te.e_x, te.e_y, te.e_theta) == (k, 0.125, -7e-3, -2.5)
+        )
         raw = serialize_message(coupling_msg(k, 0.01, frame_id, [3.5e-3, -0.75]))
         v = deserialize_message(raw, Vector3Stamped).vector
         assert cdr.vector3_stamped(raw) == (v.x, v.y, v.z) == (3.5e-3, -0.75, 0.0)
@@ -114,16 +126,20 @@ def test_cdr_readers_agree_with_rclpy():
 
 
 def _launch(*args, timeout=60):
-    return subprocess.run([sys.executable, "-m", "mixed_coord.cli", "launch", *args], capture_output=True, text=True,
-                          timeout=timeout)
+    return subprocess.run(
+        [sys.executable, "-m", "mixed_coord.cli", "launch", *args], capture_output=True, text=True, timeout=timeout
+    )
 
 
-@pytest.mark.parametrize("args, where", [
-    (["paper", "--tau", "-1"], "--tau"),
-    (["paper", "--types", "u-x-o-o"], "--types"),
-    (["paper", "--timeout", "0"], "--timeout"),
-    (["no-such-scenario.yaml"], "no-such-scenario"),
-])
+@pytest.mark.parametrize(
+    "args, where",
+    [
+        (["paper", "--tau", "-1"], "--tau"),
+        (["paper", "--types", "u-x-o-o"], "--types"),
+        (["paper", "--timeout", "0"], "--timeout"),
+        (["no-such-scenario.yaml"], "no-such-scenario"),
+    ],
+)
 def test_bad_input_exits_2_naming_the_option(tmp_path, args, where):
     p = _launch(*args, "--out", str(tmp_path / "out"))
     assert p.returncode == 2, p.stderr
@@ -163,8 +179,10 @@ def test_node_process_stop_escalates(tmp_path):
     from mixed_coord.nodes.processes import NodeProcess
 
     # a child that ignores SIGINT and SIGTERM: only SIGKILL ends it
-    code = ("import signal, time\nsignal.signal(signal.SIGINT, signal.SIG_IGN)\n"
-            "signal.signal(signal.SIGTERM, signal.SIG_IGN)\nprint('up', flush=True)\ntime.sleep(60)\n")
+    code = (
+        "import signal, time\nsignal.signal(signal.SIGINT, signal.SIG_IGN)\n"
+        "signal.signal(signal.SIGTERM, signal.SIG_IGN)\nprint('up', flush=True)\ntime.sleep(60)\n"
+    )
     n = NodeProcess("stubborn", [sys.executable, "-c", code], tmp_path / "stubborn.log").start(dict())
     from rosutil import wait_until
 
@@ -182,35 +200,66 @@ def test_cdr_writers_give_the_messages_rclpy_reads():
     from rclpy.serialization import deserialize_message, serialize_message
 
     from mixed_coord.nodes import cdr
-    from mixed_coord.nodes.messages import (Clock, NeighbourErrors, Odometry, PoseStamped, StepDone, TrackingError,
-                                            TwistStamped, Vector3Stamped, clock_msg, cmd_vel_msg, coupling_msg, odom_msg,
-                                            pose_msg, stamp, step_done_msg, tracking_error_msg)
+    from mixed_coord.nodes.messages import (
+        Clock,
+        NeighbourErrors,
+        Odometry,
+        PoseStamped,
+        StepDone,
+        TrackingError,
+        TwistStamped,
+        Vector3Stamped,
+        clock_msg,
+        cmd_vel_msg,
+        coupling_msg,
+        odom_msg,
+        pose_msg,
+        stamp,
+        step_done_msg,
+        tracking_error_msg,
+    )
 
     k, ts = 12345, 0.01
     t_ns = round(k * ts * 1e9)
     q = [1.25, -3.5, 2.9]
     half = 0.5 * q[2]
     pose = (q[0], q[1], math.sin(half), math.cos(half))
-    got = deserialize_message(cdr.OdomEncoder("map", "robot_3/base_link").encode(t_ns, *pose, 0.1, 0.0, -0.4),
-                              Odometry)
+    got = deserialize_message(cdr.OdomEncoder("map", "robot_3/base_link").encode(t_ns, *pose, 0.1, 0.0, -0.4), Odometry)
     assert got == odom_msg(3, k, ts, q, [0.1, 0.0, -0.4])
     assert deserialize_message(cdr.PoseEncoder("map").encode(t_ns, *pose), PoseStamped) == pose_msg(k, ts, q)
-    assert deserialize_message(cdr.TwistStampedEncoder("robot_3/base_link").encode(t_ns, 0.1, 0.2, -0.3),
-                               TwistStamped) == cmd_vel_msg(3, k, ts, [0.1, 0.2, -0.3])
-    assert deserialize_message(cdr.Vector3StampedEncoder("robot_1/base_link").encode(t_ns, 0.5, -0.25, 0.0),
-                               Vector3Stamped) == coupling_msg(k, ts, "robot_1/base_link", [0.5, -0.25])
+    assert deserialize_message(
+        cdr.TwistStampedEncoder("robot_3/base_link").encode(t_ns, 0.1, 0.2, -0.3), TwistStamped
+    ) == cmd_vel_msg(3, k, ts, [0.1, 0.2, -0.3])
+    assert deserialize_message(
+        cdr.Vector3StampedEncoder("robot_1/base_link").encode(t_ns, 0.5, -0.25, 0.0), Vector3Stamped
+    ) == coupling_msg(k, ts, "robot_1/base_link", [0.5, -0.25])
     te = cdr.TrackingErrorEncoder("map").encode(t_ns, 2, 2**40 + 3, k, 0.125, -7e-3, -2.5, FRAME_WORLD)
     want = tracking_error_msg(2, 2**40 + 3, k, ts, FRAME_WORLD, "map", [0.125, -7e-3], -2.5)
     assert deserialize_message(te, TrackingError) == want
-    assert cdr.tracking_error(serialize_message(want)) == (t_ns, "map", 2, 2**40 + 3, k, 0.125, -7e-3, -2.5,
-                                                           FRAME_WORLD)
+    assert cdr.tracking_error(serialize_message(want)) == (
+        t_ns,
+        "map",
+        2,
+        2**40 + 3,
+        k,
+        0.125,
+        -7e-3,
+        -2.5,
+        FRAME_WORLD,
+    )
     assert deserialize_message(cdr.clock_cdr(t_ns), Clock) == clock_msg(k, ts)
-    assert deserialize_message(cdr.StepDoneEncoder(0, "delay_relay").encode(t_ns, k), StepDone) == \
-        step_done_msg(0, "delay_relay", k, ts)
+    assert deserialize_message(cdr.StepDoneEncoder(0, "delay_relay").encode(t_ns, k), StepDone) == step_done_msg(
+        0, "delay_relay", k, ts
+    )
     # neighbour_errors: entries with frame ids of different lengths (alignment), and none
-    for errors in ([tracking_error_msg(1, 4, 3, ts, FRAME_BODY, "robot_1/base_link", [0.1, 0.2], 0.3),
-                    tracking_error_msg(2, 5, 4, ts, FRAME_WORLD, "map", [0.4, 0.5], 0.6),
-                    tracking_error_msg(4, 6, 2, ts, FRAME_WORLD, "x", [-0.4, 1e300], -0.0)], []):
+    for errors in (
+        [
+            tracking_error_msg(1, 4, 3, ts, FRAME_BODY, "robot_1/base_link", [0.1, 0.2], 0.3),
+            tracking_error_msg(2, 5, 4, ts, FRAME_WORLD, "map", [0.4, 0.5], 0.6),
+            tracking_error_msg(4, 6, 2, ts, FRAME_WORLD, "x", [-0.4, 1e300], -0.0),
+        ],
+        [],
+    ):
         ne = NeighbourErrors(receiver=3, sample_index=5, errors=errors)
         ne.header.stamp = stamp(5 * 10**7)
         fields = cdr.neighbour_errors(serialize_message(ne))
@@ -219,16 +268,26 @@ def test_cdr_writers_give_the_messages_rclpy_reads():
         # the relay's encoder (each entry encoded once, reused at either alignment) gives the same bytes
         ents = [cdr.Entry(f) for f in fields[3]]
         assert cdr.neighbour_errors_entries_cdr(*fields[:3], ents) == cdr.neighbour_errors_cdr(*fields)
-        assert cdr.neighbour_errors_entries_cdr(*fields[:3], ents[::-1]) == \
-            cdr.neighbour_errors_cdr(*fields[:3], fields[3][::-1])
-        assert cdr.neighbour_errors_entries_cdr(*fields[:3], ents[1:]) == cdr.neighbour_errors_cdr(*fields[:3],
-                                                                                                   fields[3][1:])
+        assert cdr.neighbour_errors_entries_cdr(*fields[:3], ents[::-1]) == cdr.neighbour_errors_cdr(
+            *fields[:3], fields[3][::-1]
+        )
+        assert cdr.neighbour_errors_entries_cdr(*fields[:3], ents[1:]) == cdr.neighbour_errors_cdr(
+            *fields[:3], fields[3][1:]
+        )
     # formation metrics, with and without pairs
     from mixed_coord_msgs.msg import FormationMetrics
+
     for pairs in ([(1, 2), (1, 3), (2, 3)], [(1, 2)], []):
-        fm = FormationMetrics(sample_index=k, p_form=0.125, pair_i=[a for a, _ in pairs], pair_j=[b for _, b in pairs],
-                              pair_distance_errors=[0.5 * n - 0.3 for n in range(len(pairs))], lyapunov_v=1e-3,
-                              coupling_power=-2.5, samples=k + 1)
+        fm = FormationMetrics(
+            sample_index=k,
+            p_form=0.125,
+            pair_i=[a for a, _ in pairs],
+            pair_j=[b for _, b in pairs],
+            pair_distance_errors=[0.5 * n - 0.3 for n in range(len(pairs))],
+            lyapunov_v=1e-3,
+            coupling_power=-2.5,
+            samples=k + 1,
+        )
         fm.header.stamp = stamp(t_ns)
         fm.header.frame_id = "map"
         enc = cdr.FormationMetricsEncoder("map", [a for a, _ in pairs], [b for _, b in pairs])
@@ -253,11 +312,13 @@ def test_discovery_profile_reaches_every_participant_port():
         assert [int(loc.find("d:port", ns).text) for loc in locs] == [7410 + 250 * 17 + 2 * p for p in range(70)]
         # every address the profile names is the loopback address; without shared memory it brings its one
         # transport (UDPv4, whitelist 127.0.0.1) and the builtin ones (shared memory) are off
-        assert {a.text for a in root.iter("{%s}address" % ns["d"])} == {"127.0.0.1"}
+        assert {a.text for a in root.iter(f"{{{ns['d']}}}address")} == {"127.0.0.1"}
         rtps = part.find("d:rtps", ns)
         if shm:
-            assert rtps.find("d:useBuiltinTransports", ns) is None and root.find("d:profiles/d:transport_descriptors",
-                                                                                 ns) is None
+            assert (
+                rtps.find("d:useBuiltinTransports", ns) is None
+                and root.find("d:profiles/d:transport_descriptors", ns) is None
+            )
             continue
         assert rtps.find("d:useBuiltinTransports", ns).text == "false"
         (desc,) = root.findall("d:profiles/d:transport_descriptors/d:transport_descriptor", ns)
@@ -265,8 +326,9 @@ def test_discovery_profile_reaches_every_participant_port():
         (writer,) = root.findall("d:profiles/d:data_writer", ns)
         hb = writer.find("d:times/d:heartbeatPeriod", ns)
         assert writer.get("is_default_profile") == "true" and int(hb.find("d:nanosec", ns).text) == 50_000_000
-        assert [t.text for t in rtps.findall("d:userTransports/d:transport_id", ns)] == \
-            [desc.find("d:transport_id", ns).text]
+        assert [t.text for t in rtps.findall("d:userTransports/d:transport_id", ns)] == [
+            desc.find("d:transport_id", ns).text
+        ]
         for where in ("d:defaultUnicastLocatorList", "d:builtin/d:metatrafficUnicastLocatorList"):
             assert [a.text for a in rtps.findall(where + "/d:locator/d:udpv4/d:address", ns)] == ["127.0.0.1"]
         assert rtps.find("d:builtin/d:metatrafficMulticastLocatorList", ns) is None
@@ -275,7 +337,11 @@ def test_discovery_profile_reaches_every_participant_port():
 def test_discovery_profile_only_under_localhost_fastdds(tmp_path):
     from mixed_coord.commands.launch import EXTRA_PARTICIPANTS, add_discovery_profile
 
-    env = {"ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST", "ROS_DOMAIN_ID": "42", "RMW_IMPLEMENTATION": "rmw_fastrtps_cpp"}
+    env = {
+        "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST",
+        "ROS_DOMAIN_ID": "42",
+        "RMW_IMPLEMENTATION": "rmw_fastrtps_cpp",
+    }
     shm_env = dict(env)
     path = add_discovery_profile(shm_env, tmp_path / "shm", 66, transport="shm")
     assert shm_env["FASTRTPS_DEFAULT_PROFILES_FILE"] == str(path)
@@ -286,8 +352,11 @@ def test_discovery_profile_only_under_localhost_fastdds(tmp_path):
     assert env["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "SUBNET"  # so that rmw_fastrtps applies the profile's transport
     assert path.read_text().count("<locator>") == 66 + EXTRA_PARTICIPANTS + 2  # + the two unicast locators
     env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-    for other in ({"ROS_AUTOMATIC_DISCOVERY_RANGE": "SUBNET"}, {"FASTRTPS_DEFAULT_PROFILES_FILE": "mine.xml"},
-                  {"RMW_IMPLEMENTATION": "rmw_cyclonedds_cpp"}):
+    for other in (
+        {"ROS_AUTOMATIC_DISCOVERY_RANGE": "SUBNET"},
+        {"FASTRTPS_DEFAULT_PROFILES_FILE": "mine.xml"},
+        {"RMW_IMPLEMENTATION": "rmw_cyclonedds_cpp"},
+    ):
         e = {**env, **other}
         e.pop("FASTRTPS_DEFAULT_PROFILES_FILE", None) if "FASTRTPS_DEFAULT_PROFILES_FILE" not in other else None
         before = dict(e)

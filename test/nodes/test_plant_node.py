@@ -28,10 +28,15 @@ pytestmark = pytest.mark.ros
 
 NS = "/fleet_t/robot_{}"
 # robot 1 unicycle (v_max 0.5 m/s), 2 omni3, 3 car-like (steering rate limited), 4 mecanum
-OVERRIDES = {"robots.types": "u-o-c-m", "time.steps": 200, "perturbations": [], "models.unicycle.v_max_mps": 0.5,
-             "models.carlike.steering_rate_max_radps": 1.0}
-START_S = 30.0   # bound on the plant's start-up and discovery (a loaded machine)
-REPLY_S = 10.0   # bound on one lock-step round trip
+OVERRIDES = {
+    "robots.types": "u-o-c-m",
+    "time.steps": 200,
+    "perturbations": [],
+    "models.unicycle.v_max_mps": 0.5,
+    "models.carlike.steering_rate_max_radps": 1.0,
+}
+START_S = 30.0  # bound on the plant's start-up and discovery (a loaded machine)
+REPLY_S = 10.0  # bound on one lock-step round trip
 
 
 @pytest.fixture
@@ -52,8 +57,7 @@ def rclpy_ctx(graph_env, monkeypatch):
     monkeypatch.delenv("ROS_LOCALHOST_ONLY", raising=False)
     monkeypatch.delenv("ROS_STATIC_PEERS", raising=False)
     ctx = Context()
-    rclpy.init(context=ctx, domain_id=int(graph_env["ROS_DOMAIN_ID"]),
-               signal_handler_options=SignalHandlerOptions.NO)
+    rclpy.init(context=ctx, domain_id=int(graph_env["ROS_DOMAIN_ID"]), signal_handler_options=SignalHandlerOptions.NO)
     try:
         yield ctx
     finally:
@@ -61,8 +65,18 @@ def rclpy_ctx(graph_env, monkeypatch):
 
 
 def start_plant(env, scenario, robot, *params):
-    argv = [sys.executable, "-m", "mixed_coord.nodes.plant_node", "--ros-args", "-r", f"__ns:={NS.format(robot)}",
-            "-p", f"scenario:={scenario}", "-p", f"robot_id:={robot}"]
+    argv = [
+        sys.executable,
+        "-m",
+        "mixed_coord.nodes.plant_node",
+        "--ros-args",
+        "-r",
+        f"__ns:={NS.format(robot)}",
+        "-p",
+        f"scenario:={scenario}",
+        "-p",
+        f"robot_id:={robot}",
+    ]
     for p in params:
         argv += ["-p", p]
     return ChildProcess(argv, env=env, name=f"plant_node robot_{robot}")
@@ -96,8 +110,9 @@ class Driver:
         # transient local in lock-step (the state at t_0 comes from the plant's history); volatile in real
         # time, where the plant's writers are volatile
         dur = DurabilityPolicy.TRANSIENT_LOCAL if lockstep else DurabilityPolicy.VOLATILE
-        inp = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.RELIABLE,
-                         durability=dur)
+        inp = QoSProfile(
+            history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.RELIABLE, durability=dur
+        )
         self.pub = self.node.create_publisher(self.msg_type, "cmd_vel", out)
         self.states, self.odoms = [], []
         self.sub_state = self.node.create_subscription(PlantState, "plant_state", self.states.append, inp)
@@ -116,9 +131,14 @@ class Driver:
         self.spin_until(lambda: False, duration_s)
 
     def matched(self, timeout_s=START_S):
-        return self.spin_until(lambda: self.pub.get_subscription_count() >= 1
-                               and self.sub_state.get_publisher_count() >= 1
-                               and self.sub_odom.get_publisher_count() >= 1, timeout_s)
+        return self.spin_until(
+            lambda: (
+                self.pub.get_subscription_count() >= 1
+                and self.sub_state.get_publisher_count() >= 1
+                and self.sub_odom.get_publisher_count() >= 1
+            ),
+            timeout_s,
+        )
 
     def command(self, twist, k=None, ts=None, stamp_ns=None):
         """Publish (u, s, r), stamped t_k (or stamp_ns) where the type has a header; returns the message."""
@@ -205,8 +225,8 @@ def test_lockstep_states_equal_the_in_process_step_bit_for_bit(graph_env, rclpy_
         q = advance(q, tw, ts)
         st = states[k + 1]
         assert stamp_ns(st) == int(round((k + 1) * ts * 1e9))
-        assert pose(st) == q, k          # bit for bit, the unwrapped heading included
-        assert twist_of(st) == tw, k     # the controller's twist, integrated unchanged
+        assert pose(st) == q, k  # bit for bit, the unwrapped heading included
+        assert twist_of(st) == tw, k  # the controller's twist, integrated unchanged
     odoms = drv.odoms
     assert len(odoms) == 51
     # in /fleet_t/robot_<i> the body frame carries the fleet's prefix
@@ -227,7 +247,7 @@ def test_refused_commands_change_nothing_and_limits_apply(graph_env, rclpy_ctx, 
     from mixed_coord.core.scenario import load_scenario
 
     sc = load_scenario(str(scenario))
-    model, ts = sc.models[0], sc.ts_s   # robot 1: a unicycle, v_max 0.5 m/s
+    model, ts = sc.models[0], sc.ts_s  # robot 1: a unicycle, v_max 0.5 m/s
     with start_plant(graph_env, scenario, 1, "mode:=lockstep") as plant:
         drv = Driver(rclpy_ctx, 1, lockstep=True)
         try:
@@ -235,15 +255,15 @@ def test_refused_commands_change_nothing_and_limits_apply(graph_env, rclpy_ctx, 
             assert drv.spin_until(lambda: len(drv.states) >= 1, START_S), plant.describe()
             drv.command((0.2, 0.0, 0.1), 0, ts)
             assert drv.spin_until(lambda: len(drv.states) >= 2, REPLY_S), plant.describe()
-            drv.command((math.nan, 0.0, 0.0), 1, ts)             # non-finite
-            drv.command((0.2, 0.0, math.inf), 1, ts)             # non-finite
-            drv.command((0.2, 0.1, 0.0), 1, ts)                  # lateral: a unicycle cannot move sideways
-            drv.command((0.2, 0.0, 0.1), 5, ts)                  # wrong sample (not the next one)
-            drv.command((0.2, 0.0, 0.1), 0, ts)                  # wrong sample (already done)
+            drv.command((math.nan, 0.0, 0.0), 1, ts)  # non-finite
+            drv.command((0.2, 0.0, math.inf), 1, ts)  # non-finite
+            drv.command((0.2, 0.1, 0.0), 1, ts)  # lateral: a unicycle cannot move sideways
+            drv.command((0.2, 0.0, 0.1), 5, ts)  # wrong sample (not the next one)
+            drv.command((0.2, 0.0, 0.1), 0, ts)  # wrong sample (already done)
             good = drv.msg_type()
             good.twist.linear.x = 0.2
-            drv.pub.publish(serialize_message(good)[:-8])        # malformed: a truncated TwistStamped
-            drv.command((1.0, 0.0, 0.2), 1, ts)                  # over v_max: limited to (0.5, 0, 0.1)
+            drv.pub.publish(serialize_message(good)[:-8])  # malformed: a truncated TwistStamped
+            drv.command((1.0, 0.0, 0.2), 1, ts)  # over v_max: limited to (0.5, 0, 0.1)
             assert drv.spin_until(lambda: len(drv.states) >= 3, REPLY_S), plant.describe()
             drv.spin_for(0.3)  # nothing else may come
         finally:
@@ -267,8 +287,15 @@ def test_refused_commands_change_nothing_and_limits_apply(graph_env, rclpy_ctx, 
 def test_realtime_odom_rate_and_exact_zoh_over_the_plants_stamps(graph_env, rclpy_ctx, scenario):
     rate_hz, twist = 50.0, (0.3, 0.0, 0.4)
     # the watchdog well out of the way (it has its own test): a stalled test process must not stop the robot
-    with start_plant(graph_env, scenario, 1, "mode:=realtime", f"odom_rate_hz:={rate_hz}", "cmd_vel_timeout_s:=5.0",
-                     "cmd_type:=twist") as plant:
+    with start_plant(
+        graph_env,
+        scenario,
+        1,
+        "mode:=realtime",
+        f"odom_rate_hz:={rate_hz}",
+        "cmd_vel_timeout_s:=5.0",
+        "cmd_type:=twist",
+    ) as plant:
         drv = Driver(rclpy_ctx, 1, lockstep=False, stamped=False)
         try:
             assert drv.matched(), plant.describe()
@@ -314,8 +341,17 @@ def test_realtime_odom_rate_and_exact_zoh_over_the_plants_stamps(graph_env, rclp
 
 def test_watchdog_stops_the_robot_when_commands_stop_and_a_command_resumes(graph_env, rclpy_ctx, scenario):
     timeout_s, twist = 0.3, (0.3, 0.0, -0.2)
-    with start_plant(graph_env, scenario, 1, "mode:=realtime", "odom_rate_hz:=50.0", f"cmd_vel_timeout_s:={timeout_s}",
-                     "pose_noise_m:=0.01", "heading_noise_rad:=0.01", "noise_seed:=7") as plant:
+    with start_plant(
+        graph_env,
+        scenario,
+        1,
+        "mode:=realtime",
+        "odom_rate_hz:=50.0",
+        f"cmd_vel_timeout_s:={timeout_s}",
+        "pose_noise_m:=0.01",
+        "heading_noise_rad:=0.01",
+        "noise_seed:=7",
+    ) as plant:
         drv = Driver(rclpy_ctx, 1, lockstep=False)
         try:
             assert drv.matched(), plant.describe()
@@ -329,6 +365,7 @@ def test_watchdog_stops_the_robot_when_commands_stop_and_a_command_resumes(graph
 
             def stopped():
                 return any(twist_of(s) == (0.0, 0.0, 0.0) and stamp_ns(s) > last_sent_ns for s in drv.states[n_sent:])
+
             assert drv.spin_until(stopped, timeout_s + 10.0), plant.describe()
             drv.spin_for(0.5)  # stays stopped
             resume_from = len(drv.states)
@@ -363,12 +400,15 @@ def test_watchdog_stops_the_robot_when_commands_stop_and_a_command_resumes(graph
 # --- bad parameters ---------------------------------------------------------------------------------------------
 
 
-@pytest.mark.parametrize("params, name", [
-    (["mode:=fast"], "mode"),
-    (["odom_rate_hz:=-1.0"], "odom_rate_hz"),
-    (["robot_id:=9"], "robot_id"),
-    (["mode:=lockstep", "cmd_type:=twist"], "cmd_type"),
-])
+@pytest.mark.parametrize(
+    "params, name",
+    [
+        (["mode:=fast"], "mode"),
+        (["odom_rate_hz:=-1.0"], "odom_rate_hz"),
+        (["robot_id:=9"], "robot_id"),
+        (["mode:=lockstep", "cmd_type:=twist"], "cmd_type"),
+    ],
+)
 def test_bad_parameter_exits_2_naming_it(graph_env, scenario, params, name):
     with start_plant(graph_env, scenario, 1, *params) as plant:
         rc = plant.wait(60)

@@ -35,8 +35,11 @@ def test_tf2_and_visualization_types_are_the_standard_ones():
 
     store = get_typestore(Stores.ROS2_JAZZY)
     assert store.hash_rihs01("tf2_msgs/msg/TFMessage") == TF_HASH == _installed_hash("tf2_msgs/msg/TFMessage")
-    assert store.hash_rihs01("visualization_msgs/msg/MarkerArray") == MARKER_ARRAY_HASH \
+    assert (
+        store.hash_rihs01("visualization_msgs/msg/MarkerArray")
+        == MARKER_ARRAY_HASH
         == _installed_hash("visualization_msgs/msg/MarkerArray")
+    )
     text = (Path(__file__).resolve().parents[2] / "msg_defs" / "tf2_msgs" / "msg" / "TFMessage.msg").read_text()
     assert text.strip() == "geometry_msgs/TransformStamped[] transforms"
 
@@ -73,17 +76,22 @@ def test_marker_and_transform_bytes_are_what_rclpy_reads():
 
     from mixed_coord.nodes.cdr_view import MarkerArrayEncoder, tf_cdr
 
-    assert (Marker.ARROW, Marker.CUBE, Marker.CYLINDER, Marker.LINE_STRIP, Marker.LINE_LIST,
-            Marker.TEXT_VIEW_FACING, Marker.ADD) == (mk.ARROW, mk.CUBE, mk.CYLINDER, mk.LINE_STRIP, mk.LINE_LIST,
-                                                    mk.TEXT_VIEW_FACING, mk.ADD)
+    assert (
+        Marker.ARROW,
+        Marker.CUBE,
+        Marker.CYLINDER,
+        Marker.LINE_STRIP,
+        Marker.LINE_LIST,
+        Marker.TEXT_VIEW_FACING,
+        Marker.ADD,
+    ) == (mk.ARROW, mk.CUBE, mk.CYLINDER, mk.LINE_STRIP, mk.LINE_LIST, mk.TEXT_VIEW_FACING, mk.ADD)
     sc = load_scenario("paper", {"time.steps": 20, "perturbations": [], "robots.types": "u-o-m-c"})
     q = sc.reference.q_ref[7] + 0.0125
     trails = [[mk.trail_point(0.1 * n, -0.2 * n) for n in range(c)] for c in (0, 1, 5, 21)]
     states = [n % 4 for n in range(len(sc.topology.links))]
     enc = MarkerArrayEncoder("map")
     for t_ns, texts in ((123_456_789_012, [(0.01, -0.02, 0.1)] * 4), (7, [(math.nan, 0.0, 0.0)] * 4)):
-        markers = mk.scene_markers(sc.models, q, sc.reference.q_ref[7], texts, trails, sc.topology.links, states,
-                                   0.5)
+        markers = mk.scene_markers(sc.models, q, sc.reference.q_ref[7], texts, trails, sc.topology.links, states, 0.5)
         want = _rclpy_marker_array(markers, t_ns)
         got = enc.encode(t_ns, markers)
         # rclpy leaves padding uninitialised; compare what both deserialise to, and the lengths
@@ -109,8 +117,9 @@ def _neighbour_errors(receiver, k, errors, frame_id=""):
 
     from mixed_coord.nodes.messages import stamp, tracking_error_msg
 
-    ne = NeighbourErrors(receiver=receiver, sample_index=k,
-                         errors=[tracking_error_msg(*e[:2], e[2], 0.01, *e[3:]) for e in errors])
+    ne = NeighbourErrors(
+        receiver=receiver, sample_index=k, errors=[tracking_error_msg(*e[:2], e[2], 0.01, *e[3:]) for e in errors]
+    )
     ne.header.stamp = stamp(k * 10**7)
     ne.header.frame_id = frame_id
     return ne
@@ -126,29 +135,62 @@ def test_sample_records_are_mixed_coord_msgs_sample_records():
     from mixed_coord.nodes import records
     from mixed_coord.nodes.messages import stamp
 
-    nes = [_neighbour_errors(3, 5, [(1, 4, 3, 0, "robot_1/base_link", [0.1, 0.2], 0.3),
-                                    (2, 5, 4, 1, "map", [0.4, 0.5], 0.6)]),
-           _neighbour_errors(3, 6, [], frame_id="injected"),
-           _neighbour_errors(3, 7, [(4, 6, 2, 1, "x", [-0.4, 1e300], -0.0)], frame_id="ab")]
+    nes = [
+        _neighbour_errors(
+            3, 5, [(1, 4, 3, 0, "robot_1/base_link", [0.1, 0.2], 0.3), (2, 5, 4, 1, "map", [0.4, 0.5], 0.6)]
+        ),
+        _neighbour_errors(3, 6, [], frame_id="injected"),
+        _neighbour_errors(3, 7, [(4, 6, 2, 1, "x", [-0.4, 1e300], -0.0)], frame_id="ab"),
+    ]
     raws = [serialize_message(n) for n in nes]
     phases = set()
-    for frames in (("map", "robot_3/base_link", "map"), ("robot_3/odom", "base_link", "robot_3/base_link"),
-                   ("m", "ab", "c")):
+    for frames in (
+        ("map", "robot_3/base_link", "map"),
+        ("robot_3/odom", "base_link", "robot_3/base_link"),
+        ("m", "ab", "c"),
+    ):
         for sub in (nes, nes[1:], nes[::-1], []):
             got_raw = [raws[nes.index(n)] for n in sub]
             enc = records.RecordEncoder(*frames)
-            rec = enc.encode(5 * 10**7 + 3, 3, 77, (1.0, 2.0, 9.5), (4.0, 5.0, -6.0), True, (0.1, 0.2, 0.3),
-                             (0.5, 0.6), [records.Delivery.parse(r) for r in got_raw])
-            want = SampleRecord(robot_id=3, sample_index=77, child_frame_id=frames[1], coupling_frame_id=frames[2],
-                                pose=[1.0, 2.0, 9.5], reference=[4.0, 5.0, -6.0], commanded=True,
-                                twist=[0.1, 0.2, 0.3], coupling=[0.5, 0.6], received=sub)
+            rec = enc.encode(
+                5 * 10**7 + 3,
+                3,
+                77,
+                (1.0, 2.0, 9.5),
+                (4.0, 5.0, -6.0),
+                True,
+                (0.1, 0.2, 0.3),
+                (0.5, 0.6),
+                [records.Delivery.parse(r) for r in got_raw],
+            )
+            want = SampleRecord(
+                robot_id=3,
+                sample_index=77,
+                child_frame_id=frames[1],
+                coupling_frame_id=frames[2],
+                pose=[1.0, 2.0, 9.5],
+                reference=[4.0, 5.0, -6.0],
+                commanded=True,
+                twist=[0.1, 0.2, 0.3],
+                coupling=[0.5, 0.6],
+                received=sub,
+            )
             want.header.stamp = stamp(5 * 10**7 + 3)
             want.header.frame_id = frames[0]
             assert deserialize_message(rec, SampleRecord) == want
             assert len(rec) == len(serialize_message(want))
             back = records.read_record(rec)
-            assert back[:11] == (3, 77, 5 * 10**7 + 3, *frames, (1.0, 2.0, 9.5), (4.0, 5.0, -6.0), True,
-                                 (0.1, 0.2, 0.3), (0.5, 0.6))
+            assert back[:11] == (
+                3,
+                77,
+                5 * 10**7 + 3,
+                *frames,
+                (1.0, 2.0, 9.5),
+                (4.0, 5.0, -6.0),
+                True,
+                (0.1, 0.2, 0.3),
+                (0.5, 0.6),
+            )
             assert [deserialize_message(own, NeighbourErrors) for _, own in back.received] == sub
             assert [f for f, _ in back.received] == [records.read_neighbour_errors(r)[0] for r in got_raw]
             assert records.read_record(serialize_message(want))[:11] == back[:11]
@@ -159,8 +201,9 @@ def test_sample_records_are_mixed_coord_msgs_sample_records():
                 off += records.Delivery.parse(r).end - 4
     assert phases == {0, 4}
     # the last sample: no command
-    last = records.RecordEncoder("map", "robot_1/base_link", "map").encode(0, 1, 9, (0.0,) * 3, (0.0,) * 3, False,
-                                                                       (0.0,) * 3, (0.0,) * 2)
+    last = records.RecordEncoder("map", "robot_1/base_link", "map").encode(
+        0, 1, 9, (0.0,) * 3, (0.0,) * 3, False, (0.0,) * 3, (0.0,) * 2
+    )
     assert not deserialize_message(last, SampleRecord).commanded and not records.read_record(last).commanded
     for bad in (last[:-1], b"\x00\x00" + last[2:], last[:20]):
         with pytest.raises((ValueError, Exception)):
@@ -180,8 +223,9 @@ def test_fleet_view_tf_links_and_missing_robots():
     from mixed_coord.nodes.view import FleetView
 
     # ring of 4, tau = 0.02 s at Ts = 0.01: d = 2 on every link
-    sc = load_scenario("paper", {"time.steps": 40, "perturbations": [], "communication.topology": "ring",
-                                 "communication.tau_s": 0.02})
+    sc = load_scenario(
+        "paper", {"time.steps": 40, "perturbations": [], "communication.topology": "ring", "communication.tau_s": 0.02}
+    )
     view = FleetView(sc, "fleet_a/", viz_rate_hz=25.0)
     assert view.every == 4 and view.lifetime_s == 0.5
     links = [tuple(lk) for lk in sc.topology.links]
@@ -193,9 +237,9 @@ def test_fleet_view_tf_links_and_missing_robots():
     body, ref = mk.robot_frames(4, "fleet_a/")
     assert tf_bag == tf_cdr(0, mk.transforms(q, qr, body, ref))
     msg = deserialize_message(tf_bag, TFMessage)
-    assert [(t.header.frame_id, t.child_frame_id) for t in msg.transforms] == \
-        [("map", f"fleet_a/robot_{i}/base_link") for i in range(1, 5)] + \
-        [("map", f"fleet_a/robot_{i}/reference") for i in range(1, 5)]
+    assert [(t.header.frame_id, t.child_frame_id) for t in msg.transforms] == [
+        ("map", f"fleet_a/robot_{i}/base_link") for i in range(1, 5)
+    ] + [("map", f"fleet_a/robot_{i}/reference") for i in range(1, 5)]
 
     def link_states(markers_raw):
         lk = deserialize_message(markers_raw, MarkerArray).markers[-1]
@@ -207,11 +251,17 @@ def test_fleet_view_tf_links_and_missing_robots():
     assert len(deserialize_message(markers, MarkerArray).markers) == 4 * 4 + 2
     # robot 1 (index 0) receives robot 2's sample 0 at sample 2 (d = 2), and entries it would refuse
     body2 = (0, "fleet_a/robot_2/base_link")  # robot 2, a unicycle, shares in its body frame
-    ne = _neighbour_errors(1, 2, [(2, 0, 0, *body2, [0.1, 0.2], 0.3),
-                                  (2, 0, 1, 1, "map", [0.1, 0.2], 0.3),           # the wrong frame
-                                  (4, 1, 9, 1, "map", [0.1, 0.2], 0.3),           # sample 9 at 2: future
-                                  (3, 1, 1, 1, "map", [0.1, 0.2], 0.3),           # robot 3: not a neighbour
-                                  (4, 1, 1, 1, "map", [math.nan, 0.2], 0.3)])     # not finite
+    ne = _neighbour_errors(
+        1,
+        2,
+        [
+            (2, 0, 0, *body2, [0.1, 0.2], 0.3),
+            (2, 0, 1, 1, "map", [0.1, 0.2], 0.3),  # the wrong frame
+            (4, 1, 9, 1, "map", [0.1, 0.2], 0.3),  # sample 9 at 2: future
+            (3, 1, 1, 1, "map", [0.1, 0.2], 0.3),  # robot 3: not a neighbour
+            (4, 1, 1, 1, "map", [math.nan, 0.2], 0.3),
+        ],
+    )  # not finite
     from rclpy.serialization import serialize_message
 
     view.note_deliveries(0, 2, records.Delivery.parse(serialize_message(ne)).fields)
@@ -222,9 +272,14 @@ def test_fleet_view_tf_links_and_missing_robots():
     want = [mk.LOST] * len(links)
     want[n12] = mk.STALE  # k - k_s = 4 > d + 1
     assert states == want
-    view.note_deliveries(0, 12, records.Delivery.parse(serialize_message(
-        _neighbour_errors(1, 12, [(2, 10, 10, *body2, [0.1, 0.2], 0.3)]))).fields)
-    assert link_states(view.sample(8, q, qr, e)[2])[n12] == mk.STALE    # the delivery at 12 does not count at 8
+    view.note_deliveries(
+        0,
+        12,
+        records.Delivery.parse(
+            serialize_message(_neighbour_errors(1, 12, [(2, 10, 10, *body2, [0.1, 0.2], 0.3)]))
+        ).fields,
+    )
+    assert link_states(view.sample(8, q, qr, e)[2])[n12] == mk.STALE  # the delivery at 12 does not count at 8
     assert link_states(view.sample(12, q, qr, e)[2])[n12] == mk.DELAYED  # 12 - 10 = d
     # robot 3 missing at sample 16: left out of /tf and of the markers, with the links that touch it
     q3 = list(q)

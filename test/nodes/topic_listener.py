@@ -45,8 +45,8 @@ def main(argv):
         def cb(msg):
             if topic not in got:
                 got[topic] = msg
-                print(json.dumps({"topic": topic, "type": type_name_of(msg), "msg": message_to_dict(msg)}),
-                      flush=True)
+                print(json.dumps({"topic": topic, "type": type_name_of(msg), "msg": message_to_dict(msg)}), flush=True)
+
         return cb
 
     for topic, type_name in wanted.items():

@@ -21,8 +21,12 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from tf2_msgs.msg import TFMessage
 from visualization_msgs.msg import MarkerArray
 
-QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.RELIABLE,
-                 durability=DurabilityPolicy.VOLATILE)
+QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=1000,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.VOLATILE,
+)
 
 
 def _ns(stamp):
@@ -39,19 +43,53 @@ def main(argv):
     def on_tf(msg):
         last[0] = time.monotonic()
         t = msg.transforms
-        got["tf"].append([_ns(t[0].header.stamp) if t else None,
-                          [[x.header.frame_id, x.child_frame_id, x.transform.translation.x, x.transform.translation.y,
-                            x.transform.translation.z, x.transform.rotation.x, x.transform.rotation.y,
-                            x.transform.rotation.z, x.transform.rotation.w] for x in t]])
+        got["tf"].append(
+            [
+                _ns(t[0].header.stamp) if t else None,
+                [
+                    [
+                        x.header.frame_id,
+                        x.child_frame_id,
+                        x.transform.translation.x,
+                        x.transform.translation.y,
+                        x.transform.translation.z,
+                        x.transform.rotation.x,
+                        x.transform.rotation.y,
+                        x.transform.rotation.z,
+                        x.transform.rotation.w,
+                    ]
+                    for x in t
+                ],
+            ]
+        )
 
     def on_markers(msg):
         last[0] = time.monotonic()
         ms = msg.markers
-        got["markers"].append([_ns(ms[0].header.stamp) if ms else None,
-                               [[x.header.frame_id, x.ns, x.id, x.type, x.action, _ns(x.lifetime),
-                                 x.pose.position.x, x.pose.position.y, x.pose.position.z, x.pose.orientation.z,
-                                 x.pose.orientation.w, [[p.x, p.y] for p in x.points],
-                                 [[c.r, c.g, c.b, c.a] for c in x.colors], x.text] for x in ms]])
+        got["markers"].append(
+            [
+                _ns(ms[0].header.stamp) if ms else None,
+                [
+                    [
+                        x.header.frame_id,
+                        x.ns,
+                        x.id,
+                        x.type,
+                        x.action,
+                        _ns(x.lifetime),
+                        x.pose.position.x,
+                        x.pose.position.y,
+                        x.pose.position.z,
+                        x.pose.orientation.z,
+                        x.pose.orientation.w,
+                        [[p.x, p.y] for p in x.points],
+                        [[c.r, c.g, c.b, c.a] for c in x.colors],
+                        x.text,
+                    ]
+                    for x in ms
+                ],
+            ]
+        )
 
     node.create_subscription(TFMessage, tf_topic, on_tf, QOS)
     node.create_subscription(MarkerArray, markers_topic, on_markers, QOS)

@@ -53,10 +53,21 @@ def main(spec: dict) -> dict:
     out = run()
     peak = status()["VmHWM"] - before
     nbytes = sum(getattr(r, k).nbytes for r in out for k in ARRAYS) if isinstance(out, list) else 0
-    status_of = ([r.meta["status"] for r in out] if isinstance(out, list) else
-                 list(out.status) if hasattr(out, "status") else ["completed"])
-    return {"peak": peak, "estimate": est.total, "parts": dict(est.parts), "describe": est.describe(),
-            "result_nbytes": nbytes, "status": status_of}
+    status_of = (
+        [r.meta["status"] for r in out]
+        if isinstance(out, list)
+        else list(out.status)
+        if hasattr(out, "status")
+        else ["completed"]
+    )
+    return {
+        "peak": peak,
+        "estimate": est.total,
+        "parts": dict(est.parts),
+        "describe": est.describe(),
+        "result_nbytes": nbytes,
+        "status": status_of,
+    }
 
 
 if __name__ == "__main__":

@@ -28,19 +28,32 @@ def measured(spec: dict) -> dict:
     return json.loads(p.stdout)
 
 
-@pytest.mark.parametrize("spec", [
-    # `mixed-coord run`'s default: the batched engine with histories, one member of 20000 steps
-    {"engine": "batched", "histories": True, "overrides": {"time.steps": 20000}},
-    # the reference engine with a delay longer than the run: every message stays in flight
-    {"engine": "reference", "overrides": {"time.steps": 20000, "communication.tau_s": 300.0, "perturbations": []}},
-    # metrics only, eight members with lossy links: realisations and held-sample tables dominate
-    {"engine": "batched", "members": 8, "overrides": {"time.steps": 20000,
-                                                      "communication.loss": {"kind": "bernoulli", "p": 0.1}}},
-    # analyze's linearisation over an open path: Jacobian blocks at every one of the 4000 samples
-    {"engine": "analyze", "skip": ["theorems", "margin", "check", "sensitivity"],
-     "overrides": {"time.steps": 4000, "perturbations": [],
-                   "reference.path": {"kind": "line", "start_m": [0.0, 0.0], "velocity_mps": [0.3, 0.1]}}},
-], ids=["batched-histories", "reference-long-delay", "batched-metrics-lossy", "analyze-linear-open-path"])
+@pytest.mark.parametrize(
+    "spec",
+    [
+        # `mixed-coord run`'s default: the batched engine with histories, one member of 20000 steps
+        {"engine": "batched", "histories": True, "overrides": {"time.steps": 20000}},
+        # the reference engine with a delay longer than the run: every message stays in flight
+        {"engine": "reference", "overrides": {"time.steps": 20000, "communication.tau_s": 300.0, "perturbations": []}},
+        # metrics only, eight members with lossy links: realisations and held-sample tables dominate
+        {
+            "engine": "batched",
+            "members": 8,
+            "overrides": {"time.steps": 20000, "communication.loss": {"kind": "bernoulli", "p": 0.1}},
+        },
+        # analyze's linearisation over an open path: Jacobian blocks at every one of the 4000 samples
+        {
+            "engine": "analyze",
+            "skip": ["theorems", "margin", "check", "sensitivity"],
+            "overrides": {
+                "time.steps": 4000,
+                "perturbations": [],
+                "reference.path": {"kind": "line", "start_m": [0.0, 0.0], "velocity_mps": [0.3, 0.1]},
+            },
+        },
+    ],
+    ids=["batched-histories", "reference-long-delay", "batched-metrics-lossy", "analyze-linear-open-path"],
+)
 def test_estimates_are_between_the_measured_peak_and_twice_it(spec):
     d = measured(spec)
     assert set(d["status"]) == {"completed"}
@@ -52,8 +65,11 @@ def test_estimates_are_between_the_measured_peak_and_twice_it(spec):
 
 
 def test_a_realisation_drawn_once_is_not_counted_again():
-    scs = [load_scenario("paper", {"time.steps": 1000, "perturbations": [],
-                                   "communication.loss": {"kind": "bernoulli", "p": 0.1}})]
+    scs = [
+        load_scenario(
+            "paper", {"time.steps": 1000, "perturbations": [], "communication.loss": {"kind": "bernoulli", "p": 0.1}}
+        )
+    ]
     assert "channel realisations" in dict(memory.check_batch(scs).parts)
     simulate_batch(scs)
     assert "channel realisations" not in dict(memory.check_batch(scs).parts)
@@ -62,7 +78,7 @@ def test_a_realisation_drawn_once_is_not_counted_again():
 def test_an_engine_refuses_before_allocating_and_names_the_field(monkeypatch):
     sc = load_scenario("paper", {"time.steps": 20000})
     need = min(memory.check_reference_run(sc).total, memory.check_batch([sc], histories=True).total)
-    monkeypatch.setenv(memory.MEMORY_LIMIT_ENV, str(need))      # 80 % of it may be used: too little
+    monkeypatch.setenv(memory.MEMORY_LIMIT_ENV, str(need))  # 80 % of it may be used: too little
     with pytest.raises(ConfigError) as exc:
         simulate(sc)
     assert exc.value.field == "time.steps" and exc.value.value == 20000

@@ -1,12 +1,10 @@
 import json
 import math
-import os
 import signal
 import subprocess
 import sys
 import time
 
-import numpy as np
 import pytest
 import yaml
 
@@ -26,10 +24,20 @@ def small_study(tmp_path, steps=300, taus=(0.0, 0.03), name="small"):
     base = tmp_path / "base.yaml"
     base.write_text(yaml.safe_dump({"time": {"steps": steps}, "perturbations": PERT}))
     st = tmp_path / f"{name}.yaml"
-    st.write_text(yaml.safe_dump({"schema_version": 1, "name": name, "base": "base.yaml", "axes": [
-        {"field": "robots.types", "column": "types", "values": ["u-o-o-u", "o-o-o-o"]},
-        {"field": "communication.topology", "column": "topology", "values": ["ring", "none", "star"]},
-        {"field": "communication.tau_s", "column": "tau", "values": list(taus)}]}))
+    st.write_text(
+        yaml.safe_dump(
+            {
+                "schema_version": 1,
+                "name": name,
+                "base": "base.yaml",
+                "axes": [
+                    {"field": "robots.types", "column": "types", "values": ["u-o-o-u", "o-o-o-o"]},
+                    {"field": "communication.topology", "column": "topology", "values": ["ring", "none", "star"]},
+                    {"field": "communication.tau_s", "column": "tau", "values": list(taus)},
+                ],
+            }
+        )
+    )
     return st
 
 
@@ -40,9 +48,10 @@ def test_product_study_rows_equal_the_reference_engine(tmp_path):
     rows = read_results_csv(out / "results.csv")
     assert [r["run"] for r in rows] == list(range(12))
     for r in rows[::3]:
-        sc = load_scenario(str(tmp_path / "base.yaml"), {"robots.types": r["types"],
-                                                           "communication.topology": r["topology"],
-                                                           "communication.tau_s": r["tau"]})
+        sc = load_scenario(
+            str(tmp_path / "base.yaml"),
+            {"robots.types": r["types"], "communication.topology": r["topology"], "communication.tau_s": r["tau"]},
+        )
         ref = simulate(sc)
         assert math.isclose(r["p_form"], p_form(ref.q, ref.q_ref), rel_tol=1e-12)
         assert r["status"] == "completed" and r["samples"] == 301
@@ -51,8 +60,20 @@ def test_product_study_rows_equal_the_reference_engine(tmp_path):
 def test_a_killed_sweep_resumes_without_losing_or_duplicating_rows(tmp_path):
     st = small_study(tmp_path, steps=1500, taus=(0.0, 0.01, 0.03, 0.05))
     out = tmp_path / "out"
-    cmd = [sys.executable, "-m", "mixed_coord.cli", "study", str(st), "--out", str(out), "--quiet",
-           "--batch-size", "1", "--engine", "reference"]
+    cmd = [
+        sys.executable,
+        "-m",
+        "mixed_coord.cli",
+        "study",
+        str(st),
+        "--out",
+        str(out),
+        "--quiet",
+        "--batch-size",
+        "1",
+        "--engine",
+        "reference",
+    ]
     p = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     try:
         deadline = time.monotonic() + 120
@@ -68,7 +89,7 @@ def test_a_killed_sweep_resumes_without_losing_or_duplicating_rows(tmp_path):
         p.wait(timeout=30)
     done_before = Journal(out / "runs.jsonl").rows
     assert 3 <= len(done_before) < 24
-    with open(out / "runs.jsonl", "ab") as fh:   # a torn line, as from a writer killed mid-write
+    with open(out / "runs.jsonl", "ab") as fh:  # a torn line, as from a writer killed mid-write
         fh.write(b'{"run_id": "abc", "ind')
     assert main(["study", str(st), "--out", str(out), "--quiet", "--batch-size", "8"]) == 0
     rows = read_results_csv(out / "results.csv")
@@ -79,7 +100,7 @@ def test_a_killed_sweep_resumes_without_losing_or_duplicating_rows(tmp_path):
     want = {r["run_id"]: r["p_form"] for r in read_results_csv(fresh / "results.csv")}
     for r in rows:
         assert math.isclose(r["p_form"], want[r["run_id"]], rel_tol=1e-12)
-    for rid, rec in done_before.items():   # finished rows were kept as they were
+    for rid, rec in done_before.items():  # finished rows were kept as they were
         assert rec["metrics"]["p_form"] == next(r["p_form"] for r in rows if r["run_id"] == rid)
 
 
@@ -94,22 +115,37 @@ def test_a_changed_study_in_an_existing_folder_is_refused(tmp_path, capsys):
     assert main(["study", str(st), "--out", str(out), "--quiet"]) == 2
     err = capsys.readouterr().err
     assert "holds results of a different study" in err and "--out" in err
-    assert len(read_results_csv(out / "results.csv")) == 12   # nothing lost
+    assert len(read_results_csv(out / "results.csv")) == 12  # nothing lost
 
 
 def test_list_studies_and_bad_study_files(tmp_path, capsys):
-    (tmp_path / "l.yaml").write_text(yaml.safe_dump({"base": "paper", "mode": "list", "runs": [
-        {"time.steps": 100, "perturbations": [], "communication.tau_s": 0.0},
-        {"time.steps": 100, "perturbations": [], "gains.unicycle.k_x": 0.8}]}))
+    (tmp_path / "l.yaml").write_text(
+        yaml.safe_dump(
+            {
+                "base": "paper",
+                "mode": "list",
+                "runs": [
+                    {"time.steps": 100, "perturbations": [], "communication.tau_s": 0.0},
+                    {"time.steps": 100, "perturbations": [], "gains.unicycle.k_x": 0.8},
+                ],
+            }
+        )
+    )
     st = load_study(str(tmp_path / "l.yaml"))
-    assert len(st.runs) == 2 and set(st.columns) == {"time.steps", "perturbations", "communication.tau_s",
-                                                     "gains.unicycle.k_x"}
-    (tmp_path / "bad.yaml").write_text(yaml.safe_dump({"base": "paper", "axes": [
-        {"field": "time.steps", "values": [100, -5]}], "perturbations": []}))
+    assert len(st.runs) == 2 and set(st.columns) == {
+        "time.steps",
+        "perturbations",
+        "communication.tau_s",
+        "gains.unicycle.k_x",
+    }
+    (tmp_path / "bad.yaml").write_text(
+        yaml.safe_dump({"base": "paper", "axes": [{"field": "time.steps", "values": [100, -5]}], "perturbations": []})
+    )
     assert main(["study", str(tmp_path / "bad.yaml")]) == 2
     assert "perturbations: invalid value []; unknown key" in capsys.readouterr().err
-    (tmp_path / "bad2.yaml").write_text(yaml.safe_dump({"base": "paper", "axes": [
-        {"field": "communication.tau_s", "values": [0.0, -1.0]}]}))
+    (tmp_path / "bad2.yaml").write_text(
+        yaml.safe_dump({"base": "paper", "axes": [{"field": "communication.tau_s", "values": [0.0, -1.0]}]})
+    )
     assert main(["study", str(tmp_path / "bad2.yaml")]) == 2
     err = capsys.readouterr().err
     assert "(run 1)" in err and "communication.tau_s" in err and ">= 0" in err
@@ -118,8 +154,10 @@ def test_list_studies_and_bad_study_files(tmp_path, capsys):
 
 def test_study_grid_values_in_exponent_form(tmp_path):
     # '5e-3' is a YAML 1.2 float (a string to PyYAML's YAML 1.1 loader).
-    (tmp_path / "e.yaml").write_text("base: paper\naxes:\n  - field: communication.tau_s\n"
-                                     "    values: [0.0, 5e-3, 1E-2]\n  - field: time.steps\n    values: [4e3]\n")
+    (tmp_path / "e.yaml").write_text(
+        "base: paper\naxes:\n  - field: communication.tau_s\n"
+        "    values: [0.0, 5e-3, 1E-2]\n  - field: time.steps\n    values: [4e3]\n"
+    )
     st = load_study(str(tmp_path / "e.yaml"))
     assert [r.overrides["communication.tau_s"] for r in st.runs] == [0.0, 0.005, 0.01]
     assert [sc.tau_s for sc in st.scenarios] == [0.0, 0.005, 0.01]
@@ -164,8 +202,12 @@ def test_claims_are_not_reproduced_on_numbers_that_contradict_them():
 
 
 def test_verdict_thresholds_and_spearman():
-    assert (verdict_of(0.75), verdict_of(0.74), verdict_of(0.4), verdict_of(0.39)) == \
-        ("reproduced", "partly", "partly", "not reproduced")
+    assert (verdict_of(0.75), verdict_of(0.74), verdict_of(0.4), verdict_of(0.39)) == (
+        "reproduced",
+        "partly",
+        "partly",
+        "not reproduced",
+    )
     assert spearman([1, 2, 3, 4], [10, 20, 30, 40]) == pytest.approx(1.0)
     assert spearman([1, 2, 3, 4], [4, 3, 2, 1]) == pytest.approx(-1.0)
     assert spearman([6, 4, 3, 3, 0], [1, 2, 3, 3, 5]) == pytest.approx(-1.0)
@@ -187,8 +229,14 @@ def test_the_paper_study_end_to_end(tmp_path, capsys):
         assert f"### Claim {n}:" in report
     verdicts = [line for line in text.splitlines() if line[:2] in ("1.", "2.", "3.", "4.")]
     assert len(verdicts) == 4 and all(("reproduced" in v or "partly" in v) for v in verdicts)
-    for name in ("fig3_trajectories", "fig4_pform_delay_free", "fig5_6_slices", "fig7_pform_delayed",
-                 "fig_delay_change", "fig_time_series"):
+    for name in (
+        "fig3_trajectories",
+        "fig4_pform_delay_free",
+        "fig5_6_slices",
+        "fig7_pform_delayed",
+        "fig_delay_change",
+        "fig_time_series",
+    ):
         assert (out / f"{name}.png").stat().st_size > 10_000 and (out / f"{name}.svg").exists()
     # A rerun finds every run done and only rewrites the report.
     assert main(["study", "paper", "--out", str(out), "--quiet", "--no-report"]) == 0

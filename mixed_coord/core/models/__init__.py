@@ -15,8 +15,17 @@ from .mecanum import Mecanum
 from .omni3 import OmniWheel3
 from .unicycle import Unicycle
 
-__all__ = ["MODELS", "RobotModel", "saturation_scale", "Unicycle", "OmniWheel3", "Mecanum", "CarLike",
-           "model_for_letter", "type_letters"]
+__all__ = [
+    "MODELS",
+    "RobotModel",
+    "saturation_scale",
+    "Unicycle",
+    "OmniWheel3",
+    "Mecanum",
+    "CarLike",
+    "model_for_letter",
+    "type_letters",
+]
 
 
 def type_letters() -> dict:

@@ -204,8 +204,11 @@ class RobotModel:
         if not self.has_limits:
             return inp
         comps = tuple(inp[..., i] for i in range(self.input_size))
-        prev = self.initial_input() if prev is None else tuple(np.asarray(prev, float)[..., i]
-                                                               for i in range(self.input_size))
+        prev = (
+            self.initial_input()
+            if prev is None
+            else tuple(np.asarray(prev, float)[..., i] for i in range(self.input_size))
+        )
         return np.stack(np.broadcast_arrays(*self.limit(comps, prev, h)), -1)
 
     # --- many robots of one class ---------------------------------------------

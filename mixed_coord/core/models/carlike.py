@@ -97,9 +97,13 @@ class CarLike(RobotModel):
         with np.errstate(divide="ignore", invalid="ignore"):
             kappa = np.where(u != 0.0, np.abs(r / np.where(u != 0.0, u, 1.0)), np.where(r != 0.0, np.inf, 0.0))
         if np.any(kappa > self.max_curvature):
-            raise ConfigError(field, tw.tolist(), f"a car-like robot turns with curvature at most "
-                              f"tan(steering_max_rad)/wheelbase_m = {self.max_curvature:.4g} 1/m (and cannot "
-                              "turn in place)")
+            raise ConfigError(
+                field,
+                tw.tolist(),
+                f"a car-like robot turns with curvature at most "
+                f"tan(steering_max_rad)/wheelbase_m = {self.max_curvature:.4g} 1/m (and cannot "
+                "turn in place)",
+            )
 
     def control(self, e, ref, gains, c, th, wheel, prev):
         v, w = unicycle_inputs(e[0], e[1], e[2], ref[0], ref[1], gains[0], gains[1], gains[2], c[0], c[1])
@@ -123,7 +127,10 @@ class CarLike(RobotModel):
         over = kappa > self.max_curvature * (1.0 + 1e-12)
         if over.any():
             k = int(np.argmax(over))
-            raise ConfigError("reference", f"robot {robot + 1} at t = {float(t[k]):.4f} s",
-                              f"robot {robot + 1} is car-like: its reference curvature {kappa[k]:.4g} 1/m at "
-                              f"t = {float(t[k]):.4f} s (step {k}) exceeds tan(steering_max_rad)/wheelbase_m = "
-                              f"{self.max_curvature:.4g} 1/m")
+            raise ConfigError(
+                "reference",
+                f"robot {robot + 1} at t = {float(t[k]):.4f} s",
+                f"robot {robot + 1} is car-like: its reference curvature {kappa[k]:.4g} 1/m at "
+                f"t = {float(t[k]):.4f} s (step {k}) exceeds tan(steering_max_rad)/wheelbase_m = "
+                f"{self.max_curvature:.4g} 1/m",
+            )

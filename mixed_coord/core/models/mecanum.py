@@ -82,13 +82,18 @@ class Mecanum(RobotModel):
         return (u - s - kr) / R, (u + s + kr) / R, (u + s - kr) / R, (u - s + kr) / R
 
     def control(self, e, ref, gains, c, th, wheel, prev):
-        vx, vy, vt = omni_task_components(e[0], e[1], e[2], ref[2], ref[3], ref[4], gains[0], gains[1],
-                                          gains[2], c[0], c[1])
+        vx, vy, vt = omni_task_components(
+            e[0], e[1], e[2], ref[2], ref[3], ref[4], gains[0], gains[1], gains[2], c[0], c[1]
+        )
         co, si = np.cos(th), np.sin(th)
         return self.input_of(co * vx + si * vy, -si * vx + co * vy, vt)
 
-    wheel_joints: ClassVar[tuple[str, ...]] = ("front_left_wheel", "front_right_wheel", "rear_left_wheel",
-                                                "rear_right_wheel")
+    wheel_joints: ClassVar[tuple[str, ...]] = (
+        "front_left_wheel",
+        "front_right_wheel",
+        "rear_left_wheel",
+        "rear_right_wheel",
+    )
 
     def wheel_velocities(self, inp):
         return tuple(inp)

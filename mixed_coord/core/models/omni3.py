@@ -94,8 +94,19 @@ class OmniWheel3(RobotModel):
 
     def control(self, e, ref, gains, c, th, wheel, prev):
         cx, cy = c
-        v = omni_task_components(e[0], e[1], e[2], ref[2], ref[3], ref[4], gains[0], gains[1], gains[2],
-                                 select(wheel, 0.0, cx), select(wheel, 0.0, cy))
+        v = omni_task_components(
+            e[0],
+            e[1],
+            e[2],
+            ref[2],
+            ref[3],
+            ref[4],
+            gains[0],
+            gains[1],
+            gains[2],
+            select(wheel, 0.0, cx),
+            select(wheel, 0.0, cy),
+        )
         w1, w2, w3 = wheels_from_world(self.Bic, th, *v)
         return select(wheel, w1 + cx, w1), select(wheel, w2 + cy, w2), w3
 
@@ -150,5 +161,7 @@ class OmniWheel3(RobotModel):
 def _stack_matrix(mats):
     """M[i][j] as arrays over robots (a scalar where every robot has the same entry)."""
     arr = np.array(mats)
-    return tuple(tuple(arr[0, i, j] if np.all(arr[:, i, j] == arr[0, i, j]) else arr[:, i, j] for j in range(3))
-                 for i in range(3))
+    return tuple(
+        tuple(arr[0, i, j] if np.all(arr[:, i, j] == arr[0, i, j]) else arr[:, i, j] for j in range(3))
+        for i in range(3)
+    )

@@ -50,8 +50,11 @@ class Unicycle(RobotModel):
         finite_positive("track_width_m", self.track_width_m)
         for n in ("v_max_mps", "omega_max_radps", "wheel_speed_max_radps"):
             finite_positive(n, getattr(self, n), allow_none=True)
-        object.__setattr__(self, "lims", tuple(limit_or_inf(getattr(self, n)) for n in
-                                               ("v_max_mps", "omega_max_radps", "wheel_speed_max_radps")))
+        object.__setattr__(
+            self,
+            "lims",
+            tuple(limit_or_inf(getattr(self, n)) for n in ("v_max_mps", "omega_max_radps", "wheel_speed_max_radps")),
+        )
 
     def _stack_derived(self, models) -> None:
         object.__setattr__(self, "lims", tuple(np.array([mo.lims[a] for mo in models]) for a in range(3)))
@@ -68,7 +71,9 @@ class Unicycle(RobotModel):
 
     def check_twist(self, twist, field: str) -> None:
         if np.any(np.asarray(twist, float)[..., 1] != 0.0):
-            raise ConfigError(field, np.asarray(twist).tolist(), "the lateral speed s must be 0 (it cannot move sideways)")
+            raise ConfigError(
+                field, np.asarray(twist).tolist(), "the lateral speed s must be 0 (it cannot move sideways)"
+            )
 
     def control(self, e, ref, gains, c, th, wheel, prev):
         return unicycle_inputs(e[0], e[1], e[2], ref[0], ref[1], gains[0], gains[1], gains[2], c[0], c[1])
@@ -76,8 +81,7 @@ class Unicycle(RobotModel):
     def limit(self, inp, prev, h):
         v, w = inp
         lv, lw, lwh = self.lims
-        scale = np.minimum(ratio(v, lv), ratio(w, lw)) if not isinstance(v, float) else min(ratio(v, lv),
-                                                                                           ratio(w, lw))
+        scale = np.minimum(ratio(v, lv), ratio(w, lw)) if not isinstance(v, float) else min(ratio(v, lv), ratio(w, lw))
         if np.any(np.isfinite(lwh)):
             half = 0.5 * self.track_width_m * w
             r = self.wheel_radius_m
@@ -101,12 +105,13 @@ class Unicycle(RobotModel):
         """
         inp = np.asarray(inp, dtype=float)
         half = 0.5 * self.track_width_m * inp[..., 1]
-        return np.stack([(inp[..., 0] + half) / self.wheel_radius_m,
-                         (inp[..., 0] - half) / self.wheel_radius_m], -1)
+        return np.stack([(inp[..., 0] + half) / self.wheel_radius_m, (inp[..., 0] - half) / self.wheel_radius_m], -1)
 
     def input_from_wheel_speeds(self, wheels):
         """(v, ω) of wheel angular speeds (φ̇_R, φ̇_L): v = r(φ̇_R+φ̇_L)/2, ω = r(φ̇_R−φ̇_L)/b."""
         wheels = np.asarray(wheels, dtype=float)
         r = self.wheel_radius_m
-        return np.stack([0.5 * r * (wheels[..., 0] + wheels[..., 1]),
-                         r * (wheels[..., 0] - wheels[..., 1]) / self.track_width_m], -1)
+        return np.stack(
+            [0.5 * r * (wheels[..., 0] + wheels[..., 1]), r * (wheels[..., 0] - wheels[..., 1]) / self.track_width_m],
+            -1,
+        )

@@ -1,0 +1,102 @@
+"""The supervisor's real-time run: the start announcement, the ticks, when a sample is settled."""
+
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+
+from ..core.io import atomic_write_text
+from ..core.metrics import gaps_text
+from ..core.topics import (
+    RELAY_ID,
+    RELAY_NODE,
+    robot_node_name,
+)
+from .samples import settled
+
+
+class RealtimeSupervision:
+    """The real-time half of :class:`~mixed_coord.nodes.supervisor.Supervisor` (a mixin of it)."""
+
+    def _start_realtime(self) -> bool:
+        """Wait (bounded by startup_timeout_s) for every node to be ready, then announce the start."""
+        names = {r: robot_node_name(r) for r in range(1, self.m + 1)}
+        names[RELAY_ID] = RELAY_NODE
+        self.loop.spin_until(lambda: set(names) <= self.ready, self.startup_timeout_s)
+        if not self.loop.ok():
+            return False
+        absent = [names[n] for n in names if n not in self.ready]
+        start = self.announce_start(self.start_time_ns)
+        self.wall_start_ns = time.time_ns() - (time.monotonic_ns() - start)
+        atomic_write_text(
+            Path(self.status_path).with_name("graph_start.json"),
+            json.dumps({"start_time_ns": start, "not_ready": absent}) + "\n",
+        )
+        log = self.get_logger()
+        if absent:
+            log.warning(f"starting after {self.startup_timeout_s:g} s without {', '.join(absent)} (not ready)")
+        log.info(f"real-time run starts at {start} ns (CLOCK_MONOTONIC)")
+        return True
+
+    def _run_realtime(self) -> int:
+        if not self._start_realtime():
+            return self._end("interrupted", "stopped before the start")
+        t = self.ticker
+        next_k = None
+        self.t_start = time.monotonic()
+        while True:
+            now = time.monotonic_ns()
+            kn = t.k_now(now)
+            if next_k is None:
+                if kn < 0:
+                    if not self.loop.spin_once((t.deadline_ns(0) - now) / 1e9):
+                        return self._end("interrupted", "stopped before the start")
+                    continue
+                next_k = kn
+            deadline = t.deadline_ns(next_k)
+            if now < deadline:
+                # woken by the robots' records only (each robot's tracking error comes just before its
+                # record and is taken with it), not by every message
+                if not self.loop.spin_once((deadline - now) / 1e9, wake_on=self.wake_on):
+                    return self._end("interrupted", f"interrupted at sample {next_k}")
+                continue
+            next_k = t.catch_up(next_k, kn, now)
+            self.k = min(next_k, self.N)
+            if next_k <= self.N:
+                self.sample(next_k)
+                self.publish_clock(next_k)
+            # take what has queued up before judging samples complete (matters after a stall)
+            if not self.loop.spin_once(0.0):
+                return self._end("interrupted", f"interrupted at sample {next_k}")
+            now = time.monotonic_ns()
+            for k in range(self.finalised + 1, self.N + 1):
+                if not self._settled(k, now):
+                    break
+                if not self.finalise(k):
+                    return self._end()
+            if self.finalised >= self.N:
+                self.status = "incomplete" if self.gaps else "completed"
+                if self.gaps:
+                    self.message = "missing samples: " + gaps_text(self.gaps)
+                return self._end()
+            next_k += 1
+            self.write_pending()
+            self.bag.maybe_flush()
+            if not self.loop.spin_once(0.0):
+                return self._end("interrupted", f"interrupted at sample {next_k}")
+
+    def _settled(self, k: int, now_ns: int) -> bool:
+        """Real time: whether sample k can be finalised at ``now_ns`` (see the module's docstring)."""
+        return settled(
+            self.sample(k),
+            k,
+            self.N,
+            self.newest_te,
+            self.newest_record,
+            now_ns - self.ticker.deadline_ns(k),
+            self.lag_ns,
+            self.lag_samples,
+        )
+
+    # --- the end -----------------------------------------------------------

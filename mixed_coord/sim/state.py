@@ -1,0 +1,123 @@
+"""The batched engine's state: every buffer of a run, allocated once, with the names the phases use.
+
+Arrays hold one column per slot (:mod:`mixed_coord.sim.slots`) and one row per
+component, so one ufunc call covers several components. Time runs in chunks
+of ``chunk`` samples: the references of a chunk are laid out per slot when it
+starts, the poses and errors of its samples are kept, and the metrics and the
+divergence test of the whole chunk run when it ends
+(:mod:`mixed_coord.sim.chunks`).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .inplace import ErrorBuffers, ZohBuffers
+from .links import Links
+from .slots import Slots, uniform
+
+#: bytes of the per-chunk arrays (references, poses, errors, metric terms): they stay in cache
+CHUNK_BYTES = 6e6
+#: reference rows laid out per slot: pose (x_r, y_r, θ_r), then the law's ref = (v_r, ω_r, ẋ_r, ẏ_r, θ̇_r)
+REF_ROWS = 8
+
+
+class GroupState:
+    """What the control phase reads and keeps for one model group (views into the state's arrays).
+
+    Attributes
+    ----------
+    group : ModelGroup
+    e : tuple of 3 arrays
+        The group's errors (e_x, e_y, e_θ).
+    c : tuple of 2 arrays
+        Its coupling terms.
+    th : ndarray
+        Its headings.
+    h : float or ndarray
+        Its sampling times.
+    prev : tuple of arrays
+        The input each slot applied at the previous sample (a stateful model's limit reads it).
+    """
+
+    def __init__(self, group, E, C, Q, h):
+        sl = group.sl
+        self.group, self.model, self.sl = group, group.model, sl
+        self.e = (E[0, sl], E[1, sl], E[2, sl])
+        self.c = (C[0, sl], C[1, sl])
+        self.th = Q[2, sl]
+        self.h = h if np.ndim(h) == 0 else h[sl]
+        self.h_slots = [float(x) for x in np.broadcast_to(self.h, (group.n,))] if group.per_slot else None
+        self.prev = group.initial_input()
+
+
+class State:
+    """Everything one run of the batched engine reads and writes.
+
+    Attributes
+    ----------
+    plan, slots, histories
+    NS : int
+        Number of slots.
+    h, h2 : float or ndarray (NS,)
+        Sampling time per slot (a float where uniform) and its half.
+    pose : ndarray (3, NS)
+        Rows x, y, θ (world frame); ``x``, ``y``, ``th`` are its rows.
+    error : ndarray (3, NS)
+        Rows e_x, e_y, e_θ in each robot's own frame.
+    coupling : ndarray (2, NS)
+        (c_x, c_y).
+    twist : ndarray (3, NS)
+        Body twist rows (u, s, r) held over the sample.
+    inputs : ndarray (input_size, NS) or None
+        Applied inputs (kept for histories only).
+    groups : list of GroupState
+    links : Links or None
+        Neighbour lists, delay ring and law of the coupling (None without links).
+    chunk : int
+        Samples per chunk.
+    ref : ndarray (chunk, 8, NS)
+        The chunk's reference rows per slot.
+    pose_hist, error_hist : ndarray (chunk, 3, NS)
+        Poses and errors of the chunk's samples.
+    """
+
+    def __init__(self, plan, histories: bool):
+        self.plan, self.histories = plan, histories
+        S = self.slots = Slots(plan)
+        NS = self.NS = S.n
+        self.h = uniform(S.of_member(plan.ts))
+        self.h2 = 0.5 * self.h
+        q0 = np.stack([s.initial_state() for s in plan.scs]).reshape(plan.B * plan.m, 3)
+        self.pose = np.ascontiguousarray(q0[S.bm].T)
+        self.x, self.y, self.th = self.pose
+        self.error = np.zeros((3, NS))
+        self.coupling = np.zeros((2, NS))
+        self.twist = np.zeros((3, NS))
+        self.inputs = np.zeros((plan.input_size, NS)) if histories else None
+        self.error_bufs = ErrorBuffers(NS, S.n_body)
+        self.zoh_bufs = ZohBuffers(NS)
+        self.groups = [GroupState(g, self.error, self.coupling, self.pose, self.h) for g in S.groups]
+        self.links = Links(plan, S, self.error, self.pose) if plan.G else None
+        # chunks of samples
+        T = plan.N + 1
+        per_step = 8 * (REF_ROWS * NS + 7 * NS + len(plan.pairs) * plan.B)
+        self.chunk = int(max(1, min(T, CHUNK_BYTES // max(per_step, 1))))
+        self.ref = np.empty((self.chunk, REF_ROWS, NS))
+        self.pose_hist = np.empty((self.chunk, 3, NS))
+        self.error_hist = np.empty((self.chunk, 3, NS))
+        self.ref_k0 = 0
+        # perturbations: per slot of (b, i)
+        self.perturbed_steps = plan.perturbed_steps.tolist()
+        if histories:
+            B, m, N = plan.B, plan.m, plan.N
+            self.H = {
+                "q": np.full((T, B, m, 3), np.nan),
+                "e": np.full((T, B, m, 3), np.nan),
+                "q_ref": np.full((T, B, m, 3), np.nan),
+                "inputs": np.zeros((N, B, m, plan.input_size)),
+                "twists": np.zeros((N, B, m, 3)),
+                "coupling": np.zeros((N, B, m, 2)),
+                "received": np.full((N, B, m, max(plan.G, 1), 2), np.nan),
+            }
+        self.sums = None  # chunks.MetricSums, set by the engine
