@@ -58,7 +58,7 @@ class Command:
 
 
 def _floats(v) -> tuple:
-    return tuple(float(x) for x in v)
+    return tuple(map(float, v))
 
 
 class RobotAgent:
@@ -148,11 +148,13 @@ class RobotAgent:
     def measure(self, k: int) -> tuple:
         """Tracking error e_k = (e_x, e_y, e_θ) from the current pose and the reference at t_k."""
         xr, yr, thr = self._q_ref[k]
-        return _floats(step.measure(self.body, self._x, self._y, self._th, xr, yr, thr))
+        ex, ey, et = step.measure(self.body, self._x, self._y, self._th, xr, yr, thr)
+        return float(ex), float(ey), float(et)
 
     def shared(self, e) -> tuple:
         """The (e_x, e_y) sent to neighbours, per the scenario's sharing mode."""
-        return _floats(step.shared(self._turn, float(e[0]), float(e[1]), self._th))
+        sx, sy = step.shared(self._turn, float(e[0]), float(e[1]), self._th)
+        return float(sx), float(sy)
 
     def held_values(self, k: int, inbox) -> dict:
         """Neighbour values the law uses at sample k, from ``inbox`` (a core :class:`Inbox`) and the stale policy.
@@ -196,14 +198,15 @@ class RobotAgent:
         (nothing arrived yet: no term). Neighbours are summed in ascending
         order; each link's law is applied per axis.
         """
+        turn, th, get = self._turn, self._th, received.get
         vals = []
         for j, kx, ky in self._gains:
-            val = received.get(j)
-            if val is None:
-                continue
-            vx, vy = step.received(self._turn, float(val[0]), float(val[1]), self._th)
-            vals.append((vx, vy, kx, ky))
-        return _floats(step.coupling(self.coupling_fn, e[0], e[1], vals, self.sat))
+            val = get(j)
+            if val is not None:
+                vx, vy = step.received(turn, val[0], val[1], th)
+                vals.append((vx, vy, kx, ky))
+        cx, cy = step.coupling(self.coupling_fn, e[0], e[1], vals, self.sat)
+        return float(cx), float(cy)
 
     def command(self, k: int, e, received: dict) -> Command:
         """Input for sample k: the model's law (eq. 4/5, 10/11), or a perturbation's fixed command."""
@@ -224,7 +227,7 @@ class RobotAgent:
             inp = _floats(
                 step.command(
                     m,
-                    (e[0], e[1], e[2]),
+                    e,
                     self._ref[k],
                     self._law_gains,
                     c,
@@ -240,7 +243,7 @@ class RobotAgent:
 
     def twist(self, inp) -> tuple:
         """Body twist (u, s, r) of an input, by components (the model's :meth:`twist_of`)."""
-        return _floats(self.model.twist_of(tuple(float(x) for x in inp)))
+        return _floats(self.model.twist_of(inp))
 
     def advance(self, cmd: Command) -> tuple:
         """Integrate the held command over one sample (exact ZOH, plus a push); returns the new pose."""

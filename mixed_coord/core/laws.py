@@ -118,8 +118,37 @@ def omni_task_components(ex, ey, et, xd_r, yd_r, thd_r, kx, ky, kt, cx, cy):
     return (xd_r + kx * ex) + cx, (yd_r + ky * ey) + cy, thd_r + kt * et
 
 
+class Columns:
+    """A 3×3 matrix whose entries are per-slot arrays (a stacked model's), kept also as its columns.
+
+    ``M[i][j]`` reads an entry as for a nested tuple; :func:`mat3_apply` on array components multiplies
+    whole columns (3, n) instead of nine entries: the same products and the same left-to-right sums per
+    row, so the same numbers bit for bit, in a third of the array operations.
+    """
+
+    __slots__ = ("rows", "cols")
+
+    def __init__(self, rows):
+        self.rows = rows
+        cols = []
+        for j in range(3):
+            col = np.broadcast_arrays(*[np.asarray(rows[i][j], dtype=float) for i in range(3)])
+            col = np.array(col)
+            cols.append(col if col.ndim == 2 else col[:, None])
+        self.cols = tuple(cols)
+
+    def __getitem__(self, i):
+        return self.rows[i]
+
+
 def mat3_apply(M, a, b, c):
     """(M @ (a, b, c)) by components, summed left to right; M indexable as M[i][j] (floats or arrays)."""
+    if type(M) is Columns and type(a) is np.ndarray:
+        c0, c1, c2 = M.cols
+        out = c0 * a
+        out += c1 * b
+        out += c2 * c
+        return out[0], out[1], out[2]
     return (
         M[0][0] * a + M[0][1] * b + M[0][2] * c,
         M[1][0] * a + M[1][1] * b + M[1][2] * c,

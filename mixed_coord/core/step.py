@@ -105,6 +105,13 @@ def command(model, e, ref, gains, c, th, wheel, prev, h, limited=True):
     return model.limit(inp, prev, h) if limited else inp
 
 
+def command_into(model, out, work, e, ref, gains, c, th, wheel, prev, h, limited=True):
+    """:func:`command` on a stacked model's arrays, its law written into ``out`` (``model.control_into``, the same
+    numbers bit for bit; ``work`` its scratch rows)."""
+    inp = model.control_into(out, e, ref, gains, c, th, wheel, prev, work)
+    return model.limit(inp, prev, h) if limited else inp
+
+
 def fixed_command(model, twist, prev, h, limited=True):
     """The input that produces a fixed body twist (a drive-away perturbation), then the limits."""
     inp = model.input_of(*twist)

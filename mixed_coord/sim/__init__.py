@@ -1,4 +1,7 @@
-"""In-process simulation engines and their Result; :data:`~mixed_coord.sim.engines.ENGINES` names them."""
+"""In-process simulation engines and their Result; :data:`~mixed_coord.sim.engines.ENGINES` names them.
 
-from .engines import ENGINES, engine  # noqa: F401
+:func:`mixed_coord.sim.engines.engine` validates a name; ``mixed_coord.sim.engine`` is the reference engine's module.
+"""
+
+from .engines import ENGINES  # noqa: F401
 from .result import Result  # noqa: F401

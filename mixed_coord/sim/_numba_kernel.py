@@ -1,7 +1,21 @@
-"""The compiled kernel itself (imported only when numba is installed; see :mod:`mixed_coord.sim.kernel`).
+"""The compiled kernel itself: the one transcription of the core's sample step (imported only when numba is
+installed; see :mod:`mixed_coord.sim.kernel`, which prepares its arrays and refuses what it does not transcribe).
 
-Module-level functions, so that numba's on-disk cache (``cache=True``) finds them again in a new process
-(a kernel built inside a function is a new closure every time and never hits the cache).
+Every other engine calls :mod:`mixed_coord.core.step` and the models' component-form methods; this file
+restates them scalar by scalar, in the same order of operations, for the unicycle and omni3 models:
+
+* ``# errors``: ``step.measure`` (``laws.body_error`` / ``world_error``; :func:`wrap` is ``geometry.wrap_angle``);
+* ``# divergence``: ``step.diverged``;
+* ``# metrics``: the sums of :mod:`mixed_coord.sim.metrics` (|p_ref − p|², δ², the settling band);
+* the ring and the held samples: ``step.shared``, the delay line, ``step.held`` (drop-after-age, predict),
+  ``step.received``; :func:`coupling` is the registered laws, summed as ``step.coupling``;
+* ``# perturbations`` and the law per model: ``step.command`` / ``step.fixed_command`` with ``Unicycle`` and
+  ``OmniWheel3``'s ``control``, ``input_of``, ``limit`` and ``twist_of``;
+* the new pose: ``step.advance`` (``geometry.zoh_components``).
+
+``test/sim/test_kernel.py`` checks it against the numpy engine bit for bit (the ``consensus-saturated`` law's
+tanh within a bound). Module-level functions, so that numba's on-disk cache (``cache=True``) finds them again
+in a new process (a kernel built inside a function is a new closure every time and never hits the cache).
 """
 
 import math

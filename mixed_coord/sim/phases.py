@@ -7,8 +7,9 @@ Each phase reads and writes a :class:`~mixed_coord.sim.state.State`:
   shared values, held values after the stale policy, coupling terms;
 * :func:`perturbations`: drive-aways and pushes active at k;
 * :func:`control`: per model group, the model's law and limits (core
-  ``step.command``, or ``step.fixed_command`` for a drive-away) on the group's
-  stacked model, then its twist (``model.twist_of``);
+  ``step.command_into``: ``step.command`` written into the group's rows, or
+  ``step.fixed_command`` for a drive-away) on the group's stacked model, then
+  its twist (``model.twist_into``);
 * :func:`advance`: the exact ZOH step (core ``step.advance``, in place), plus a push.
 
 The metrics and the divergence test run per chunk of samples (:mod:`mixed_coord.sim.chunks`).
@@ -93,7 +94,10 @@ def control(st, j: int, pert: Perturbation) -> None:
             _control_per_slot(st, gs, ref, pert)
             continue
         sl, g, model = gs.sl, gs.group, gs.model
-        inp = step.command(model, gs.e, tuple(ref[3:8, sl]), g.gains, gs.c, gs.th, g.wheel, gs.prev, gs.h, g.limited)
+        gs.turn ^= 1  # this sample's rows (the previous input stays in the other set)
+        inp = step.command_into(
+            model, gs.out[gs.turn], gs.work, gs.e, ref[3:8, sl], g.gains, gs.c, gs.th, g.wheel, gs.prev, gs.h, g.limited
+        )
         if fixed is not None:
             fx = fixed[sl]
             if fx.any():
@@ -101,10 +105,7 @@ def control(st, j: int, pert: Perturbation) -> None:
                 inp_f = step.fixed_command(model, (tw[0], tw[1], tw[2]), gs.prev, gs.h, g.limited)
                 inp = tuple(np.where(fx, a, b) for a, b in zip(inp_f, inp))
         gs.prev = inp
-        u, s, r = model.twist_of(inp)
-        U[0, sl] = u
-        U[1, sl] = s
-        U[2, sl] = r
+        model.twist_into(U[:, sl], inp, gs.work)
         if st.inputs is not None:
             for a, v in enumerate(inp):
                 st.inputs[a, sl] = v

@@ -12,12 +12,16 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..core.models.base import WORK_ROWS
 from .inplace import ErrorBuffers, ZohBuffers
 from .links import Links
 from .slots import Slots, uniform
 
 #: bytes of the per-chunk arrays (references, poses, errors, metric terms): they stay in cache
 CHUNK_BYTES = 6e6
+#: float64 words per sample that a chunk's formation metric touches per (pair, member): the two ends' x and y,
+#: their differences, the distance, its error and the term
+PAIR_WORDS = 8
 #: reference rows laid out per slot: pose (x_r, y_r, θ_r), then the law's ref = (v_r, ω_r, ẋ_r, ẏ_r, θ̇_r)
 REF_ROWS = 8
 
@@ -49,6 +53,10 @@ class GroupState:
         self.h = h if np.ndim(h) == 0 else h[sl]
         self.h_slots = [float(x) for x in np.broadcast_to(self.h, (group.n,))] if group.per_slot else None
         self.prev = group.initial_input()
+        if not group.per_slot:  # the law's rows, two sets used in turn (``prev`` is the other one), and scratch
+            self.out = [np.empty((group.input_size, group.n)) for _ in range(2)]
+            self.turn = 0
+            self.work = np.empty((WORK_ROWS, group.n))
 
 
 class State:
@@ -101,7 +109,7 @@ class State:
         self.links = Links(plan, S, self.error, self.pose) if plan.G else None
         # chunks of samples
         T = plan.N + 1
-        per_step = 8 * (REF_ROWS * NS + 7 * NS + len(plan.pairs) * plan.B)
+        per_step = 8 * (REF_ROWS * NS + 7 * NS + PAIR_WORDS * len(plan.pairs) * plan.B)
         self.chunk = int(max(1, min(T, CHUNK_BYTES // max(per_step, 1))))
         self.ref = np.empty((self.chunk, REF_ROWS, NS))
         self.pose_hist = np.empty((self.chunk, 3, NS))

@@ -89,6 +89,10 @@ def ratio(value, lim):
     return np.divide(lim, mag, out=np.ones(np.broadcast(mag, lim).shape), where=over)
 
 
+#: rows of scratch space that :meth:`RobotModel.control_into` and :meth:`RobotModel.twist_into` may use
+WORK_ROWS = 11
+
+
 def select(mask, a, b):
     """``a`` where ``mask`` else ``b``: a Python choice for a bool, ``np.where`` for an array of bools."""
     if mask is True or mask is False:
@@ -169,6 +173,25 @@ class RobotModel:
 
     def limit(self, inp, prev, h) -> tuple:
         return inp
+
+    # --- in-place forms for a stacked model (the batched engine's hot loop) --------------------------------
+
+    def control_into(self, out, e, ref, gains, c, th, wheel, prev, work) -> tuple:
+        """:meth:`control` on array components, written into ``out`` (input_size, n); returns its rows.
+
+        ``work`` is scratch space (:data:`WORK_ROWS` rows of n). A model may override this with the same
+        operations in the same order on preallocated rows (no temporaries), which gives the same numbers bit
+        for bit (``test/core/test_inplace_models.py`` checks every registered model); this default calls
+        :meth:`control` and copies.
+        """
+        for a, v in enumerate(self.control(e, ref, gains, c, th, wheel, prev)):
+            out[a] = v
+        return tuple(out)
+
+    def twist_into(self, U, inp, work) -> None:
+        """:meth:`twist_of` of array inputs written into ``U`` (3, n) (the rows u, s, r)."""
+        u, s, r = self.twist_of(inp)
+        U[0], U[1], U[2] = u, s, r
 
     def check_reference(self, robot: int, t, v_ref, omega_ref) -> None:
         """Refuse a reference this model cannot follow; robot is 0-based, arrays over t."""

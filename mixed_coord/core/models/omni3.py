@@ -10,7 +10,7 @@ import numpy as np
 
 from ..errors import ConfigError
 from ..geometry import rotate
-from ..laws import mat3_apply, omni_task_components, wheels_from_world
+from ..laws import Columns, mat3_apply, omni_task_components, wheels_from_world
 from .base import MODELS, RobotModel, finite_positive, limit_or_inf, ratio, select
 
 
@@ -110,6 +110,44 @@ class OmniWheel3(RobotModel):
         w1, w2, w3 = wheels_from_world(self.Bic, th, *v)
         return select(wheel, w1 + cx, w1), select(wheel, w2 + cy, w2), w3
 
+    def control_into(self, out, e, ref, gains, c, th, wheel, prev, work):
+        """:meth:`control` in place, operation for operation (:func:`~mixed_coord.core.laws.omni_task_components`,
+        :func:`~mixed_coord.core.laws.wheels_from_world` by the columns of B⁻¹)."""
+        ex, ey, et = e
+        kx, ky, kt = gains
+        cx, cy = c
+        mul, add = np.multiply, np.add
+        vx, vy, vt, cs0, cs1, a, b, t = (work[i] for i in range(8))
+        tx, ty = select(wheel, 0.0, cx), select(wheel, 0.0, cy)
+        mul(kx, ex, out=vx)
+        add(ref[2], vx, out=vx)
+        add(vx, tx, out=vx)  # (ẋ_r + k_x e_x) + c_x
+        mul(ky, ey, out=vy)
+        add(ref[3], vy, out=vy)
+        add(vy, ty, out=vy)
+        mul(kt, et, out=vt)
+        add(ref[4], vt, out=vt)  # θ̇_r + k_θ e_θ
+        np.cos(th, out=cs0)
+        np.sin(th, out=cs1)
+        mul(cs0, vx, out=a)
+        mul(cs1, vy, out=t)
+        add(a, t, out=a)  # c v_x + s v_y
+        mul(cs0, vy, out=b)
+        mul(cs1, vx, out=t)
+        np.subtract(b, t, out=b)  # −s v_x + c v_y as c v_y − s v_x (the same sum)
+        _columns_into(self.Bic, a, b, vt, out[0:3], work[8:11])
+        w1, w2, w3 = out[0], out[1], out[2]
+        if wheel is True:
+            add(w1, cx, out=w1)
+            add(w2, cy, out=w2)
+        elif wheel is not False:
+            out[0] = np.where(wheel, w1 + cx, w1)
+            out[1] = np.where(wheel, w2 + cy, w2)
+        return w1, w2, w3
+
+    def twist_into(self, U, inp, work):
+        _columns_into(self.Bc, inp[0], inp[1], inp[2], U, work[8:11])
+
     def limit(self, inp, prev, h):
         w1, w2, w3 = inp
         lim = self.lim
@@ -158,10 +196,22 @@ class OmniWheel3(RobotModel):
         return np.asarray(inp, dtype=float) / self.wheel_radius_m
 
 
+def _columns_into(M, a, b, c, out, tmp) -> None:
+    """out (3, n) <- :func:`~mixed_coord.core.laws.mat3_apply` (M, a, b, c) for a stacked M (:class:`Columns`)."""
+    c0, c1, c2 = M.cols
+    np.multiply(c0, a, out=out)
+    np.multiply(c1, b, out=tmp)
+    np.add(out, tmp, out=out)
+    np.multiply(c2, c, out=tmp)
+    np.add(out, tmp, out=out)
+
+
 def _stack_matrix(mats):
     """M[i][j] as arrays over robots (a scalar where every robot has the same entry)."""
     arr = np.array(mats)
-    return tuple(
-        tuple(arr[0, i, j] if np.all(arr[:, i, j] == arr[0, i, j]) else arr[:, i, j] for j in range(3))
-        for i in range(3)
+    return Columns(
+        tuple(
+            tuple(arr[0, i, j] if np.all(arr[:, i, j] == arr[0, i, j]) else arr[:, i, j] for j in range(3))
+            for i in range(3)
+        )
     )

@@ -78,6 +78,41 @@ class Unicycle(RobotModel):
     def control(self, e, ref, gains, c, th, wheel, prev):
         return unicycle_inputs(e[0], e[1], e[2], ref[0], ref[1], gains[0], gains[1], gains[2], c[0], c[1])
 
+    def control_into(self, out, e, ref, gains, c, th, wheel, prev, work):
+        """:func:`~mixed_coord.core.laws.unicycle_inputs` in place, operation for operation.
+
+        sinc(e_θ) is ``fmin(sin e_θ / e_θ, 1)``: for a finite e_θ ≠ 0, |sin z| ≤ |z| (z a double), so fmin keeps
+        the quotient, and 0/0 = NaN becomes 1, as sinc(0) = 1; e_θ is a wrapped angle (finite or NaN), and a
+        NaN e_θ makes ω NaN either way (k_θ e_θ). The caller ignores floating-point warnings (0/0).
+        """
+        ex, ey, et = e
+        kx, ky, kt = gains
+        cx, cy = c
+        v, w = out[0], out[1]
+        t1, t2 = work[0], work[1]
+        mul, add = np.multiply, np.add
+        np.cos(et, out=t1)
+        mul(ref[0], t1, out=v)  # v_r cos e_θ
+        mul(kx, ex, out=t2)
+        add(v, t2, out=v)  # + k_x e_x
+        add(v, cx, out=v)  # + c_x
+        mul(ky, ref[0], out=t1)
+        mul(t1, ey, out=t1)  # k_y v_r e_y
+        np.sin(et, out=t2)
+        np.divide(t2, et, out=t2)
+        np.fmin(t2, 1.0, out=t2)  # sinc e_θ
+        mul(t1, t2, out=t1)
+        add(ref[1], t1, out=w)  # ω_r + k_y v_r e_y sinc e_θ
+        mul(kt, et, out=t2)
+        add(w, t2, out=w)  # + k_θ e_θ
+        add(w, cy, out=w)  # + c_y
+        return v, w
+
+    def twist_into(self, U, inp, work):
+        U[0] = inp[0]
+        U[1] = 0.0
+        U[2] = inp[1]
+
     def limit(self, inp, prev, h):
         v, w = inp
         lv, lw, lwh = self.lims
