@@ -146,7 +146,13 @@ def machine() -> dict:
 
 
 def run_benchmarks(
-    quick: bool = False, peers: bool = False, ros: bool = True, log=print, engines: bool = True, cluster_studies=()
+    quick: bool = False,
+    peers: bool = False,
+    ros: bool = True,
+    log=print,
+    engines: bool = True,
+    cluster_studies=(),
+    cluster_reps: int | None = None,
 ) -> dict:
     """All measurements; ``quick`` shrinks sizes and repetitions (for a smoke run)."""
     from .sim.kernel import available as numba_available
@@ -199,7 +205,7 @@ def run_benchmarks(
             for r in ros_benchmarks(quick, reps, log):
                 add(r)
     for spec in cluster_studies:
-        add(bench_cluster(spec, 1 if quick else 3, log=log))
+        add(bench_cluster(spec, cluster_reps or (1 if quick else 3), log=log))
     out["ratios"] = ratios(out["results"])
     for k, v in out["ratios"].items():
         log(f"ratio {k}: {v:.3g}")
@@ -207,31 +213,35 @@ def run_benchmarks(
 
 
 def bench_cluster(study_spec: str, reps: int, workers: int = 2, log=print) -> dict:
-    """A study's wall time with ``--jobs workers`` and with ``--cluster local:workers``, alternated run by run
-    (fresh output folders, the local cluster started inside each timed run), medians and their ratio."""
+    """A study's wall time with ``--jobs workers`` and with ``--cluster local:workers``, alternated run by run, each
+    run in a fresh process as a ``mixed-coord study`` command is (the study loaded and validated there first,
+    untimed, the same for both; the local cluster started and closed inside the timed part); medians, their ratio,
+    the CPU seconds of all the run's processes (a figure other load on the machine stretches far less than wall
+    time) and the 1-minute load average at the start of every run. Then, apart, the local cluster's start-up and
+    shut-down alone in fresh processes (part of every cluster run: what a sweep pays before its first batch)."""
     import shutil
     import tempfile
 
-    from .study.runner import run_study
     from .study.spec import load_study
 
     study = load_study(study_spec)
-    times = {"jobs": [], "cluster": []}
+    times: dict = {"jobs": [], "cluster": []}
+    cpu: dict = {"jobs": [], "cluster": []}
+    loads: list[float] = []
     tmp = Path(tempfile.mkdtemp(prefix="mixed-coord-bench-"))
     try:
         for n in range(reps):
             for how in ("jobs", "cluster"):
                 out = tmp / f"{how}-{n}"
-                t0 = time.perf_counter()
-                if how == "jobs":
-                    run_study(study, out, jobs=workers, progress=False)
-                else:
-                    run_study(study, out, progress=False, cluster=f"local:{workers}")
-                times[how].append(time.perf_counter() - t0)
-                log(f"  {study.name} {how}: {times[how][-1]:.1f} s")
+                loads.append(os.getloadavg()[0])
+                res = _in_child("study", study_spec, str(out), how, workers)
+                times[how].append(res["seconds"])
+                cpu[how].append(res["cpu_s"])
+                log(f"  {study.name} {how}: {times[how][-1]:.1f} s, {cpu[how][-1]:.1f} CPU s (load {loads[-1]:.2f})")
                 shutil.rmtree(out)
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
+    start = [_in_child("start", workers) for _ in range(reps)]
     mj, mc = statistics.median(times["jobs"]), statistics.median(times["cluster"])
     return {
         "engine": "study-cluster",
@@ -243,7 +253,65 @@ def bench_cluster(study_spec: str, reps: int, workers: int = 2, log=print) -> di
         "median_jobs_s": mj,
         "median_cluster_s": mc,
         "cluster_overhead": mc / mj - 1.0,
+        "jobs_cpu_s": cpu["jobs"],
+        "cluster_cpu_s": cpu["cluster"],
+        "cluster_cpu_overhead": statistics.median(cpu["cluster"]) / statistics.median(cpu["jobs"]) - 1.0,
+        "load_average": loads,
+        "cluster_start_s": statistics.median(r["start_s"] for r in start),
+        "cluster_close_s": statistics.median(r["close_s"] for r in start),
+        "cluster_start_close_cpu_s": statistics.median(r["cpu_s"] for r in start),
     }
+
+
+def _in_child(*args) -> dict:
+    """:func:`_child` in a fresh interpreter: its one JSON line."""
+    code = "import sys; from mixed_coord.benchmarks import _child; _child(sys.argv[1:])"
+    p = subprocess.run([sys.executable, "-c", code, *map(str, args)], capture_output=True, text=True)
+    if p.returncode != 0:
+        raise RuntimeError(f"benchmark child {args} failed: {(p.stderr or p.stdout).strip()[-2000:]}")
+    return json.loads(p.stdout.strip().splitlines()[-1])
+
+
+def _child(argv: list[str]) -> None:
+    """``study SPEC OUT jobs|cluster N``: load SPEC, then time ``run_study`` into OUT; ``start N``: time opening
+    a local cluster of N workers, and closing it. Prints one JSON line, with the CPU seconds of every process of
+    the timed part."""
+    from .study.pool import open_pool
+
+    cpu0 = _cpu_s()
+    if argv[0] == "study":
+        from .study.runner import run_study
+        from .study.spec import load_study
+
+        spec, out, how, n = argv[1], Path(argv[2]), argv[3], int(argv[4])
+        study = load_study(spec)
+        cpu0, t0 = _cpu_s(), time.perf_counter()
+        if how == "jobs":
+            run_study(study, out, jobs=n, progress=False)
+        else:
+            run_study(study, out, progress=False, cluster=f"local:{n}")
+        res = {"seconds": time.perf_counter() - t0}
+    else:
+        t0 = time.perf_counter()
+        pool = open_pool(cluster=f"local:{int(argv[1])}")
+        t1 = time.perf_counter()
+        pool.__exit__(None, None, None)
+        res = {"start_s": t1 - t0, "close_s": time.perf_counter() - t1}
+    res["cpu_s"] = _cpu_s(stop_forkserver=True) - cpu0
+    print(json.dumps(res))
+
+
+def _cpu_s(stop_forkserver: bool = False) -> float:
+    """User + system CPU seconds of this process and of its finished child processes. ``stop_forkserver``: first
+    end the forkserver a local cluster's workers were forked from (it has reaped them), so that they count."""
+    import resource
+    from multiprocessing import forkserver
+
+    stop = getattr(getattr(forkserver, "_forkserver", None), "_stop", None)
+    if stop_forkserver and stop is not None:
+        stop()
+    own, kids = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
+    return own.ru_utime + own.ru_stime + kids.ru_utime + kids.ru_stime
 
 
 def _line(r: dict) -> str:
@@ -251,7 +319,10 @@ def _line(r: dict) -> str:
         return (
             f"study {r['study']} ({r['runs']} runs): --jobs {r['workers']} median {r['median_jobs_s']:.1f} s, "
             f"--cluster local:{r['workers']} median {r['median_cluster_s']:.1f} s, overhead "
-            f"{r['cluster_overhead']:+.1%}"
+            f"{r['cluster_overhead']:+.1%}, in CPU seconds {r['cluster_cpu_overhead']:+.1%} (load average "
+            f"{min(r['load_average']):.2f}-{max(r['load_average']):.2f}); a local cluster alone: start-up "
+            f"{r['cluster_start_s']:.2f} s, shut-down {r['cluster_close_s']:.2f} s, "
+            f"{r['cluster_start_close_cpu_s']:.2f} CPU s"
         )
     if "error" in r:
         return f"{r.get('engine', r.get('tool'))}: error {r['error']}"

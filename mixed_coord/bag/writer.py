@@ -31,6 +31,7 @@ rclpy ``raw=True`` subscription delivers.
 
 from __future__ import annotations
 
+import copy
 import functools
 import os
 import threading
@@ -42,12 +43,15 @@ import yaml
 
 from .. import __version__
 from ..core.io import atomic_write_text
+from .mcap_fast import FastMessages
 from .types import make_typestore, message_definition
 
 ROSBAG2_VERSION = 9
 ROS_DISTRO = "jazzy"
 DEFAULT_CHUNK_SIZE_BYTES = 256 * 1024
 DEFAULT_FLUSH_INTERVAL_S = 0.5
+#: metadata.yaml is rewritten at most once per this many times the duration of its last rewrite
+METADATA_COST_RATIO = 50
 
 _RELIABILITY = ("reliable", "best_effort", "system_default", "best_available")
 _DURABILITY = ("volatile", "transient_local", "system_default", "best_available")
@@ -243,11 +247,15 @@ class BagWriter:
         self._schemas: dict[str, int] = {}
         self._counts: dict[str, int] = {}
         self._seq: dict[int, int] = {}
+        self._qos: dict[str, list] = {}  # topic -> its offered QoS profiles, parsed once for metadata.yaml
+        self._qos_forms: dict = {}  # QoS text as given -> (its normalised YAML, that parsed)
+        self._meta_cost_s = 0.0  # how long the last metadata.yaml took to write
         self._start_ns: int | None = None
         self._end_ns: int | None = None
         self._since_flush = 0
         self._flushed = 0
         self._closed = False
+        self._fast = None  # FastMessages over the MCAP writer, False where it does not apply
         self._file = open(self.mcap_path, "xb")  # noqa: SIM115 - closed in close()
         try:
             self._mcap = Writer(self._file, chunk_size=chunk_size_bytes, compression=comp[compression])
@@ -297,7 +305,14 @@ class BagWriter:
             raise ValueError(
                 f"unknown message type {msgtype!r} (not in the ROS 2 Jazzy typestore nor in mixed_coord_msgs)"
             ) from None
-        qos_yaml = _dump_qos(_normalise_qos(qos_profile_yaml))
+        key = qos_profile_yaml if isinstance(qos_profile_yaml, str) or qos_profile_yaml is None else None
+        known = self._qos_forms.get(key) if key is not None else None
+        if known is None:  # a bag's topics share a handful of profiles: each is checked and dumped once
+            qos_yaml = _dump_qos(_normalise_qos(qos_profile_yaml))
+            known = (qos_yaml, yaml.safe_load(qos_yaml) or [])
+            if key is not None:
+                self._qos_forms[key] = known
+        qos_yaml = known[0]
         if msgtype not in self._schemas:
             self._schemas[msgtype] = self._mcap.register_schema(msgtype, "ros2msg", msgdef.encode("utf-8"))
         cid = self._mcap.register_channel(
@@ -307,6 +322,7 @@ class BagWriter:
         self._topics[topic] = h
         self._counts[topic] = 0
         self._seq[cid] = 0
+        self._qos[topic] = copy.deepcopy(known[1])  # one object per topic: YAML would alias a shared one
         return h
 
     @property
@@ -348,13 +364,17 @@ class BagWriter:
         log_time_ns = int(log_time_ns)
         if log_time_ns < 0:
             raise ValueError(f"log_time_ns must be >= 0, got {log_time_ns}")
-        data = bytes(cdr_bytes)
+        data = cdr_bytes if type(cdr_bytes) is bytes else bytes(cdr_bytes)
         if len(data) < 4:
             raise ValueError(f"{h.topic}: {len(data)} bytes cannot be a CDR message (it has a 4-byte header)")
         seq = self._seq[h.channel_id]
-        self._mcap.add_message(
-            h.channel_id, log_time_ns, data, log_time_ns if publish_time_ns is None else int(publish_time_ns), seq
-        )
+        publish = log_time_ns if publish_time_ns is None else int(publish_time_ns)
+        if self._fast is None:
+            self._fast = FastMessages.of(self._mcap) or False
+        if self._fast:
+            self._fast.add(h.channel_id, log_time_ns, data, publish, seq)
+        else:
+            self._mcap.add_message(h.channel_id, log_time_ns, data, publish, seq)
         self._seq[h.channel_id] = seq + 1
         self._counts[h.topic] += 1
         self._start_ns = log_time_ns if self._start_ns is None else min(self._start_ns, log_time_ns)
@@ -362,8 +382,8 @@ class BagWriter:
         self._since_flush += 1
         if self._flush_every is not None and self._since_flush >= self._flush_every:
             self.flush(metadata=self._meta_due())
-        else:
-            self.maybe_flush()
+        elif self._flush_interval is not None and self._clock() - self._last_flush >= self._flush_interval:
+            self.flush(metadata=self._meta_due())
 
     def write_msg(self, topic: str, msg, log_time_ns: int, publish_time_ns: int | None = None) -> None:
         """Serialise a rosbags message object with the topic's type and :meth:`write` it."""
@@ -393,7 +413,13 @@ class BagWriter:
     # -- flushing and closing -------------------------------------------------
 
     def _meta_due(self) -> bool:
-        return self._meta_interval is not None and self._clock() - self._last_meta >= self._meta_interval
+        """Whether metadata.yaml is due: ``metadata_interval_s`` after its last rewrite, and at least
+        :data:`METADATA_COST_RATIO` times as long as that rewrite took (a bag of thousands of topics
+        spends a second on one; readers do not need it, and the final one is written at close)."""
+        if self._meta_interval is None:
+            return False
+        wait = max(self._meta_interval, METADATA_COST_RATIO * self._meta_cost_s)
+        return self._clock() - self._last_meta >= wait
 
     @_locked
     def maybe_flush(self) -> bool:
@@ -469,7 +495,7 @@ class BagWriter:
                     "name": h.topic,
                     "type": h.msgtype,
                     "serialization_format": "cdr",
-                    "offered_qos_profiles": yaml.safe_load(h.qos_yaml) or [],
+                    "offered_qos_profiles": self._qos[h.topic],
                     "type_description_hash": h.type_hash,
                 },
                 "message_count": self._counts[h.topic],
@@ -500,6 +526,8 @@ class BagWriter:
         return {"rosbag2_bagfile_information": info}
 
     def _write_metadata(self) -> None:
+        t0 = self._clock()
         atomic_write_text(self.metadata_path, yaml.safe_dump(self._metadata(), sort_keys=False))
         os.chmod(self.metadata_path, 0o644)  # the temporary file behind the atomic write is 0600
         self._last_meta = self._clock()
+        self._meta_cost_s = self._last_meta - t0

@@ -5,6 +5,10 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+from .common import number_type
+
+_positive_int = number_type("an integer >= 1", minimum=1, integer=True)
+
 
 def add_arguments(p) -> None:
     p.add_argument("--quick", action="store_true", help="small sizes and 3 repetitions (a smoke run)")
@@ -22,9 +26,16 @@ def add_arguments(p) -> None:
         nargs="*",
         metavar="STUDY",
         default=None,
-        help="also time these studies (default: paper and monte-carlo) with --jobs 2 and with "
-        "--cluster local:2, alternated, and report the cluster's overhead (needs the 'cluster' "
-        "extra; monte-carlo is 19 600 runs)",
+        help="also time these studies (default: paper and monte-carlo-20k) with --jobs 2 and with "
+        "--cluster local:2, alternated, each run in a fresh process, and report the cluster's overhead "
+        "(needs the 'cluster' extra; monte-carlo-20k is 20 000 runs)",
+    )
+    p.add_argument(
+        "--cluster-reps",
+        type=_positive_int,
+        metavar="N",
+        default=None,
+        help="repetitions of each --cluster study and arm (default 3, 1 with --quick)",
     )
 
 
@@ -32,9 +43,14 @@ def run(args) -> int:
     from ..benchmarks import run_benchmarks
     from ..core.io import atomic_write_text
 
-    studies = () if args.cluster is None else (args.cluster or ["paper", "monte-carlo"])
+    studies = () if args.cluster is None else (args.cluster or ["paper", "monte-carlo-20k"])
     out = run_benchmarks(
-        quick=args.quick, peers=args.peers, ros=not args.no_ros, engines=not args.no_engines, cluster_studies=studies
+        quick=args.quick,
+        peers=args.peers,
+        ros=not args.no_ros,
+        engines=not args.no_engines,
+        cluster_studies=studies,
+        cluster_reps=args.cluster_reps,
     )
     if args.json:
         atomic_write_text(args.json, json.dumps(out, indent=2) + "\n")

@@ -38,7 +38,17 @@ from ..core.errors import ConfigError, quote
 from ..core.io import atomic_write_text, jsonable
 from ..core.topics import RELAY_NODE, SUPERVISOR_NODE, fleet_namespace, plant_node_name, robot_node_name, robot_ns
 from ..live import add_server_arguments
+from . import parts
 from .common import add_scenario_arguments, namespace_type, number_type, scenario_from_args
+from .composition import (
+    COMPOSED_ROBOTS_PER_CORE,
+    add_composition_argument,
+    check_memory,
+    check_processes,
+    compose,
+    default_robots_per_process,
+    process_count,
+)
 from .dds import (  # noqa: F401 (re-exported: the graph's environment is part of launch's interface)
     EXTRA_PARTICIPANTS,
     HEARTBEAT_S,
@@ -138,9 +148,11 @@ def add_arguments(p) -> None:
         type=_robots,
         default=None,
         metavar="N",
-        help=f"refuse graphs of more than N robots (default {ROBOTS_PER_CORE} per CPU core: larger graphs "
-        "of one process per robot do not reliably finish starting)",
+        help=f"refuse graphs of more than N robots (default {ROBOTS_PER_CORE} per CPU core with one process "
+        f"per robot, whose larger graphs do not reliably finish starting; {COMPOSED_ROBOTS_PER_CORE} per core "
+        "composed)",
     )
+    add_composition_argument(p, _robots)
     p.add_argument(
         "--transport",
         choices=TRANSPORTS,
@@ -199,6 +211,12 @@ def add_arguments(p) -> None:
         help="--split: a pose older than this at a tick is lost localisation (zero command)",
     )
     p.add_argument(
+        "--pose-source",
+        choices=("odom", "pose", "tf"),
+        help="--plant external: the controllers' pose_source: odom (default), pose (PoseStamped) or tf (map -> "
+        "robot_<i>/base_link on /tf, whose base_link the graph then leaves to the robots); pose, tf: real time",
+    )
+    p.add_argument(
         "--params-file",
         type=_params_file,
         default=None,
@@ -213,6 +231,7 @@ def add_arguments(p) -> None:
         "ws://127.0.0.1:8765; needs the 'live' extra, foxglove-sdk; see docs/live-view.md)",
     )
     add_server_arguments(p, "--live's Foxglove WebSocket server")
+    parts.add_multi_host_arguments(p)  # --part, --peers, --discovery-server, --address, --max-clock-offset
     p.add_argument("--json", action="store_true", help="print the summary as JSON instead of a table")
 
 
@@ -273,12 +292,15 @@ def node_commands(sc_path: Path, bag: Path, status: Path, m: int, mode: str, sta
         "mode": mode,
         "start_time_ns": int(start_time_ns),
         "timeout_s": float(node_timeout),
+        "max_clock_offset_s": float(getattr(args, "max_clock_offset", 0.005)),
     }
     plant = getattr(args, "plant", "internal")
     split = bool(getattr(args, "split", False)) or plant == "external"
     robot = dict(stale_after_s=float(args.stale_after), viz_every=int(getattr(args, "viz_every", 1)), **common)
     if split:  # controller_node per robot (named robot_<i>: the graph's robot), the plant its own node or outside
-        source = "odom" if plant == "external" or mode == "realtime" else "plant_state"
+        source = getattr(args, "pose_source", None) or (
+            "odom" if plant == "external" or mode == "realtime" else "plant_state"
+        )
         robot.update(pose_source=source, pose_timeout_s=float(getattr(args, "pose_timeout", 0.5)))
     cmds = {}
     for i in range(1, m + 1):
@@ -307,8 +329,19 @@ def node_commands(sc_path: Path, bag: Path, status: Path, m: int, mode: str, sta
         status_path=str(status),
         step_timeout_s=float(args.timeout),
         startup_timeout_s=float(args.startup_timeout),
+        # the echo rule: robots localised on /tf own their base_link; the graph broadcasts their reference only
+        **({"tf_pose_robots": "all"} if split and getattr(args, "pose_source", None) == "tf" else {}),
     )
     return cmds
+
+
+def check_pose_source(args) -> None:
+    """--pose-source is for outside robots (plant nodes publish odom); pose and tf need real time, as
+    controller_node refuses them in lock-step."""
+    src, external = getattr(args, "pose_source", None), args.plant == "external"
+    if src is not None and not (external and (src == "odom" or args.mode == "realtime")):
+        need = "--mode realtime (lock-step needs the pose of every sample from a plant)" if external else ""
+        raise ConfigError("--pose-source", src, f"needs {need or '--plant external (plant nodes publish odom)'}")
 
 
 def _param(v) -> str:
@@ -328,28 +361,42 @@ class _Interrupted:
         self.signal = signum
 
 
-def max_robots(cores: int | None = None) -> int:
-    """The largest graph ``launch`` starts by default: :data:`ROBOTS_PER_CORE` robots per core."""
-    return ROBOTS_PER_CORE * max(1, cores if cores is not None else (os.cpu_count() or 1))
+def max_robots(cores: int | None = None, composed: bool = False) -> int:
+    """The largest graph ``launch`` starts by default: :data:`ROBOTS_PER_CORE` robots per core with one
+    process per robot, :data:`~.composition.COMPOSED_ROBOTS_PER_CORE` composed."""
+    per_core = COMPOSED_ROBOTS_PER_CORE if composed else ROBOTS_PER_CORE
+    return per_core * max(1, cores if cores is not None else (os.cpu_count() or 1))
 
 
-def check_graph_size(m: int, limit: int | None = None) -> None:
+def check_graph_size(m: int, limit: int | None = None, robots_per_process: int = 1) -> None:
     """Refuse (ConfigError) a graph of more than ``limit`` (default :func:`max_robots`) robots."""
     cores = os.cpu_count() or 1
     if limit is not None:
         if m > limit:
             raise ConfigError("robots.types", f"{m} robots", f"--max-robots allows at most {limit}", "launch")
         return
+    if robots_per_process > 1:
+        limit = max_robots(cores, composed=True)
+        if m > limit:
+            raise ConfigError(
+                "robots.types",
+                f"{m} robots",
+                f"composed graphs of more than {COMPOSED_ROBOTS_PER_CORE} robots per core ({limit} on this "
+                f"machine's {cores}) were not measured to finish; run at most that many robots, or raise the "
+                "limit with --max-robots N at your own risk",
+                "launch",
+            )
+        return
     limit = max_robots(cores)
     if m > limit:
         raise ConfigError(
             "robots.types",
             f"{m} robots",
-            f"launch runs one process per robot, and graphs of more "
+            f"with one process per robot (--robots-per-process 1), graphs of more "
             f"than {ROBOTS_PER_CORE} robots per core ({limit} on this machine's {cores}) do not "
             "reliably finish starting (the nodes' start-up and DDS discovery of every endpoint "
-            "outgrow the cores); run at most that many robots, or raise the limit with "
-            "--max-robots N at your own risk",
+            "outgrow the cores); run at most that many robots, compose them (--robots-per-process K), "
+            "or raise the limit with --max-robots N at your own risk",
             "launch",
         )
 
@@ -362,13 +409,18 @@ def run(args) -> int:
 
         check_live_options(args)  # before anything is written or started
     sc = scenario_from_args(args)
-    check_graph_size(sc.m, args.max_robots)
-    if args.startup_timeout is None:
-        args.startup_timeout = max(60.0, 2.0 * (sc.m + 2))
+    part, net = parts.parse_parts(args.part, sc.m), parts.network_plan(args)  # several machines: share, discovery
+    split = bool(args.split) or args.plant == "external"
+    per = args.robots_per_process
+    per = args.robots_per_process = default_robots_per_process(sc.m, mode=args.mode) if per is None else min(per, sc.m)
+    check_graph_size(len(part.robots) if part else sc.m, args.max_robots, per)
+    check_processes(sc.m, per, split, args.plant != "external")
+    check_pose_source(args)
+    if args.startup_timeout is None:  # several machines: launchers started by hand, one after the other
+        args.startup_timeout = max(parts.MULTI_HOST_STARTUP_S if part or net else 60.0, 2.0 * (sc.m + 2))
     out = Path(args.out) if args.out else Path("runs") / f"{sc.name}-{args.mode}"
-    from ..core.memory import check_launch
-
-    check_launch(sc, out)  # the nodes' memory and the bag's disk space, before anything is written or started
+    # the processes' memory and the bag's disk space, before anything is written or started
+    check_memory(sc, out, per, split, args.plant != "external")
     bag = out / "bag"
     if bag.exists() and (not bag.is_dir() or any(bag.iterdir())):
         raise ConfigError(
@@ -381,18 +433,16 @@ def run(args) -> int:
     sc_path = out / "scenario.yaml"
     atomic_write_text(sc_path, sc.to_yaml())
     env = graph_env(args)
-    add_discovery_profile(
-        env, out, 2 * sc.m + 2 if args.split or args.plant == "external" else sc.m + 2, args.transport
-    )
+    net = parts.network_env(env, out, net, process_count(sc.m, per, split, args.plant != "external"))  # UDP, peers
+    add_discovery_profile(env, out, process_count(sc.m, per, split, args.plant != "external"), args.transport)
     from ..live.process import start_bridge
 
     live = start_bridge(out, env, args) if args.live else None  # before the nodes; stopped after them
     start_ns = time.monotonic_ns() + int(args.start_delay * 1e9) if args.mode == "realtime" and args.start_delay else 0
     cmds = node_commands(sc_path, bag, status_path, sc.m, args.mode, start_ns, args)
     # the supervisor and the relay first (every robot waits for them), then the robots, a few at a time
-    order = [SUPERVISOR_NODE, RELAY_NODE] + [n for n in cmds if n not in (SUPERVISOR_NODE, RELAY_NODE)]
-    nodes = [NodeProcess(name, cmds[name], out / "logs" / f"{name}.log") for name in order]
-    by_name = {n.name: n for n in nodes}
+    procs = parts.compose_part(compose, cmds, sc.m, per, part, net)  # and a discovery server hosted here
+    nodes = [NodeProcess(n, argv, out / "logs" / f"{n}.log", members) for n, argv, members in procs]
 
     stop = _Interrupted()
     old = {s: signal.signal(s, stop) for s in (signal.SIGINT, signal.SIGTERM)}
@@ -401,22 +451,30 @@ def run(args) -> int:
         start_in_waves(nodes, env, START_WAVE, NODE_UP_TIMEOUT_S, stop=lambda: stop.signal is not None)
         _write_graph(out, nodes, env, args.mode, start_ns)
         print(
-            f"launched {len(nodes)} nodes ({args.mode}, ROS_DOMAIN_ID={env['ROS_DOMAIN_ID']}, "
+            f"launched {sum(len(n.node_names) for n in nodes)} nodes in {len(nodes)} processes ({args.mode}, "
+            f"ROS_DOMAIN_ID={env['ROS_DOMAIN_ID']}, "
             f"discovery {env['ROS_AUTOMATIC_DISCOVERY_RANGE']}); logs in {out / 'logs'}",
             file=sys.stderr,
             flush=True,
         )
-        sup = by_name[SUPERVISOR_NODE]
+        running = parts.still_running(nodes)  # the supervisor; in a part without the core, the part's own nodes
         deadline = None
         if args.mode == "realtime":
             deadline = t0 + args.start_delay + sc.steps * sc.ts_s + args.startup_timeout + 30.0
-        while sup.running() and stop.signal is None:
+        while running() and stop.signal is None:
             if deadline is not None and time.monotonic() > deadline:
                 break
             time.sleep(0.05)
     finally:
-        # nodes that had died before the end (killed, crashed): the supervisor only sees silence
-        died = {n.name: n.returncode for n in nodes if n.name != SUPERVISOR_NODE and n.returncode not in (None, 0)}
+        # nodes that had died before the end (killed, crashed, failed in a container): the supervisor only sees
+        # silence
+        died = {
+            name: n.node_status(name)
+            for n in nodes
+            if n.name != SUPERVISOR_NODE
+            for name in n.node_names
+            if n.node_status(name) not in (None, 0)
+        }
         stop_all(nodes, grace_s=0.0 if stop.signal is not None else 3.0)
         if live is not None:
             live.stop()
@@ -429,6 +487,8 @@ def run(args) -> int:
             f"mixed-coord launch: interrupted ({signal.Signals(stop.signal).name}); all nodes stopped", file=sys.stderr
         )
         return EXIT_INTERRUPTED
+    if part is not None and not part.core:
+        return parts.finish_part(part, out, nodes, wall, args.json)
     return _finish(sc, args, out, bag, status_path, nodes, wall, died)
 
 
@@ -452,6 +512,7 @@ def _write_graph(out: Path, nodes, env: dict, mode: str, start_ns: int) -> None:
                 "argv": n.argv,
                 "log": str(n.log_path),
                 "signals": n.signals_sent,
+                **({"members": n.members} if n.members else {}),
             }
             for n in nodes
         ],
@@ -481,13 +542,16 @@ def _finish(sc, args, out: Path, bag: Path, status_path: Path, nodes, wall: floa
         }
     graph["launch_wall_s"] = wall
     graph["died"] = died
-    died_text = "; ".join(
-        f"{name} (pid {next(n.pid for n in nodes if n.name == name)}) {_exit_text(rc)} before the end"
-        for name, rc in died.items()
-    )
+    pid_of = {name: n.pid for n in nodes for name in n.node_names}
+    died_text = "; ".join(f"{name} (pid {pid_of[name]}) {_exit_text(rc)} before the end" for name, rc in died.items())
     if died:
         graph["message"] = (graph.get("message") or "") + " [" + died_text + "]"
-    graph["nodes"] = {n.name: {"pid": n.pid, "returncode": n.returncode, "stats": n.stats()} for n in nodes}
+    graph["nodes"] = {
+        name: {"pid": n.pid, "returncode": n.node_status(name), "stats": n.stats(name), "process": n.name}
+        for n in nodes
+        for name in n.node_names
+    }
+    graph["robots_per_process"] = args.robots_per_process
     result = None
     try:
         result = bag_to_result(bag, sc)

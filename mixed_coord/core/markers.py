@@ -13,7 +13,10 @@ prefix (:func:`mixed_coord.core.topics.frame_prefix`):
 - ``map -> <prefix>robot_<i>/reference``: its reference pose q_r,i(t_k);
 - a robot whose pose comes in a frame of its own (a driver's odometry frame
   ``F``, controller_node): ``map -> F`` (identity: the controller takes F as
-  the world) and, where no driver broadcasts it, ``F -> base_link``.
+  the world) and, where no driver broadcasts it, ``F -> base_link``;
+- a robot whose pose comes from /tf (controller_node, ``pose_source: tf``): on the live /tf only its
+  reference (``pose_edges`` False): its localisation owns its base_link, and the graph must not
+  broadcast it back to the controller that looks it up.
 
 Markers (:func:`scene_markers`), all in ``map``, one array per visualised
 sample, fixed ids so that each array replaces the previous one in place:
@@ -192,7 +195,14 @@ def robot_frames(m: int, prefix: str = "") -> tuple[list, list]:
 
 
 def transforms(
-    q, q_ref, body_frames, reference_frames, pose_frames=None, driver_edges: bool = True, world: str = "map"
+    q,
+    q_ref,
+    body_frames,
+    reference_frames,
+    pose_frames=None,
+    driver_edges: bool = True,
+    world: str = "map",
+    pose_edges=None,
 ) -> list:
     """The transforms of one sample.
 
@@ -206,6 +216,9 @@ def transforms(
         ``world -> F`` (identity) and, with ``driver_edges``, ``F -> body``.
     driver_edges : bool
         False where the drivers broadcast ``F -> body`` themselves (the live graph).
+    pose_edges : sequence of bool, length m, optional
+        False for a robot none of whose pose transforms are given (its pose comes from /tf: the
+        localisation broadcasts them); default True for every robot.
 
     Returns
     -------
@@ -214,6 +227,8 @@ def transforms(
     """
     out = []
     for i, p in enumerate(q):
+        if pose_edges is not None and not pose_edges[i]:
+            continue
         f = world if pose_frames is None else pose_frames[i]
         if f == world:
             out.append(Transform(world, body_frames[i], float(p[0]), float(p[1]), float(p[2])))

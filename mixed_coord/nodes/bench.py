@@ -1,15 +1,20 @@
-"""Speed of the ROS 2 graph for ``mixed-coord bench``: lock-step samples per second (no rclpy here).
+"""Speed of the ROS 2 graph for ``mixed-coord bench``: lock-step samples per second, start-up time and
+real-time overruns, one process per robot and composed side by side (no rclpy here).
 
-Each repetition is one ``mixed-coord launch`` of the paper scenario in a
-child process (its own free ROS domain, localhost discovery) into a
-temporary folder; the rate is the supervisor's: samples completed over the
-wall time from /clock t_0 to the last sample (start-up and shutdown are
-reported apart as ``setup_s``, the rest of the launch's wall time).
+Each repetition is one ``mixed-coord launch`` of the paper scenario scaled to m robots in a child
+process (its own free ROS domain, localhost discovery) into a temporary folder; the rate is the
+supervisor's: samples completed over the wall time from /clock t_0 to the last sample. ``start_s`` is the
+time from the launch's start until the supervisor logs that every node is ready (lock-step), ``setup_s``
+the rest of the launch's wall time (start-up, shutdown, the bag's conversion). The layouts compared
+(``--robots-per-process`` 1 and the launch's default) alternate run by run, so a machine whose load
+changes meanwhile affects both alike; every figure is the median of its runs, with the load average
+seen at each run.
 """
 
 from __future__ import annotations
 
 import json
+import os
 import statistics
 import subprocess
 import sys
@@ -18,6 +23,9 @@ import time
 from pathlib import Path
 
 from ..core.topics import ROBOT_NODE_PREFIX
+
+#: the supervisor's log line once every node is ready (lock-step)
+_READY_TEXT = "are ready; running"
 
 
 def fleet_overrides(m: int) -> list[str]:
@@ -40,10 +48,18 @@ def fleet_overrides(m: int) -> list[str]:
 
 
 def launch_graph(
-    steps: int, m: int = 4, mode: str = "lockstep", timeout_s: float = 900.0, scenario: str = "paper"
+    steps: int,
+    m: int = 4,
+    mode: str = "lockstep",
+    timeout_s: float = 900.0,
+    scenario: str = "paper",
+    robots_per_process: int | None = None,
+    extra=(),
 ) -> dict:
-    """One launch of ``scenario`` scaled to m robots with ``steps`` steps; its summary's graph section,
-    plus ``launch_s`` (the launch's whole wall time)."""
+    """One launch of ``scenario`` scaled to m robots with ``steps`` steps (``robots_per_process``: launch's
+    ``--robots-per-process``, None its default; ``extra``: more launch options); its summary's graph
+    section, plus ``launch_s`` (the launch's whole wall time), ``start_s`` (lock-step: until every node was
+    ready) and ``load`` (the 1-minute load average as it ended)."""
     with tempfile.TemporaryDirectory(prefix="mixed-coord-bench-") as tmp:
         out = Path(tmp) / "run"
         cmd = [
@@ -61,18 +77,45 @@ def launch_graph(
             str(out),
             "--timeout",
             "60",
+            *(["--robots-per-process", str(robots_per_process)] if robots_per_process else []),
+            *extra,
         ]
         t0 = time.monotonic()
-        p = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout_s)
-        launch_s = time.monotonic() - t0
+        start_s = None
+        with open(Path(tmp) / "launch.log", "w+") as log:
+            p = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL)
+            sup = out / "logs" / "supervisor.log"
+            try:
+                while p.poll() is None:
+                    if time.monotonic() - t0 > timeout_s:
+                        p.kill()
+                        p.wait()
+                        raise subprocess.TimeoutExpired(cmd, timeout_s)
+                    if start_s is None and mode == "lockstep" and _READY_TEXT in _read(sup):
+                        start_s = time.monotonic() - t0
+                    time.sleep(0.05)
+            finally:
+                if p.poll() is None:  # pragma: no cover - interrupted
+                    p.kill()
+                    p.wait()
+            launch_s = time.monotonic() - t0
+            log.seek(0)
+            text = log.read()
         try:
             graph = json.loads((out / "summary.json").read_text())["graph"]
         except (OSError, ValueError, KeyError):
-            tail = " | ".join((p.stderr or p.stdout).strip().splitlines()[-3:])
+            tail = " | ".join(text.strip().splitlines()[-3:])
             raise RuntimeError(f"launch failed (exit {p.returncode}): {tail}") from None
     if p.returncode != 0:
         raise RuntimeError(f"launch failed (exit {p.returncode}): {graph.get('message')}")
-    return {**graph, "launch_s": launch_s}
+    return {**graph, "launch_s": launch_s, "start_s": start_s, "load": os.getloadavg()[0]}
+
+
+def _read(path: Path) -> str:
+    try:
+        return path.read_text(errors="replace")
+    except OSError:
+        return ""
 
 
 def lockstep_rate(steps: int, timeout_s: float = 900.0, scenario: str = "paper", m: int = 4) -> dict:
@@ -92,66 +135,91 @@ def overrun_rate(graph: dict) -> float:
 
 
 def ros_benchmarks(quick: bool, reps: int, log=print) -> list[dict]:
-    """Lock-step samples/s for 4, 16 and 64 robots (or the largest graph launch starts on this machine, if
-    smaller: 32 on 2 cores); real-time overrun rates at Ts = 0.01 s for 4 and 16."""
+    """The graph's figures (docs/performance.md): lock-step samples/s of 4 robots; of 16 robots with one
+    process per robot and composed (launch's default), alternated; the start-up time and rate of 64 robots
+    and whether 256 robots complete a 600-sample run (composed; more robots than launch starts one process
+    each for); real-time overruns at Ts = 0.01 s of 16 and 32 robots, one process each and composed."""
+    from ..commands.composition import default_robots_per_process
     from ..commands.launch import max_robots
 
     out = []
-    plan = [
-        (4, 600 if quick else 6000, 1 if quick else max(1, reps)),
-        (16, 300, 1 if quick else 3),
-        (min(64, max_robots()), 100, 1),
-    ]
-    if quick:
-        plan = plan[:2]
-    for m, steps, n in plan:
-        rates, walls, setups = [], [], []
+    separate_max = max_robots()
+    lockstep = [(4, 600 if quick else 6000, 1 if quick else max(1, reps), (1,))]
+    lockstep.append((16, 300 if quick else 600, 1 if quick else 3, (1, default_robots_per_process(16))))
+    if not quick:
+        lockstep += [(64, 300, 3, (default_robots_per_process(64),)), (256, 600, 1, (default_robots_per_process(256),))]
+    for m, steps, n, layouts in lockstep:
+        layouts = tuple(k for k in dict.fromkeys(layouts) if k > 1 or m <= separate_max)
+        runs = {k: [] for k in layouts}
         for r in range(n):
+            for k in layouts:  # alternated: the machine's load changes affect every layout alike
+                try:
+                    g = launch_graph(steps, m=m, robots_per_process=k, timeout_s=1800.0)
+                except (RuntimeError, subprocess.TimeoutExpired) as exc:
+                    log(f"ROS lock-step benchmark (m={m}, K={k}) failed: {exc}")
+                    runs[k].append({"error": str(exc)})
+                    continue
+                runs[k].append(g)
+                log(
+                    f"ros-lockstep m={m} K={k} {steps} steps: {g['samples_per_s']:.0f} samples/s, ready after "
+                    f"{g['start_s'] or float('nan'):.1f} s, load {g['load']:.2f} ({r + 1}/{n})"
+                )
+        for k, gs in runs.items():
+            e = _lockstep_entry(m, k, steps, gs)
+            out.append(e)
+            if "error" not in e:
+                log(
+                    f"ros-lockstep m={m} K={k}: median {e['samples_per_s']:.0f} samples/s, ready after median "
+                    f"{e['start_s'] or float('nan'):.1f} s (max {e['start_max_s'] or float('nan'):.1f} s), "
+                    f"{e['failed']} of {e['runs']} runs failed, load {e['load']}"
+                )
+    rt = [default_robots_per_process(m, mode="realtime") for m in (16, 32)]
+    realtime = [(4, (1,)), (16, (1, rt[0])), (32, (1, rt[1]))]
+    for m, layouts in realtime[: 2 if quick else 3]:
+        steps = 300 if quick else 1000
+        for k in dict.fromkeys(layouts):
             try:
-                g = lockstep_rate(steps, m=m)
+                g = launch_graph(steps, m, "realtime", robots_per_process=k)
             except (RuntimeError, subprocess.TimeoutExpired) as exc:
-                log(f"ROS lock-step benchmark (m={m}) failed: {exc}")
-                out.append({"engine": "ros-lockstep", "m": m, "error": str(exc)})
-                break
-            rates.append(g["samples_per_s"])
-            walls.append(g["wall_s"])
-            setups.append(g["launch_s"] - g["wall_s"])
-            log(f"ros-lockstep m={m} {steps} steps: {g['samples_per_s']:.0f} samples/s ({r + 1}/{n})")
-        if rates:
-            rate = statistics.median(rates)
+                log(f"ROS real-time benchmark (m={m}, K={k}) failed: {exc}")
+                out.append({"engine": "ros-realtime", "m": m, "robots_per_process": k, "error": str(exc)})
+                continue
+            rate = overrun_rate(g)
+            log(f"ros-realtime m={m} K={k} {steps} steps at Ts = 0.01 s: overruns {rate:.2%} of robot ticks")
             out.append(
                 {
-                    "engine": "ros-lockstep",
-                    "B": 1,
+                    "engine": "ros-realtime",
                     "m": m,
-                    "topology": "complete" if m == 4 else "ring",
+                    "robots_per_process": k,
                     "steps": steps,
-                    "samples_per_s": rate,
-                    "robot_steps_per_s": rate * m,
-                    "median_s": statistics.median(walls),
-                    "seconds": walls,
-                    "setup_s": statistics.median(setups),
+                    "ts_s": 0.01,
+                    "overrun_rate": rate,
+                    "gaps": g.get("gaps"),
+                    "launch_s": g["launch_s"],
+                    "load": g["load"],
                 }
             )
-    for m in (4, 16):
-        steps = 300 if quick else 1000
-        try:
-            g = launch_graph(steps, m, "realtime")
-        except (RuntimeError, subprocess.TimeoutExpired) as exc:
-            log(f"ROS real-time benchmark (m={m}) failed: {exc}")
-            out.append({"engine": "ros-realtime", "m": m, "error": str(exc)})
-            continue
-        rate = overrun_rate(g)
-        log(f"ros-realtime m={m} {steps} steps at Ts = 0.01 s: overruns {rate:.2%} of robot ticks")
-        out.append(
-            {
-                "engine": "ros-realtime",
-                "m": m,
-                "steps": steps,
-                "ts_s": 0.01,
-                "overrun_rate": rate,
-                "gaps": g.get("gaps"),
-                "launch_s": g["launch_s"],
-            }
-        )
     return out
+
+
+def _lockstep_entry(m: int, k: int, steps: int, runs: list) -> dict:
+    good = [g for g in runs if "error" not in g]
+    entry = {"engine": "ros-lockstep", "m": m, "robots_per_process": k, "steps": steps, "runs": len(runs)}
+    if not good:
+        return {**entry, "error": runs[-1]["error"] if runs else "not run"}
+    rate = statistics.median(g["samples_per_s"] for g in good)
+    starts = [g["start_s"] for g in good if g["start_s"] is not None]
+    entry.update(
+        B=1,
+        topology="complete" if m == 4 else "ring",
+        samples_per_s=rate,
+        robot_steps_per_s=rate * m,
+        median_s=statistics.median(g["wall_s"] for g in good),
+        seconds=[g["wall_s"] for g in good],
+        setup_s=statistics.median(g["launch_s"] - g["wall_s"] for g in good),
+        start_s=statistics.median(starts) if starts else None,
+        start_max_s=max(starts) if starts else None,
+        failed=len(runs) - len(good),
+        load=[g["load"] for g in runs if "load" in g],
+    )
+    return entry

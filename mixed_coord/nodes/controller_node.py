@@ -14,7 +14,18 @@ Pose in (``pose_source``, on ``pose_topic``, relative to the node's namespace):
 - ``pose``: geometry_msgs/PoseStamped (a motion-capture system), not extrapolated;
 - ``plant_state``: mixed_coord_msgs/PlantState of a :mod:`~mixed_coord.nodes.plant_node`,
   the exact state (the unwrapped heading as a double), for lock-step runs that
-  equal the in-process engines bit for bit.
+  equal the in-process engines bit for bit;
+- ``tf``: lookups of ``tf_parent_frame -> tf_child_frame`` (``map -> <prefix>robot_<i>/base_link``)
+  through the transforms on ``/tf`` and ``/tf_static`` (absolute, as tf2's listener subscribes them;
+  remap them with ``-r /tf:=...``), kept in a :class:`~mixed_coord.core.tfbuffer.TFBuffer` of
+  ``tf_buffer_s`` seconds; the chain (e.g. ``map -> odom`` from a localiser, ``odom -> base_link`` from
+  the driver) is composed at the newest time not later than the tick, each edge interpolated there; not
+  extrapolated. A transform the buffer refuses (NaN, not a unit quaternion, a second parent, ...) is
+  counted by reason (``poses_refused`` for the frames of the robot's chain, ``tf_refused`` for all); a
+  lookup without an answer (unknown frame, disconnected tree, cycle, no data) is no pose at that tick,
+  counted in ``tf_lookup_failed``. The graph must not broadcast this robot's base_link back (its
+  localisation owns it): the supervisor's ``tf_pose_robots`` names the robot (``launch --pose-source tf``
+  sets it), and a second parent of the frame that arrives anyway is refused (``conflict``).
 
 Frames: the poses' frame (the odometry's ``header.frame_id``, ``map`` where it is
 empty) is taken as the world frame, and the odometry's ``child_frame_id`` as
@@ -55,13 +66,16 @@ from std_msgs.msg import Float64MultiArray
 
 from ..core.agent import Command
 from ..core.step import advance
-from ..core.topics import WORLD_FRAME, sample_of_ns, sample_time_ns
+from ..core.tfbuffer import BUFFER_S, LOOKUP_FAILURES, REFUSALS, TFBuffer, TransformError
+from ..core.topics import TF_TOPIC, WORLD_FRAME, sample_of_ns, sample_time_ns
 from .base import BadParameter, run_node
-from .messages import Odometry, TwistStamped
-from .qos import DATA, HISTORY, POSES_REALTIME
+from .messages import Odometry, TFMessage, TwistStamped
+from .qos import DATA, HISTORY, POSES_REALTIME, VIEW, latched
 from .robot_node import RobotNode, _positive
 
-POSE_SOURCES = ("odom", "pose", "plant_state")
+POSE_SOURCES = ("odom", "pose", "plant_state", "tf")
+#: tf2's static transforms: latched (transient local), as tf2's StaticTransformBroadcaster offers them
+TF_STATIC_TOPIC = "/tf_static"
 CMD_TYPES = ("twist_stamped", "twist", "wheels")
 CONTROLLER_NODE = "controller_node"
 #: how many poses are kept to choose the newest one not later than a tick
@@ -83,16 +97,46 @@ class ControllerNode(RobotNode):
             "odom",
             "where the pose comes from: 'odom' "
             "(nav_msgs/Odometry, extrapolated with its twist), 'pose' "
-            "(geometry_msgs/PoseStamped, e.g. motion capture) or 'plant_state' "
-            "(mixed_coord_msgs/PlantState of a plant_node: exact, for lock-step)",
+            "(geometry_msgs/PoseStamped, e.g. motion capture), 'plant_state' "
+            "(mixed_coord_msgs/PlantState of a plant_node: exact, for lock-step) or 'tf' "
+            "(lookups of tf_parent_frame -> tf_child_frame on /tf and /tf_static)",
         )
         if self.pose_source not in POSE_SOURCES:
             raise BadParameter("pose_source", self.pose_source, f"must be one of {', '.join(POSE_SOURCES)}", where)
         self.pose_topic = self.param(
             "pose_topic",
-            self.pose_source,
-            "the pose topic (relative to the node's namespace unless it starts with '/')",
+            TF_TOPIC if self.pose_source == "tf" else self.pose_source,
+            "the pose topic (relative to the node's namespace unless it starts with '/'); pose_source tf: "
+            "/tf (remap /tf and /tf_static as for any tf2 listener)",
         )
+        if self.pose_source == "tf" and self.pose_topic != TF_TOPIC:
+            raise BadParameter(
+                "pose_topic",
+                self.pose_topic,
+                f"pose_source tf listens on {TF_TOPIC} and {TF_STATIC_TOPIC}, as tf2 does: leave pose_topic "
+                f"unset and remap them instead (--ros-args -r {TF_TOPIC}:=NAME -r {TF_STATIC_TOPIC}:=NAME_static)",
+                where,
+            )
+        self.tf_parent_frame = self.param(
+            "tf_parent_frame", WORLD_FRAME, "pose_source tf: the frame the pose is looked up in (the target frame)"
+        )
+        self.tf_child_frame = self.param(
+            "tf_child_frame",
+            self.child_frame_id,
+            "pose_source tf: the robot's frame whose pose is looked up (the source frame; default the robot's "
+            "base_link as the graph names it, <prefix>robot_<i>/base_link)",
+        )
+        self.tf_buffer_s = self.param(
+            "tf_buffer_s",
+            BUFFER_S,
+            "pose_source tf: how long (s) dynamic transforms are kept behind the newest of their edge",
+            lo=0.0,
+            check=_positive,
+        )
+        for name in ("tf_parent_frame", "tf_child_frame"):
+            frame = getattr(self, name)
+            if self.pose_source == "tf" and (not frame or frame.startswith("/")):
+                raise BadParameter(name, frame, "must be a frame id: not empty, without a leading '/'", where)
         self.pose_timeout_s = self.param(
             "pose_timeout_s",
             0.5,
@@ -130,11 +174,13 @@ class ControllerNode(RobotNode):
             "wheel_controller/commands" if self.cmd_type == "wheels" else "cmd_vel",
             "the command topic (relative to the node's namespace unless it starts with '/')",
         )
-        if not self.realtime and self.pose_source == "pose":
+        if not self.realtime and self.pose_source in ("pose", "tf"):
+            # a tf lookup has no sample to wait for: it interpolates between whatever stamps were broadcast
+            why = ": a tf lookup interpolates between the broadcasters' stamps" if self.pose_source == "tf" else ""
             raise BadParameter(
                 "pose_source",
-                "pose",
-                "lock-step needs the pose of every sample from a plant (plant_state or odom)",
+                self.pose_source,
+                f"lock-step needs the pose of every sample from a plant (plant_state or odom){why}",
                 where,
             )
 
@@ -148,7 +194,10 @@ class ControllerNode(RobotNode):
         self._diag_next_ns = 0
         self._ros_offset_ns = None  # ROS time - CLOCK_MONOTONIC, fixed at the first tick
         self._announced = False  # lock-step: poses drive the steps once the graph may start
-        if self.pose_source == "plant_state":
+        self.tf = None
+        if self.pose_source == "tf":
+            self._setup_tf()
+        elif self.pose_source == "plant_state":
             from mixed_coord_msgs.msg import PlantState
 
             cls, cb = PlantState, self._on_state
@@ -156,11 +205,13 @@ class ControllerNode(RobotNode):
             cls, cb = Odometry, self._on_odom
         else:
             cls, cb = PoseStamped, self._on_pose
-        # lock-step: reliable and transient local (the plant's state at t_0 reaches a controller that starts
-        # later); real time: best effort, keep last 10, which matches a driver's reliable or best-effort odometry
-        self.sub_pose = self.loop.subscribe(
-            cls, self._topic(self.pose_topic), cb, POSES_REALTIME if self.realtime else HISTORY
-        )
+        if self.tf is None:
+            # lock-step: reliable and transient local (the plant's state at t_0 reaches a controller that
+            # starts later); real time: best effort, keep last 10, which matches a driver's reliable or
+            # best-effort odometry
+            self.sub_pose = self.loop.subscribe(
+                cls, self._topic(self.pose_topic), cb, POSES_REALTIME if self.realtime else HISTORY
+            )
         if self.cmd_type == "wheels":
             self.pub_drive = self.create_publisher(Float64MultiArray, self._topic(self.cmd_topic), DATA)
         else:
@@ -172,6 +223,79 @@ class ControllerNode(RobotNode):
 
     def _topic(self, name: str) -> str:
         return name if name.startswith("/") else self.own_topic(name)
+
+    # --- poses from tf -----------------------------------------------------------
+
+    def _setup_tf(self) -> None:
+        """pose_source tf: the buffer and tf2's two subscriptions (/tf: reliable, volatile, keep last 100, as
+        tf2's listener; /tf_static: the same, transient local, so the latched static transforms reach a
+        controller that starts after their broadcaster)."""
+        self.tf = TFBuffer(self.tf_buffer_s)
+        self.tf_refused = dict.fromkeys(("future", *REFUSALS), 0)  # every frame's
+        self.tf_lookup_failed = dict.fromkeys(LOOKUP_FAILURES, 0)
+        self.tf_transforms = 0  # accepted
+        self.tf_error = ""  # why the last lookup failed
+        self.tf_chain = {self.tf_child_frame, self.tf_parent_frame}  # the frames of the last lookup's chain
+        for key in REFUSALS:
+            self.pose_refused.setdefault(key, 0)
+        self._frames(self.tf_parent_frame, self.tf_child_frame)
+        self._warned = set()
+        self.sub_pose = self.loop.subscribe(TFMessage, TF_TOPIC, self._on_tf, VIEW)
+        self.sub_tf_static = self.loop.subscribe(
+            TFMessage, TF_STATIC_TOPIC, lambda msg: self._on_tf(msg, True), latched(100)
+        )
+
+    def _on_tf(self, msg, static: bool = False) -> None:
+        limit = self.get_clock().now().nanoseconds + int(self.ts * 1e9)
+        for ts in msg.transforms:
+            s, tr, ro = ts.header.stamp, ts.transform.translation, ts.transform.rotation
+            stamp = s.sec * 1_000_000_000 + s.nanosec
+            child = ts.child_frame_id.lstrip("/")
+            if not static and stamp > limit:
+                reason = "future"  # stamped more than a sample ahead of this node's clock
+            else:
+                reason = self.tf.set_transform(
+                    (ts.header.frame_id, child, stamp, (tr.x, tr.y, tr.z), (ro.x, ro.y, ro.z, ro.w)), static
+                )
+            if reason is None:
+                self.tf_transforms += 1
+                continue
+            self.tf_refused[reason] += 1
+            if child in self.tf_chain:
+                self.pose_refused[reason] += 1
+                if reason not in self._warned and reason != "old":
+                    self._warned.add(reason)
+                    self.get_logger().warning(
+                        f"refused a transform {ts.header.frame_id} -> {child} ({reason}); counted in "
+                        "poses_refused"
+                        + (
+                            f": {child} has another parent (two broadcasters of one frame, or the graph's echo of it: "
+                            "the supervisor's tf_pose_robots must name this robot)"
+                            if reason == "conflict"
+                            else ""
+                        )
+                    )
+
+    def _tf_known(self) -> bool:
+        try:
+            self.tf.lookup(self.tf_parent_frame, self.tf_child_frame, 2**62)
+        except TransformError:
+            return False
+        return True
+
+    def _lookup_tf(self, t_k: int) -> None:
+        """Look the robot's pose up at t_k; a pose found joins ``poses`` (its stamp t* <= t_k)."""
+        try:
+            lk = self.tf.lookup(self.tf_parent_frame, self.tf_child_frame, t_k)
+        except TransformError as exc:
+            self.tf_lookup_failed[exc.reason] += 1
+            self.tf_error = f"{exc.reason}: {exc}"
+            return
+        self.tf_error = ""
+        if not self.poses or self.poses[-1][0] != lk.stamp_ns:
+            self.poses_received += 1
+            self.poses.append((int(lk.stamp_ns), lk.x, lk.y, lk.yaw, None))
+            self.tf_chain = set(self.tf.ancestors(self.tf_child_frame)) | set(self.tf.ancestors(self.tf_parent_frame))
 
     # --- poses in ------------------------------------------------------------
 
@@ -261,6 +385,8 @@ class ControllerNode(RobotNode):
             self._set_pose(p[1], p[2], p[3])
             return
         t_k = self._tick_ros_ns(k)
+        if self.tf is not None:
+            self._lookup_tf(t_k)
         newest = None
         for p in self.poses:
             if p[0] <= t_k and (newest is None or p[0] > newest[0]):
@@ -337,6 +463,9 @@ class ControllerNode(RobotNode):
             KeyValue(key="pose_age_s", value=age),
             KeyValue(key="pose_topic", value=self._topic(self.pose_topic)),
         ]
+        if self.tf is not None:
+            st.values.append(KeyValue(key="transform", value=f"{self.tf_parent_frame} -> {self.tf_child_frame}"))
+            st.values.append(KeyValue(key="lookup", value=self.tf_error or "ok"))
         arr = DiagnosticArray()
         arr.header.stamp = self.get_clock().now().to_msg()
         arr.status = [st]
@@ -346,6 +475,8 @@ class ControllerNode(RobotNode):
 
     def _matched(self):
         checks = super()._matched()
+        if self.tf is not None:  # ready once the robot can be localised (the latched statics may come late)
+            checks.append((f"the transform {self.tf_parent_frame} -> {self.tf_child_frame} on /tf", self._tf_known))
         if not self.realtime:  # lock-step: the plant must be there to give sample 0
             checks.append(
                 (
@@ -367,6 +498,14 @@ class ControllerNode(RobotNode):
                 "lost_events": self.lost_events,
             }
         )
+        if self.tf is not None:
+            out.update(
+                tf_transforms=self.tf_transforms,
+                tf_refused=dict(self.tf_refused),
+                tf_lookup_failed=dict(self.tf_lookup_failed),
+                tf_frames=sorted(self.tf.frames()),
+                tf_last_pose=list(self.poses[-1][:4]) if self.poses else None,
+            )
         return out
 
 

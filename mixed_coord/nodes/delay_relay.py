@@ -119,7 +119,7 @@ class DelayRelay(GraphNode):
             self.checker.count("foreign")
             self.rejected[j] += 1
             return
-        now_k = self.now_k()
+        now_k = self.ticker.k_checked() if self.realtime else self.k  # another machine's clock may be ahead
         if self.checker.check(robot_id, ks, ex, ey, eth, frame, frame_id, now_k) is not None:
             self.rejected[j] += 1
             return
@@ -193,9 +193,10 @@ class DelayRelay(GraphNode):
             "skipped_ticks": self.ticker.skipped,
         }
 
-    def run(self) -> int:
+    def steps(self):
+        """The node's step machine (:mod:`~mixed_coord.nodes.loop`); returns the exit status."""
         try:
-            status = self._run_realtime() if self.realtime else self._run_lockstep()
+            status = yield from (self._run_realtime() if self.realtime else self._run_lockstep())
         finally:
             self.print_stats(self.stats())
         return status
@@ -218,14 +219,14 @@ class DelayRelay(GraphNode):
     def _run_lockstep(self) -> int:
         log = self.get_logger()
         checks = self._matched()
-        missing = self.wait_matched(checks, self.timeout_s)
+        missing = yield from self.wait_matched(checks, self.timeout_s)
         if missing:
             log.error(f"gave up after {self.timeout_s:g} s waiting for: {'; '.join(missing)}")
             return EXIT_FAILED if self.loop.ok() else EXIT_INTERRUPTED
         self.announce_ready(RELAY_ID)
         last, k = time.monotonic(), self.k
         while not self.done:
-            if not self.loop.spin_once(0.5):
+            if not (yield self.loop.wait(0.5)):
                 return EXIT_INTERRUPTED
             if self.finished:
                 log.warning(f"the supervisor ended the run at sample {self.k}")
@@ -241,19 +242,19 @@ class DelayRelay(GraphNode):
                     f"{', '.join(missing)} for sample {self.k}"
                 )
                 return EXIT_FAILED
-        return self.wait_finished()
+        return (yield from self.wait_finished())
 
-    def _spin(self, timeout_ns: int) -> bool:
-        """Real time: wait for messages, take all that are ready, then release what has come due
-        (one NeighbourErrors per receiver for all the errors taken together, not one per error)."""
-        ok = self.loop.spin_once(timeout_ns / 1e9)
+    def _spin(self, timeout_ns: int):
+        """Real time (``yield from`` it): wait for messages, take all that are ready, then release what has
+        come due (one NeighbourErrors per receiver for all the errors taken together, not one per error)."""
+        ok = yield self.loop.wait(timeout_ns / 1e9)
         if self.release_due:
             self.release_due = False
             self._release(self.ticker.k_now())
         return ok
 
     def _run_realtime(self) -> int:
-        if not self.begin_realtime(RELAY_ID, self._matched()):
+        if not (yield from self.begin_realtime(RELAY_ID, self._matched())):
             return EXIT_FAILED if self.loop.ok() else EXIT_INTERRUPTED
         t = self.ticker
         stats_every = max(1, int(round(1.0 / self.ts)))
@@ -263,13 +264,13 @@ class DelayRelay(GraphNode):
             kn = t.k_now(now)
             if next_k is None:
                 if kn < 0:
-                    if not self._spin(t.deadline_ns(0) - now):
+                    if not (yield from self._spin(t.deadline_ns(0) - now)):
                         return EXIT_INTERRUPTED
                     continue
                 next_k = kn if self.first_k is None else self.first_k
             deadline = t.deadline_ns(next_k)
             if now < deadline:
-                if not self._spin(deadline - now):
+                if not (yield from self._spin(deadline - now)):
                     return EXIT_INTERRUPTED
                 continue
             next_k = t.catch_up(next_k, kn, now)
@@ -280,12 +281,12 @@ class DelayRelay(GraphNode):
             next_k += 1
             if next_k > self.N:
                 break
-            if not self._spin(0):
+            if not (yield from self._spin(0)):
                 return EXIT_INTERRUPTED
         self.done = True
         if self.loop.ok():
             self.publish_stats()
-        return self.wait_finished()
+        return (yield from self.wait_finished())
 
 
 def main(args=None) -> int:

@@ -104,7 +104,6 @@ from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from ..core import step
-from ..core.scenario import load_scenario
 from ..core.topics import (
     FINISHED_TOPIC,
     MODES,
@@ -116,9 +115,10 @@ from ..core.topics import (
     sample_of_ns,
     sample_time_ns,
 )
-from .base import EXIT_OK, BadParameter, run_node
+from .base import EXIT_OK, BadParameter, cached_scenario, node_options, run_node
+from .loop import WaitLoop
 from .messages import StepDone
-from .plant_parts import _copy_odom, _floats, _same, _Spinner, parse_twist  # noqa: E402
+from .plant_parts import _copy_odom, _floats, _same, parse_twist  # noqa: E402
 from .qos import DATA, HISTORY, LATCHED
 
 PLANT_NODE = "plant_node"
@@ -133,7 +133,7 @@ CMD_QOS_REALTIME = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliabi
 
 class PlantNode(Node):
     def __init__(self):
-        super().__init__(PLANT_NODE)
+        super().__init__(PLANT_NODE, **node_options())
         where = f"node {self.get_fully_qualified_name()}"
         self._where = where
         self.scenario_path = self._param(
@@ -228,7 +228,7 @@ class PlantNode(Node):
         if not self.scenario_path:
             raise BadParameter("scenario", "", "a scenario YAML file is required (-p scenario:=FILE)", where)
         try:
-            sc = load_scenario(self.scenario_path)
+            sc = cached_scenario(self.scenario_path)
         except OSError as exc:
             raise BadParameter(
                 "scenario", self.scenario_path, f"cannot be read ({exc.strerror or exc})", where
@@ -274,7 +274,8 @@ class PlantNode(Node):
         self.pub_state = self.create_publisher(PlantState, "plant_state", out_qos)
         stamped = self.cmd_type == "twist_stamped"
         self._stamped = stamped
-        self.sub_cmd = self.create_subscription(
+        self.loop = WaitLoop(self)
+        self.sub_cmd = self.loop.subscribe(
             TwistStamped if stamped else Twist,
             "cmd_vel",
             self._on_cmd,
@@ -289,8 +290,6 @@ class PlantNode(Node):
             cov[0] = cov[7] = self.pose_noise_m**2
             cov[35] = self.heading_noise_rad**2
             self._odom.pose.covariance = cov
-        self.timer = None
-        self.loop = _Spinner(self)
         # Push perturbations of this robot (a disturbance of the plant: its world velocity is added over the
         # window), in samples; real time maps them onto the node's clock from the graph's start instant.
         self.pushes = [
@@ -304,9 +303,9 @@ class PlantNode(Node):
         # the graph's end of run and (real time) its start instant, in the fleet's namespace
         ns = self.get_namespace()
         fleet = "" if ns.rsplit("/", 1)[0] in ("", "/") else ns.rsplit("/", 1)[0]
-        self.create_subscription(StepDone, fleet + FINISHED_TOPIC, self._on_finished, LATCHED)
+        self.loop.subscribe(StepDone, fleet + FINISHED_TOPIC, self._on_finished, LATCHED)
         if not self.lockstep and self.pushes:
-            self.create_subscription(StepDone, fleet + START_TOPIC, self._on_start, LATCHED)
+            self.loop.subscribe(StepDone, fleet + START_TOPIC, self._on_start, LATCHED)
 
     # --- parameters -----------------------------------------------------------
 
@@ -521,23 +520,48 @@ class PlantNode(Node):
         doc = {"node": self.get_name(), **self.stats(), "cpu_user_s": ru.ru_utime, "cpu_sys_s": ru.ru_stime}
         print(STATS_PREFIX + json.dumps(doc, sort_keys=True), flush=True)
 
-    def run(self) -> int:
+    def steps(self):
+        """The node's step machine (:mod:`~mixed_coord.nodes.loop`): commands are handled as they arrive;
+        in real time odom is published every 1 / odom_rate_hz (and, with pose_latency_s, what is due is
+        published every eighth of the shorter of the latency and that period), on CLOCK_MONOTONIC, until the
+        graph's end of run or a shutdown. Returns 0."""
         try:
             if self.lockstep:
                 self.t_ns = sample_time_ns(0, self.ts)
                 self._publish()  # the state at t_0 (transient local: a late controller still gets it)
-            else:
-                self.t_ns = self.get_clock().now().nanoseconds
-                self._publish()
-                self.timer = self.create_timer(1.0 / self.odom_rate_hz, self._on_timer)
-                if self.latency_s > 0:
-                    self.create_timer(max(0.001, min(self.latency_s, 1.0 / self.odom_rate_hz) / 8), self._flush)
-            self.loop.spin(lambda: self.finished)
+                while not self.finished and (yield self.loop.wait(0.25)):
+                    pass
+                return EXIT_OK
+            self.t_ns = self.get_clock().now().nanoseconds
+            self._publish()
+            period = int(1e9 / self.odom_rate_hz)
+            flush = int(max(0.001, min(self.latency_s, 1.0 / self.odom_rate_hz) / 8) * 1e9)
+            now = time.monotonic_ns()
+            next_odom, next_flush = now + period, (now + flush if self.latency_s > 0 else None)
+            while not self.finished:
+                now = time.monotonic_ns()
+                if now >= next_odom:
+                    self._on_timer()
+                    next_odom = _next_tick(next_odom, period, now)
+                if next_flush is not None and now >= next_flush:
+                    self._flush()
+                    next_flush = _next_tick(next_flush, flush, now)
+                due = next_odom if next_flush is None else min(next_odom, next_flush)
+                if not (yield self.loop.wait(max(0, due - time.monotonic_ns()) / 1e9)):
+                    break
         except KeyboardInterrupt:
             pass
         finally:
             self.print_stats()
         return EXIT_OK
+
+
+def _next_tick(tick_ns: int, period_ns: int, now_ns: int) -> int:
+    """The next tick of a periodic timer after ``now_ns`` (ticks it missed are skipped, as rcl's timers do)."""
+    tick_ns += period_ns
+    if tick_ns <= now_ns:
+        tick_ns += ((now_ns - tick_ns) // period_ns + 1) * period_ns
+    return tick_ns
 
 
 def main(args=None) -> int:

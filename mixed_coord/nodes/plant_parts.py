@@ -1,11 +1,10 @@
-"""Pieces of plant_node that need no node: reading commands from CDR, comparing twists, the spinner."""
+"""Pieces of plant_node that need no node: reading commands from CDR, comparing twists, copying odometry."""
 
 from __future__ import annotations
 
 import struct
 
 from nav_msgs.msg import Odometry
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 
 #: relative tolerance of "the limits left the command as it was" (the twist -> input -> twist round trip rounds)
 SAME_TOL = 1e-12
@@ -45,35 +44,6 @@ def _same(a, b) -> bool:
 
 def _floats(v) -> tuple:
     return tuple(float(x) for x in v)
-
-
-class _Spinner:
-    """The node's executor (what run_node destroys as ``node.loop``)."""
-
-    def __init__(self, node):
-        self.executor = SingleThreadedExecutor(context=node.context)
-        self.executor.add_node(node)
-        self.node = node
-
-    def spin(self, done=lambda: False) -> None:
-        """Spin until ``done()`` (the graph's end of run) or the context is shut down (SIGINT, SIGTERM)."""
-        ctx = self.node.context
-        while ctx.ok() and not done():
-            try:
-                self.executor.spin_once(timeout_sec=0.25)
-            except ExternalShutdownException:
-                return
-            except Exception:
-                if not ctx.ok():
-                    return
-                raise
-
-    def destroy(self) -> None:
-        try:
-            self.executor.remove_node(self.node)
-            self.executor.shutdown(timeout_sec=0.0)
-        except Exception:
-            pass
 
 
 def _copy_odom(o):

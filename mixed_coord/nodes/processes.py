@@ -22,6 +22,8 @@ from pathlib import Path
 
 from ..core.topics import STATS_PREFIX, UP_LINE
 
+#: a node's exit status, one line per node on its process's stdout: ``MIXED_COORD_EXIT {"node", "status"}``
+EXIT_PREFIX = "MIXED_COORD_EXIT "
 #: (signal, seconds to wait for the exit after sending it)
 STOP_SEQUENCE = ((signal.SIGINT, 3.0), (signal.SIGTERM, 2.0), (signal.SIGKILL, 2.0))
 
@@ -36,11 +38,16 @@ def _parent_death_signal():  # pragma: no cover - runs in the child between fork
 
 @dataclass
 class NodeProcess:
-    """One node: its name, command line and log file; started by :meth:`start`."""
+    """One process of the graph: its name, command line and log file; started by :meth:`start`.
+
+    A process of one node is named after it; a container (:mod:`mixed_coord.nodes.container`) lists the nodes
+    it hosts in ``members``.
+    """
 
     name: str
     argv: list
     log_path: Path
+    members: list = field(default_factory=list)
     proc: subprocess.Popen | None = field(default=None, repr=False)
     signals_sent: list = field(default_factory=list)
     _up: bool = field(default=False, repr=False)
@@ -114,21 +121,39 @@ class NodeProcess:
         self._up_tail = text[-len(UP_LINE) - 1 :]
         return self._up
 
-    def stats(self) -> dict | None:
-        """The node's final counters (the last ``MIXED_COORD_STATS`` line of its log), or None."""
+    @property
+    def node_names(self) -> list:
+        """The ROS nodes of this process."""
+        return list(self.members) or [self.name]
+
+    def _lines(self, prefix: str) -> dict:
+        """node name -> the last JSON document of its ``prefix`` lines in the log."""
         import json
 
         try:
             text = self.log_path.read_text(encoding="utf-8", errors="replace")
         except OSError:
-            return None
-        for line in reversed(text.splitlines()):
-            if line.startswith(STATS_PREFIX):
+            return {}
+        out = {}
+        for line in text.splitlines():
+            if line.startswith(prefix):
                 try:
-                    return json.loads(line[len(STATS_PREFIX) :])
+                    doc = json.loads(line[len(prefix) :])
                 except ValueError:
-                    return None
-        return None
+                    continue
+                name = doc.get("node_name", doc.get("node")) if isinstance(doc, dict) else None
+                out[name if name in self.node_names else self.node_names[0]] = doc
+        return out
+
+    def stats(self, node: str | None = None) -> dict | None:
+        """A node's final counters (its last ``MIXED_COORD_STATS`` line in the log; default: this process's
+        first node), or None."""
+        return self._lines(STATS_PREFIX).get(node or self.node_names[0])
+
+    def node_status(self, node: str | None = None):
+        """A node's exit status: what it reported (``MIXED_COORD_EXIT``), else the process's (None: running)."""
+        doc = self._lines(EXIT_PREFIX).get(node or self.node_names[0])
+        return int(doc["status"]) if doc is not None else self.returncode
 
 
 def start_in_waves(nodes, env: dict, width: int, up_timeout_s: float, stop=lambda: False) -> None:

@@ -92,6 +92,8 @@ from .qos import DATA, HISTORY, STATS
 from .validation import EntryChecker, own_frame, sent_frame
 
 ZERO_TWIST = (0.0, 0.0, 0.0)
+#: how often a robot looks up whether its visualisation topics have readers (s)
+VIZ_READERS_S = 0.25
 _ZERO2 = (0.0, 0.0)
 
 
@@ -165,6 +167,7 @@ class RobotNode(GraphNode):
         self.enc_coupling = cdr.Vector3StampedEncoder(self.law_frame_id)
         self.enc_cmd = cdr.TwistStampedEncoder(self.child_frame_id)
         self._enc_record = None
+        self._readers_at, self._readers = 0.0, {}
         self.ref_q = None  # reference pose of the sample being worked on (it goes into the record)
         self.received = []  # deliveries (records.Delivery) not yet forwarded in a record
 
@@ -206,7 +209,7 @@ class RobotNode(GraphNode):
 
     def current_k(self) -> int:
         if self.realtime:
-            return self.ticker.k_now()
+            return self.ticker.k_checked()  # the relay's clock may be ahead of this machine's
         return self.pending[0] if self.pending is not None else self.k_next - 1
 
     def on_neighbours(self, raw) -> None:
@@ -302,11 +305,28 @@ class RobotNode(GraphNode):
         self.agent.advance(cmd)
 
     def _publish_viz(self, twist, coupling, odom) -> None:
-        self.pub_cmd.publish(twist)
-        self.pub_coupling.publish(coupling)
-        self.pub_odom.publish(odom)
+        readers = self._viz_readers()
+        if readers[self.pub_cmd]:
+            self.pub_cmd.publish(twist)
+        if readers[self.pub_coupling]:
+            self.pub_coupling.publish(coupling)
+        if readers[self.pub_odom]:
+            self.pub_odom.publish(odom)
+
+    def _viz_readers(self) -> dict:
+        """Visualisation publisher -> whether a reader is matched (looked up every VIZ_READERS_S): a volatile
+        topic's message that no reader is matched for reaches no one, so it is neither encoded nor sent."""
+        now = time.monotonic()
+        if now >= self._readers_at:
+            self._readers_at = now + VIZ_READERS_S
+            pubs = (self.pub_ref, self.pub_odom, self.pub_cmd, self.pub_coupling)
+            self._readers = {p: p.get_subscription_count() > 0 for p in pubs}
+            self._readers[None] = any(self._readers.values())
+        return self._readers
 
     def _measure(self, k: int):
+        if k == self.fault_at:
+            self.check_fault(k)
         a = self.agent
         self._observe(k)
         e = a.measure(k)
@@ -319,9 +339,10 @@ class RobotNode(GraphNode):
         viz = self._viz(k)
         if viz:
             self.viz_samples += 1
-            self.pub_ref.publish(self.enc_pose.encode(t_ns, *self._pose(ref)))
+            if self._viz_readers()[self.pub_ref]:
+                self.pub_ref.publish(self.enc_pose.encode(t_ns, *self._pose(ref)))
         if k == self.N:
-            if viz:
+            if viz and self._viz_readers()[self.pub_odom]:
                 self.pub_odom.publish(self.enc_odom.encode(t_ns, *self._pose(a.q), *ZERO_TWIST))
             self._publish_record(k, t_ns, a.q, False, ZERO_TWIST, _ZERO2)
             self.publish_stats(k)
@@ -356,7 +377,7 @@ class RobotNode(GraphNode):
         t_ns = sample_time_ns(k, self.ts)
         u, sv, w = cmd.twist  # floats (RobotAgent works on Python floats)
         q = a.q
-        if self._viz(k):
+        if self._viz(k) and self._viz_readers()[None]:
             self._publish_viz(
                 self.enc_cmd.encode(t_ns, u, sv, w),
                 self.enc_coupling.encode(t_ns, cmd.coupling[0], cmd.coupling[1], 0.0),
@@ -429,9 +450,11 @@ class RobotNode(GraphNode):
 
     # --- main loops --------------------------------------------------------
 
-    def run(self) -> int:
+    def steps(self):
+        """The node's step machine (:mod:`~mixed_coord.nodes.loop`): the run in real time or lock-step; returns
+        the exit status."""
         try:
-            status = self._run_realtime() if self.realtime else self._run_lockstep()
+            status = yield from (self._run_realtime() if self.realtime else self._run_lockstep())
         finally:
             self.print_stats(self.stats())
         return status
@@ -448,17 +471,18 @@ class RobotNode(GraphNode):
 
     def _run_lockstep(self) -> int:
         log = self.get_logger()
-        missing = self.wait_matched(self._matched(), self.timeout_s)
+        missing = yield from self.wait_matched(self._matched(), self.timeout_s)
         if missing:
             log.error(f"gave up after {self.timeout_s:g} s waiting for: {'; '.join(missing)}")
             return EXIT_FAILED if self.loop.ok() else EXIT_INTERRUPTED
         self.announce_ready(self.robot_id)
         last, progress = time.monotonic(), (self.k_next, self.pending is None)
         wake_ne = [self.sub_ne]
+        wait = self.loop.wait
         while not self.done:
             # Waiting for a sample's deliveries, only they can let it go on: /clock (which only gates
             # measuring) is taken with them instead of waking this thread once more per sample.
-            if not self.loop.spin_once(0.5, wake_on=wake_ne if self.pending is not None else None):
+            if not (yield wait(0.5, wake_ne if self.pending is not None else None)):
                 return EXIT_INTERRUPTED
             if self.error:
                 log.error(self.error)
@@ -479,21 +503,22 @@ class RobotNode(GraphNode):
                 log.error(f"no progress for {self.timeout_s:g} s: waiting for {what}")
                 return EXIT_FAILED
         # Stay until the supervisor has seen everything (it says so on /lockstep/finished).
-        return self.wait_finished()
+        return (yield from self.wait_finished())
 
     def _run_realtime(self) -> int:
         log = self.get_logger()
-        if not self.begin_realtime(self.robot_id, self._matched()):
+        if not (yield from self.begin_realtime(self.robot_id, self._matched())):
             return EXIT_FAILED if self.loop.ok() else EXIT_INTERRUPTED
         t = self.ticker
         next_k = None
         stats_every = max(1, int(round(1.0 / self.ts)))
+        wait = self.loop.wait
         while not self.done and not self.finished:
             now = time.monotonic_ns()
             if next_k is None:
                 kn = t.k_now(now)
                 if kn < 0:
-                    if not self.loop.spin_once((t.deadline_ns(0) - now) / 1e9):
+                    if not (yield wait((t.deadline_ns(0) - now) / 1e9)):
                         return EXIT_INTERRUPTED
                     continue
                 if kn > self.N:
@@ -507,7 +532,7 @@ class RobotNode(GraphNode):
             if now < deadline:
                 # sleep to the tick and take whatever has arrived then: the neighbours' values are only
                 # used at the tick, so they do not each wake this thread
-                if not self.loop.spin_once((deadline - now) / 1e9, wake_on=()):
+                if not (yield wait((deadline - now) / 1e9, ())):
                     return EXIT_INTERRUPTED
                 continue
             kn = min(t.k_now(now), self.N)
@@ -524,9 +549,9 @@ class RobotNode(GraphNode):
             if next_k % stats_every == 0 and next_k < self.N:
                 self.publish_stats(next_k)
             next_k += 1
-            if not self.loop.spin_once(0.0):
+            if not (yield wait(0.0)):
                 return EXIT_INTERRUPTED
-        return self.wait_finished()
+        return (yield from self.wait_finished())
 
 
 def main(args=None) -> int:

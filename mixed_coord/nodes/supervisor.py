@@ -7,8 +7,8 @@ coupling of one sample and the neighbour_errors it received, which go into the b
 reference, cmd_vel, coupling and neighbour_errors); it publishes and records ``/clock``
 (rosgraph_msgs/Clock), ``/formation/metrics`` (FormationMetrics, from the core
 :class:`~mixed_coord.core.metrics.MetricsAccumulator` once a sample is complete), ``/tf``
-(tf2_msgs/TFMessage, every sample: ``map -> <prefix>robot_<i>/base_link`` and
-``map -> <prefix>robot_<i>/reference``) and the fleet's ``markers`` (visualization_msgs/MarkerArray at
+(tf2_msgs/TFMessage, every sample: ``map -> <prefix>robot_<i>/base_link``, live only for robots not in
+``tf_pose_robots``, and ``map -> <prefix>robot_<i>/reference``) and ``markers`` (MarkerArray at
 ``viz_rate_hz``), both from :class:`~mixed_coord.nodes.view.FleetView` once a sample is finalised, and
 records the scenario YAML on ``/mixed_coord/scenario``. The bag's custom data name the engine, the final status and
 its message; ``status_path`` gets the same as JSON plus timing, gaps and the names of nodes that
@@ -100,10 +100,10 @@ from .messages import (
     TrackingError,
     step_done_msg,
 )
-from .qos import DATA, DATA_DEPTH, HISTORY, LATCHED, LATCHED_READER, STATS, VIEW, VIEW_DEPTH, history
+from .qos import DATA, DATA_DEPTH, HISTORY, LATCHED, STATS, VIEW, VIEW_DEPTH, history, latched
 from .recorder import open_recorder, qos_yaml
 from .samples import RECORD_PARTS, Sample, add_gap, blame
-from .view import FleetView
+from .view import FleetView, tf_pose_robots
 
 #: topics the supervisor subscribes per robot (raw CDR, recorded unchanged)
 _MSG = {"tracking_error": TrackingError}
@@ -188,7 +188,7 @@ class Supervisor(RealtimeSupervision, GraphNode):
         self.relay_done = -1  # lock-step: the newest sample whose deliveries the relay has all published
         self.part_handles = [[self.handles[(i, name)] for name in RECORD_PARTS] for i in range(m)]
         self.record_parts = [records.RecordParts() for _ in range(m)]  # per robot: its records' bag messages
-        self.view = FleetView(sc, self.frame_prefix, self.viz_rate_hz)
+        self.view = FleetView(sc, self.frame_prefix, self.viz_rate_hz, tf_pose_robots(self, m))
         view_qos = qos_yaml(depth=VIEW_DEPTH)
         self.h_tf = self.bag.add_topic(tp.TF_TOPIC, tp.TF_TYPE, view_qos)
         self.h_markers = self.bag.add_topic(tp.MARKERS_TOPIC, tp.MARKERS_TYPE, view_qos) if self.view.every else None
@@ -199,12 +199,13 @@ class Supervisor(RealtimeSupervision, GraphNode):
         self.sub_record = self.loop.subscribe(
             SampleRecord, ft(SAMPLE_RECORD_TOPIC), self.on_record, history(DATA_DEPTH * m), raw=True
         )  # one topic, m writers
-        self.wake_on = [self.sub_record]
+        # real time: the nodes' clock checks (clocksync) are answered at once, even while the run is under way
+        self.wake_on = [self.sub_record] + ([self.clock.serve()] if self.realtime else [])
         self.pub_clock = self.create_publisher(Clock, ft(tp.CLOCK_TOPIC), DATA)
         self.pub_metrics = self.create_publisher(FormationMetrics, ft(tp.METRICS_TOPIC), DATA)
         self.pub_finished = self.create_publisher(StepDone, ft(FINISHED_TOPIC), LATCHED)
         self.ready = set()
-        self.loop.subscribe(StepDone, ft(READY_TOPIC), self.on_ready, LATCHED_READER)
+        self.loop.subscribe(StepDone, ft(READY_TOPIC), self.on_ready, latched(max(100, 2 * (m + 2))))  # one each
         if not self.realtime:
             self.sub_relay_done = self.loop.subscribe(
                 StepDone, ft(RELAY_DONE_TOPIC), self.on_relay_done, DATA, raw=True
@@ -452,19 +453,20 @@ class Supervisor(RealtimeSupervision, GraphNode):
     def _run_lockstep(self) -> int:
         log = self.get_logger()
         checks = self._startup_checks()
-        missing = self.wait_matched(checks, self.startup_timeout_s)
+        missing = yield from self.wait_matched(checks, self.startup_timeout_s)
         if not self.loop.ok():
-            return self._end("interrupted", "stopped before the start")
+            return (yield from self._end("interrupted", "stopped before the start"))
         if missing:
             nodes = sorted({w.split()[0] for w in missing if w.split()[0].startswith((ROBOT_NODE_PREFIX, RELAY_NODE))})
             self._fail(nodes, f"not ready after {self.startup_timeout_s:g} s: {'; '.join(missing)}", "lock-step start")
-            return self._end()
+            return (yield from self._end())
         log.info(f"all {self.m} robots and the relay are ready; running {self.N} steps in lock-step")
         self.t_start = time.monotonic()
         k = self.k = 0
         self.sample(0)
         self.publish_clock(0)
         t_k = time.monotonic()
+        wait = self.loop.wait
         while True:
             s = self.samples[k]
             if s.missing == 0:
@@ -478,16 +480,16 @@ class Supervisor(RealtimeSupervision, GraphNode):
                 if not self.finalise(k):
                     self.record_limit = k
                     self.to_write = [w for w in self.to_write if w[4] <= k]
-                    return self._end()
+                    return (yield from self._end())
                 if k == self.N:
                     self.status = "completed"
-                    return self._end()
+                    return (yield from self._end())
                 k += 1
                 self.write_pending()
                 continue
             left = self.step_timeout_s - (time.monotonic() - t_k)
             if left <= 0:
-                self.loop.spin_once(0.0)  # whatever is queued counts
+                yield wait(0.0)  # whatever is queued counts
                 if s.missing == 0:
                     continue
                 names, what = self.blame(k)
@@ -496,29 +498,37 @@ class Supervisor(RealtimeSupervision, GraphNode):
                     f"{what} within {self.step_timeout_s:g} s",
                     f"lock-step run stopped at sample {k} (t = {k * self.ts:g} s)",
                 )
-                return self._end()
+                return (yield from self._end())
             # A robot's sample record comes after everything else of its sample: wake on the records
             # alone, then take all that has arrived at once; only if something is still missing wait on
             # every topic.
             acked = all(s.have["record"])
             wake = None if acked else self.wake_on
-            if not self.loop.spin_once(min(left, 0.5 if wake is not None else 0.002), wake_on=wake):
-                return self._end("interrupted", f"interrupted at sample {k}")
+            if not (yield wait(min(left, 0.5 if wake is not None else 0.002), wake)):
+                return (yield from self._end("interrupted", f"interrupted at sample {k}"))
 
     # --- real-time ---------------------------------------------------------
 
-    def run(self) -> int:
+    def steps(self):
+        """The node's step machine (:mod:`~mixed_coord.nodes.loop`); returns the exit status."""
         self.record(self.bag.topics[SCENARIO_TOPIC], _string_cdr(self.sc.to_yaml()), 0)
         self.write_pending()
         try:
-            return self._run_realtime() if self.realtime else self._run_lockstep()
+            return (yield from (self._run_realtime() if self.realtime else self._run_lockstep()))
+        except GeneratorExit:
+            if not self.bag.closed:  # closed from outside: close the bag without waiting for anything
+                self._close("interrupted", "stopped")
+            raise
         except BaseException as exc:
-            if self.status == "running":
-                self.status, self.message = "failed", f"supervisor error: {exc!r}"
-            self._end()
+            if not self.bag.closed:
+                if self.status == "running":
+                    self.status, self.message = "failed", f"supervisor error: {exc!r}"
+                self._close()
             raise
 
-    def _end(self, status: str | None = None, message: str | None = None) -> int:
+    def _end(self, status: str | None = None, message: str | None = None):
+        """``yield from`` it: the end of the run (any status): /lockstep/finished, the robots' last link
+        statistics, the bag closed, the status written; the exit status."""
         if status is not None:
             self.status = status
         if message is not None:
@@ -530,9 +540,19 @@ class Supervisor(RealtimeSupervision, GraphNode):
             try:
                 self.pub_finished.publish(step_done_msg(SUPERVISOR_ID, self.get_name(), max(self.k, 0), self.ts))
                 # The robots' final link statistics (published with their last sample) are recorded too.
-                self.loop.spin_until(lambda: self.stats_seen >= self.m + 2 * len(self.sc.topology.links), 0.5)
+                yield from self.loop.until(lambda: self.stats_seen >= self.m + 2 * len(self.sc.topology.links), 0.5)
             except Exception:
                 pass
+        return self._close()
+
+    def _close(self, status: str | None = None, message: str | None = None) -> int:
+        """Close the bag and write the status (no waiting); the exit status."""
+        if status is not None and self.status == "running":
+            self.status, self.message = status, message
+        if self.status == "running":
+            self.status = "failed"
+        if self.t_end is None:
+            self.t_end = time.monotonic()
         log = self.get_logger()
         {"completed": log.info, "incomplete": log.warning}.get(self.status, log.error)(
             f"run {self.status}" + (f": {self.message}" if self.message else "")
@@ -571,6 +591,7 @@ class Supervisor(RealtimeSupervision, GraphNode):
         out["complete_samples"] = int(self.metrics.samples)
         if self.realtime:
             out.update(
+                clock_offsets=self.clock.offsets,
                 gaps={str(r): rs for r, rs in sorted(self.gaps.items())},
                 missing_samples={str(r): sum(b - a + 1 for a, b in rs) for r, rs in sorted(self.gaps.items())},
                 late_messages=self.late,

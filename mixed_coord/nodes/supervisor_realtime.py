@@ -19,30 +19,38 @@ from .samples import settled
 class RealtimeSupervision:
     """The real-time half of :class:`~mixed_coord.nodes.supervisor.Supervisor` (a mixin of it)."""
 
-    def _start_realtime(self) -> bool:
-        """Wait (bounded by startup_timeout_s) for every node to be ready, then announce the start."""
+    def _start_realtime(self):
+        """``yield from`` it: wait (bounded by startup_timeout_s) for every node to be ready, then announce the
+        start; False on shutdown."""
         names = {r: robot_node_name(r) for r in range(1, self.m + 1)}
         names[RELAY_ID] = RELAY_NODE
-        self.loop.spin_until(lambda: set(names) <= self.ready, self.startup_timeout_s)
-        if not self.loop.ok():
+        # a node whose clock is too far from this one's refuses to start (clocksync): the run fails at once
+        yield from self.loop.until(
+            lambda: set(names) <= self.ready or self.clock.refusal() is not None, self.startup_timeout_s
+        )
+        if not self.loop.ok() or self.clock.refusal() is not None:
             return False
         absent = [names[n] for n in names if n not in self.ready]
         start = self.announce_start(self.start_time_ns)
         self.wall_start_ns = time.time_ns() - (time.monotonic_ns() - start)
         atomic_write_text(
             Path(self.status_path).with_name("graph_start.json"),
-            json.dumps({"start_time_ns": start, "not_ready": absent}) + "\n",
+            json.dumps(
+                {"start_time_ns": start, "start_time_system_ns": self.clock.to_system(start), "not_ready": absent}
+            )
+            + "\n",
         )
         log = self.get_logger()
         if absent:
             log.warning(f"starting after {self.startup_timeout_s:g} s without {', '.join(absent)} (not ready)")
-        log.info(f"real-time run starts at {start} ns (CLOCK_MONOTONIC)")
+        log.info(f"real-time run starts at {start} ns (CLOCK_MONOTONIC; {self.clock.to_system(start)} ns system clock)")
         return True
 
-    def _run_realtime(self) -> int:
-        if not self._start_realtime():
-            return self._end("interrupted", "stopped before the start")
+    def _run_realtime(self):
+        if not (yield from self._start_realtime()):
+            return (yield from self._end(*(self.clock.refusal() or ("interrupted", "stopped before the start"))))
         t = self.ticker
+        wait = self.loop.wait
         next_k = None
         self.t_start = time.monotonic()
         while True:
@@ -50,16 +58,16 @@ class RealtimeSupervision:
             kn = t.k_now(now)
             if next_k is None:
                 if kn < 0:
-                    if not self.loop.spin_once((t.deadline_ns(0) - now) / 1e9):
-                        return self._end("interrupted", "stopped before the start")
+                    if not (yield wait((t.deadline_ns(0) - now) / 1e9)):
+                        return (yield from self._end("interrupted", "stopped before the start"))
                     continue
                 next_k = kn
             deadline = t.deadline_ns(next_k)
             if now < deadline:
                 # woken by the robots' records only (each robot's tracking error comes just before its
                 # record and is taken with it), not by every message
-                if not self.loop.spin_once((deadline - now) / 1e9, wake_on=self.wake_on):
-                    return self._end("interrupted", f"interrupted at sample {next_k}")
+                if not (yield wait((deadline - now) / 1e9, self.wake_on)):
+                    return (yield from self._end("interrupted", f"interrupted at sample {next_k}"))
                 continue
             next_k = t.catch_up(next_k, kn, now)
             self.k = min(next_k, self.N)
@@ -67,24 +75,24 @@ class RealtimeSupervision:
                 self.sample(next_k)
                 self.publish_clock(next_k)
             # take what has queued up before judging samples complete (matters after a stall)
-            if not self.loop.spin_once(0.0):
-                return self._end("interrupted", f"interrupted at sample {next_k}")
+            if not (yield wait(0.0)):
+                return (yield from self._end("interrupted", f"interrupted at sample {next_k}"))
             now = time.monotonic_ns()
             for k in range(self.finalised + 1, self.N + 1):
                 if not self._settled(k, now):
                     break
                 if not self.finalise(k):
-                    return self._end()
+                    return (yield from self._end())
             if self.finalised >= self.N:
                 self.status = "incomplete" if self.gaps else "completed"
                 if self.gaps:
                     self.message = "missing samples: " + gaps_text(self.gaps)
-                return self._end()
+                return (yield from self._end())
             next_k += 1
             self.write_pending()
             self.bag.maybe_flush()
-            if not self.loop.spin_once(0.0):
-                return self._end("interrupted", f"interrupted at sample {next_k}")
+            if not (yield wait(0.0)):
+                return (yield from self._end("interrupted", f"interrupted at sample {next_k}"))
 
     def _settled(self, k: int, now_ns: int) -> bool:
         """Real time: whether sample k can be finalised at ``now_ns`` (see the module's docstring)."""

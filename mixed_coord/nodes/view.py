@@ -6,6 +6,12 @@ and turns a finalised sample into the bytes of a ``tf2_msgs/TFMessage`` and,
 at visualised samples, a ``visualization_msgs/MarkerArray``. The content is
 :mod:`mixed_coord.core.markers`' (frames, glyphs, ids, link states); the
 layout :mod:`mixed_coord.nodes.cdr_view`'s.
+
+The echo rule: a robot whose controller takes its pose from /tf (``pose_source: tf``; the supervisor's
+parameter ``tf_pose_robots`` names them, :func:`tf_pose_robots`) gets only its reference frame on the
+live /tf. Its base_link belongs to its localisation; a ``map -> base_link`` from the graph would give
+the frame a second parent and feed the controller its own previous pose back as a fresh one. The bag,
+which does not record the robots' own transforms, keeps the pose transform of every robot.
 """
 
 from __future__ import annotations
@@ -14,9 +20,55 @@ import math
 from collections import deque
 
 from ..core import markers as mk
+from ..core.errors import ConfigError
 from ..core.topics import WORLD_FRAME, body_frame, reference_frame, sample_time_ns
 from .cdr_view import MarkerArrayEncoder, TFEncoder, tf_cdr
 from .validation import sent_frame
+
+TF_POSE_ROBOTS = "tf_pose_robots"
+
+
+def robot_set(value, m: int) -> frozenset:
+    """The robots (0-based) that ``value`` names: '' or 'none' (none), 'all', ids '1,3' (1-based), an id or a
+    list of ids; ValueError with what is allowed otherwise."""
+    allowed = f"must be 'all', 'none' or robot ids 1..{m} separated by commas (e.g. '1,3')"
+    if isinstance(value, bool):
+        raise ValueError(allowed)
+    if isinstance(value, int):
+        value = [value]
+    elif isinstance(value, str):
+        text = value.strip().lower()
+        if text in ("", "none"):
+            return frozenset()
+        if text == "all":
+            return frozenset(range(m))
+        try:
+            value = [int(v) for v in text.split(",")]
+        except ValueError:
+            raise ValueError(allowed) from None
+    ids = list(value)
+    if not all(isinstance(r, int) and not isinstance(r, bool) and 1 <= r <= m for r in ids):
+        raise ValueError(allowed)
+    return frozenset(r - 1 for r in ids)
+
+
+def tf_pose_robots(node, m: int) -> frozenset:
+    """Declare the supervisor's read-only parameter ``tf_pose_robots`` (a string such as 'all' or '1,3', an id or
+    a list of ids: dynamically typed) and return the robots (0-based) it names; ConfigError if it names none."""
+    from rcl_interfaces.msg import ParameterDescriptor
+
+    desc = ParameterDescriptor(
+        description="the robots whose controllers take their pose from /tf (pose_source tf): 'all', 'none' or "
+        "ids '1,3'; the supervisor broadcasts only their reference frame on /tf, never their base_link "
+        "(their localisation owns it)",
+        read_only=True,
+        dynamic_typing=True,
+    )
+    value = node.declare_parameter(TF_POSE_ROBOTS, "", desc).value
+    try:
+        return robot_set(value, m)
+    except ValueError as exc:
+        raise ConfigError(TF_POSE_ROBOTS, value, str(exc), f"node {node.get_name()}") from None
 
 
 class FleetView:
@@ -30,9 +82,11 @@ class FleetView:
     viz_rate_hz : float
         Markers at this rate of the run's time (every :func:`~mixed_coord.core.markers.viz_every` samples,
         and at the last sample); 0: no markers. /tf comes with every sample.
+    tf_pose : set of int
+        The robots (0-based) whose poses come from /tf: the live /tf leaves their pose transforms out.
     """
 
-    def __init__(self, sc, prefix: str = "", viz_rate_hz: float = mk.VIZ_RATE_HZ):
+    def __init__(self, sc, prefix: str = "", viz_rate_hz: float = mk.VIZ_RATE_HZ, tf_pose=frozenset()):
         self.sc, self.m, self.ts, self.N = sc, sc.m, sc.ts_s, sc.steps
         self.every = mk.viz_every(sc.ts_s, viz_rate_hz)
         self.lifetime_s = mk.marker_lifetime_s(sc.ts_s, self.every) if self.every else 0.0
@@ -41,6 +95,7 @@ class FleetView:
         self.delays = [int(d) for d in sc.link_delay_steps]
         self.policy, self.max_age = sc.channels.stale_policy, sc.channels.max_age_samples
         self.pose_frames = [WORLD_FRAME] * self.m
+        self.tf_pose = frozenset(tf_pose)
         self.body_frames = [body_frame(i + 1, prefix) for i in range(self.m)]
         self.ref_frames = [reference_frame(i + 1, prefix) for i in range(self.m)]
         # receiver -> sender -> (link index, the frame that sender shares in), for the deliveries
@@ -110,7 +165,8 @@ class FleetView:
 
         ``q``, ``q_ref``, ``e``: (m, 3) poses, references, tracking errors; a robot whose pose is not
         finite (missing at k) is left out of both. The two /tf messages differ only for robots whose
-        poses are in a driver's frame F: the live one leaves ``F -> base_link`` to the driver.
+        poses are in a driver's frame F (the live one leaves ``F -> base_link`` to the driver) and for
+        robots in ``tf_pose`` (the live one has only their reference: their localisation owns the rest).
         """
         self._hold_until(k)
         t_ns = sample_time_ns(k, self.ts)
@@ -121,16 +177,17 @@ class FleetView:
             return seq if everyone else [seq[i] for i in present]
 
         pf = pick(self.pose_frames)
-        if everyone and all(f == WORLD_FRAME for f in pf):
-            tf_bag = tf_live = self._tf_map(t_ns, q, q_ref)
+        in_map = all(f == WORLD_FRAME for f in pf)
+        args = (pick(q), pick(q_ref), pick(self.body_frames), pick(self.ref_frames), pf)
+        if everyone and in_map:
+            tf_bag = self._tf_map(t_ns, q, q_ref)
         else:
-            args = (pick(q), pick(q_ref), pick(self.body_frames), pick(self.ref_frames), pf)
             tf_bag = tf_cdr(t_ns, mk.transforms(*args, driver_edges=True), self._tf_cache)
-            tf_live = (
-                tf_bag
-                if all(f == WORLD_FRAME for f in pf)
-                else tf_cdr(t_ns, mk.transforms(*args, driver_edges=False), self._tf_cache)
-            )
+        if in_map and self.tf_pose.isdisjoint(present):
+            tf_live = tf_bag  # the graph owns every present robot's transforms
+        else:  # drivers' F -> base_link and /tf-localised robots' poses are not the graph's to broadcast
+            edges = [i not in self.tf_pose for i in present]
+            tf_live = tf_cdr(t_ns, mk.transforms(*args, driver_edges=False, pose_edges=edges), self._tf_cache)
         self.tf_count += 1
         if not mk.viz_sample(k, self.every, self.N):
             return tf_live, tf_bag, None

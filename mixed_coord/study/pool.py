@@ -11,11 +11,15 @@ process, atomically, as with local workers.
 (``dask scheduler`` on one machine, ``dask worker tcp://host:8786
 --nworkers N --nthreads 1`` on each worker machine, the package installed
 on every one of them); ``local:N`` starts a local cluster of N single-thread
-worker processes (bound to 127.0.0.1) for the sweep. A task whose worker
-dies is given to another worker by the scheduler, so a killed worker costs
-only the batches it held, which run again; nothing is recorded twice (the
-journal keys runs by id). ``dask[distributed]`` is an optional extra
-(``pip install 'mixed_coord[cluster]'``).
+worker processes (bound to 127.0.0.1) for the sweep, forked from a
+forkserver that has imported Dask, numpy and the engine once, with the
+settings of :data:`LOCAL_CONFIG` (no profiler, glibc's own malloc
+thresholds, health checks every second). A task whose worker dies is given
+to another worker by the scheduler (and a local cluster's worker is
+restarted), so a killed worker costs only the batches it held, which run
+again; nothing is recorded twice (the journal keys runs by id).
+``dask[distributed]`` is an optional extra (``pip install
+'mixed_coord[cluster]'``).
 """
 
 from __future__ import annotations
@@ -51,8 +55,47 @@ def check_cluster(address: str, field: str = "--cluster") -> str:
     return address
 
 
+#: Dask settings of a local cluster (``local:N``), a compute pool for one sweep with no dashboard: the workers' own
+#: background work kept to what a sweep needs (measured, docs/studies.md "Sweeps on a cluster").
+LOCAL_CONFIG = {
+    # glibc's default malloc thresholds, as local worker processes have: Dask's MALLOC_TRIM_THRESHOLD_=65536 also
+    # fixes the mmap threshold, so every large temporary array of a batch is a fresh mmap and its page faults
+    "distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None,
+    # the statistical profiler feeds the dashboard: a thread sampling every worker each 10 ms, taking the GIL
+    "distributed.worker.profile.enabled": False,
+    # health checks every second, not every 20 ms (event-loop tick) or 100 ms (memory monitor)
+    "distributed.admin.tick.interval": "1s",
+    "distributed.admin.system-monitor.interval": "1s",
+    "distributed.worker.memory.monitor-interval": "1s",
+}
+#: what a local cluster's workers import once, in the forkserver they are forked from
+PRELOAD = ["distributed", "numpy", "mixed_coord.study.runner", "mixed_coord.sim.engines", "mixed_coord.sim.batched"]
+
+
+def _local_settings():
+    """The Dask settings of a local cluster (:data:`LOCAL_CONFIG`, and workers forked from a forkserver that has
+    imported :data:`PRELOAD` once, where there is one; spawned elsewhere, each importing them itself), applied
+    until the returned context is exited."""
+    import multiprocessing as mp
+
+    import dask
+
+    forkserver = "forkserver" in mp.get_all_start_methods()
+    settings = dask.config.set(
+        {**LOCAL_CONFIG, **({"distributed.worker.multiprocessing-method": "forkserver"} if forkserver else {})}
+    )
+    if forkserver:
+        try:
+            from distributed.utils import get_mp_context
+        except ImportError:  # a Dask without it forks from a forkserver with its own preloads
+            return settings
+        get_mp_context().set_forkserver_preload(PRELOAD)  # after Dask's own, which it sets once
+    return settings
+
+
 class _Serial:
     workers = 1
+    ships = False  # the items stay in this process: nothing is pickled
 
     def as_completed(self, fn, items):
         for i, it in enumerate(items):
@@ -66,6 +109,8 @@ class _Serial:
 
 
 class _Processes:
+    ships = True
+
     def __init__(self, jobs: int):
         import multiprocessing as mp
 
@@ -86,6 +131,8 @@ class _Processes:
 
 
 class _Dask:
+    ships = True
+
     def __init__(self, address: str):
         try:
             from distributed import Client, LocalCluster
@@ -96,10 +143,12 @@ class _Dask:
                 "needs the optional 'cluster' extra (pip install "
                 "'mixed_coord[cluster]', which installs dask[distributed])",
             ) from None
-        self.cluster = None
+        self.cluster = self._settings = None
         m = _LOCAL.fullmatch(address)
         try:
             if m:
+                # held while the cluster runs: a worker that dies is restarted with the same settings
+                self._settings = _local_settings()
                 # silence_logs: the workers' own log lines (a heartbeat that fails while the cluster shuts
                 # down) are not the user's business; failures reach the client as exceptions
                 self.cluster = LocalCluster(
@@ -113,9 +162,10 @@ class _Dask:
                 self.client = Client(self.cluster)
             else:
                 self.client = Client(address, timeout=CONNECT_TIMEOUT_S)
-        except (OSError, TimeoutError) as exc:
-            if self.cluster is not None:
-                self.cluster.close()
+        except BaseException as exc:
+            self._release()
+            if not isinstance(exc, (OSError, TimeoutError)):
+                raise
             raise ConfigError(
                 "--cluster",
                 address,
@@ -141,8 +191,16 @@ class _Dask:
         try:
             self.client.close()
         finally:
+            self._release()
+
+    def _release(self):
+        try:
             if self.cluster is not None:
                 self.cluster.close()
+        finally:
+            if self._settings is not None:
+                self._settings.__exit__(None, None, None)
+                self._settings = None
 
 
 class Pool:
@@ -154,6 +212,11 @@ class Pool:
     @property
     def workers(self) -> int:
         return self._b.workers
+
+    @property
+    def ships(self) -> bool:
+        """Whether the items are pickled to other processes (rather than called on here)."""
+        return self._b.ships
 
     def as_completed(self, fn, items):
         """Yield ``(index, fn(items[index]))`` as each finishes."""

@@ -13,8 +13,11 @@ line (a killed writer) is dropped.
 
 from __future__ import annotations
 
+import copy
 import csv
+import dataclasses
 import io
+import itertools
 import json
 import os
 import sys
@@ -57,6 +60,31 @@ def _per_robot(row, sc, rms, mx, rs):
     for n, p in enumerate(sc.perturbations):
         row[f"settle_{n + 1}_robot{p.robot + 1}_s"] = jsonable(float(rs[n, p.robot]))
         row[f"settle_{n + 1}_fleet_max_s"] = jsonable(float(max(rs[n])))
+
+
+def _uncached(obj):
+    """The frozen dataclass ``obj`` without what it caches beside its fields (a shallow copy; ``obj`` itself when
+    it caches nothing)."""
+    names = {f.name for f in dataclasses.fields(obj)}
+    cached = [k for k in obj.__dict__ if k not in names]
+    if not cached:
+        return obj
+    out = copy.copy(obj)
+    for k in cached:
+        del out.__dict__[k]
+    return out
+
+
+def shippable(sc):
+    """A scenario as a task sends it to a worker process: its description without the tables it caches (the
+    reference, ~1.5 MB at 6000 steps, and a channel realisation), a few kB. The worker rebuilds them, the
+    reference from its per-process cache, bit for bit the same."""
+    out = _uncached(sc)
+    channels = _uncached(sc.channels)
+    if channels is not sc.channels:
+        out = copy.copy(out) if out is sc else out
+        out.__dict__["channels"] = channels
+    return out
 
 
 def _worker(args):
@@ -102,20 +130,47 @@ class Journal:
 
 def results_csv(study: Study, rows: list[dict]) -> str:
     """results.csv text: the study's columns, then the metrics, floats at full precision (repr)."""
-    metric_cols: list[str] = []
-    for r in rows:
-        for k in r["metrics"]:
-            if k not in metric_cols and k != "message":
-                metric_cols.append(k)
-    head = ["run", "run_id", *study.columns, *metric_cols, "message"]
-    buf = io.StringIO()
-    w = csv.writer(buf, lineterminator="\n")
-    w.writerow(head)
-    for r in sorted(rows, key=lambda r: r["index"]):
-        vals = [r["index"], r["run_id"]] + [r["columns"].get(c, "") for c in study.columns]
-        vals += [r["metrics"].get(c, "") for c in metric_cols] + [r["metrics"].get("message", "")]
-        w.writerow([repr(v) if isinstance(v, float) else ("" if v is None else v) for v in vals])
-    return buf.getvalue()
+    return ResultsTable(study).text({r["run_id"]: r for r in rows})
+
+
+class ResultsTable:
+    """results.csv of a growing journal, its rows kept rendered: each rewrite renders only the runs recorded since
+    the last one (all of them again only when a new metric column appears), so rewriting it after every batch costs
+    the study's size, not its size times its batches."""
+
+    def __init__(self, study: Study):
+        self.study = study
+        self.metric_cols: list[str] = []
+        self.lines: dict[str, tuple[int, str]] = {}
+        self.seen = 0
+
+    def text(self, rows: dict) -> str:
+        """The file for ``rows`` (run_id -> journal record, insertion-ordered, only ever appended to)."""
+        fresh = list(itertools.islice(rows.values(), self.seen, None))
+        self.seen = len(rows)
+        known = len(self.metric_cols)
+        for r in fresh:
+            for k in r["metrics"]:
+                if k not in self.metric_cols and k != "message":
+                    self.metric_cols.append(k)
+        if len(self.metric_cols) != known:  # a new column: every row again, under the new header
+            self.lines.clear()
+            fresh = list(rows.values())
+        for r in fresh:
+            self.lines[r["run_id"]] = (r["index"], self._line(r))
+        head = self._render(["run", "run_id", *self.study.columns, *self.metric_cols, "message"])
+        return head + "".join(line for _, line in sorted(self.lines.values()))
+
+    def _line(self, r: dict) -> str:
+        vals = [r["index"], r["run_id"]] + [r["columns"].get(c, "") for c in self.study.columns]
+        vals += [r["metrics"].get(c, "") for c in self.metric_cols] + [r["metrics"].get("message", "")]
+        return self._render([repr(v) if isinstance(v, float) else ("" if v is None else v) for v in vals])
+
+    @staticmethod
+    def _render(values: list) -> str:
+        buf = io.StringIO()
+        csv.writer(buf, lineterminator="\n").writerow(values)
+        return buf.getvalue()
 
 
 def read_results_csv(path) -> list[dict]:
@@ -238,6 +293,7 @@ def _run(study: Study, out: Path, pool, size: int, engine: str, progress: bool) 
     pending = [r for r in study.runs if r.run_id not in journal.rows]
     bar = Progress(f"study {study.name}", len(study.runs), len(study.runs) - len(pending), progress)
     batches = _batches(study, pending, size)
+    table = ResultsTable(study)
 
     def record(batch, metrics):
         recs = [
@@ -251,12 +307,13 @@ def _run(study: Study, out: Path, pool, size: int, engine: str, progress: bool) 
             for r, mtr in zip(batch, metrics)
         ]
         journal.append(recs)
-        atomic_write_text(out / "results.csv", results_csv(study, list(journal.rows.values())))
+        atomic_write_text(out / "results.csv", table.text(journal.rows))
         bar.update(len(batch))
 
-    work = [([study.scenarios[r.index] for r in b], engine) for b in batches]
+    pack = shippable if pool.ships else (lambda sc: sc)  # a task's pickle: the runs' descriptions, not their tables
+    work = [([pack(study.scenarios[r.index]) for r in b], engine) for b in batches]
     for i, metrics in pool.as_completed(_worker, work):
         record(batches[i], metrics)
     if not (out / "results.csv").exists():
-        atomic_write_text(out / "results.csv", results_csv(study, list(journal.rows.values())))
+        atomic_write_text(out / "results.csv", table.text(journal.rows))
     return sorted(journal.rows.values(), key=lambda r: r["index"])

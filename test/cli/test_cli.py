@@ -333,31 +333,36 @@ def test_launch_refuses_a_graph_larger_than_the_limit_before_starting_anything(t
     )
     assert p.returncode == 2 and p.stderr.strip().splitlines() == [f"mixed-coord: error: launch: {want}"], p.stderr
     assert not out.exists()  # refused up front: no folder, no node
-    m = max_robots() + 1
-    offs = "[" + ", ".join("[0.0, 0.0]" for _ in range(m)) + "]"
-    p = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "mixed_coord.cli",
-            "launch",
-            "paper",
-            "--types",
-            "-".join("u" for _ in range(m)),
-            "--topology",
-            "ring",
-            "--set",
-            f"robots.initial_offsets_m={offs}",
-            "--set",
-            "reference.formation={kind: grid, spacing_m: 0.5}",
-            "--set",
-            "perturbations=[]",
-            "--out",
-            str(out),
-        ],
-        capture_output=True,
-        text=True,
-        timeout=120,
-    )
-    assert p.returncode == 2 and f"invalid value '{m} robots'; launch runs one process per robot" in p.stderr, p.stderr
-    assert len(p.stderr.strip().splitlines()) == 1 and not out.exists()
+    # one process per robot: 16 robots per core; composed (the default above 4 robots): 128 per core
+    for m, layout, text in (
+        (max_robots() + 1, ["--robots-per-process", "1"], "with one process per robot (--robots-per-process 1)"),
+        (max_robots(composed=True) + 1, [], "composed graphs of more than 128 robots per core"),
+    ):
+        offs = "[" + ", ".join("[0.0, 0.0]" for _ in range(m)) + "]"
+        p = subprocess.run(
+            [
+                sys.executable,
+                "-m",
+                "mixed_coord.cli",
+                "launch",
+                "paper",
+                "--types",
+                "-".join("u" for _ in range(m)),
+                "--topology",
+                "ring",
+                "--set",
+                f"robots.initial_offsets_m={offs}",
+                "--set",
+                "reference.formation={kind: grid, spacing_m: 0.5}",
+                "--set",
+                "perturbations=[]",
+                "--out",
+                str(out),
+                *layout,
+            ],
+            capture_output=True,
+            text=True,
+            timeout=120,
+        )
+        assert p.returncode == 2 and f"invalid value '{m} robots'; {text}" in p.stderr, p.stderr
+        assert len(p.stderr.strip().splitlines()) == 1 and not out.exists()

@@ -129,13 +129,24 @@ def main(argv) -> int:
     return 0
 
 
+def _take_all(node) -> None:
+    """Every message that has arrived, taken at once (rclpy's spin_once runs one callback per call and its wait
+    set costs more than the callback: on a loaded machine the commands would queue up)."""
+    for sub in node.subscriptions:
+        take, cb = sub.handle.take_message, sub.callback
+        with sub.handle:
+            while (taken := take(sub.msg_type, sub.raw)) is not None:
+                cb(taken[0])
+
+
 def run(node, sc, now_ns, t_next, period, end, blackout, first_cmd, marks, step_to, publish):
     while time.monotonic() < end and rclpy.ok():
-        rclpy.spin_once(node, timeout_sec=max(0.0, (t_next - now_ns()) / 1e9))
+        _take_all(node)
         t = now_ns()
         if t < t_next:
+            time.sleep(min(0.002, (t_next - t) / 1e9))  # a command is applied at most 2 ms after it arrives
             continue
-        t_next += period
+        t_next = max(t_next + period, t - period)  # after a stall: on, without a burst of catch-up ticks
         for i in range(sc.m):
             if i in blackout and first_cmd[i] is not None:
                 a, b = blackout[i]

@@ -1,16 +1,21 @@
 """Sweeps on a Dask cluster: results equal to local workers bit for bit, a worker killed mid-sweep costs
-only its batch, an interrupted sweep resumes, an unreachable scheduler is one line and exit 2."""
+only its batch (on a running cluster and on a local one), an interrupted sweep resumes, an unreachable scheduler
+is one line and exit 2, a task carries the runs' descriptions and not their tables."""
 
 import os
+import pickle
 import signal
 import subprocess
 import sys
 import threading
 import time
 
+import cloudpickle
+import numpy as np
 from distributed import Client, LocalCluster
 
-from mixed_coord.study.runner import run_study
+from mixed_coord.study.pool import open_pool
+from mixed_coord.study.runner import _worker, run_study, shippable
 from mixed_coord.study.spec import load_study
 
 STUDY = """schema_version: 1
@@ -124,7 +129,6 @@ def test_an_unreachable_scheduler_is_one_line_and_exit_2_before_anything_is_writ
 def test_tune_on_a_local_cluster_finds_what_it_finds_alone():
     from mixed_coord.analysis.sensitivity import tune
     from mixed_coord.core.scenario import load_scenario
-    from mixed_coord.study.pool import open_pool
 
     sc = load_scenario(
         "paper",
@@ -139,3 +143,44 @@ def test_tune_on_a_local_cluster_finds_what_it_finds_alone():
     with open_pool(cluster="local:2") as pool:
         spread = tune(sc, points=3, rounds=1, pool=pool)
     assert spread["history"] == alone["history"] and spread["best"] == alone["best"]
+
+
+def test_a_task_carries_the_runs_descriptions_and_the_worker_rebuilds_their_tables(tmp_path):
+    study = study_file(tmp_path, steps=3000)
+    batch = list(study.scenarios[:8])
+    for sc in batch:
+        sc.channels.realisation  # noqa: B018 (a realisation drawn here is not shipped either)
+    full, small = pickle.dumps(batch), pickle.dumps([shippable(sc) for sc in batch])
+    assert len(full) > 1_000_000 and len(small) < 8 * 20_000, (len(full), len(small))
+    back = pickle.loads(small)
+    for sc, b in zip(batch, back):
+        assert b == sc and "reference" not in b.__dict__ and "realisation" not in b.channels.__dict__
+        for k in ("t", "q_ref", "qdot_ref", "v_ref", "omega_ref"):
+            assert np.array_equal(getattr(b.reference, k), getattr(sc.reference, k))
+        assert np.array_equal(b.channels.realisation.arrival, sc.channels.realisation.arrival)
+    assert _worker((back, "batched")) == _worker((batch, "batched"))
+
+
+def _square_or_die(args):
+    """x², except that the first task of x = 0 kills the worker process running it."""
+    marker, x = args
+    if x == 0 and not os.path.exists(marker):
+        with open(marker, "w") as fh:
+            fh.write(str(os.getpid()))
+        os.kill(os.getpid(), signal.SIGKILL)
+    return os.getpid(), x * x
+
+
+def test_a_worker_of_a_local_cluster_that_dies_is_replaced_and_its_task_runs_again(tmp_path):
+    marker = tmp_path / "died"
+    cloudpickle.register_pickle_by_value(sys.modules[__name__])  # the workers need not import this file
+    try:
+        with open_pool(cluster="local:2") as pool:
+            got = dict(pool.as_completed(_square_or_die, [(str(marker), x) for x in range(6)]))
+            again = pool.map(_square_or_die, [(str(marker), x) for x in range(4)])  # both workers still serve
+    finally:
+        cloudpickle.unregister_pickle_by_value(sys.modules[__name__])
+    dead = int(marker.read_text())
+    assert sorted(got) == list(range(6)) and all(got[x][1] == x * x for x in range(6))
+    assert got[0][0] != dead and dead not in {pid for pid, _ in again}
+    assert [sq for _, sq in again] == [0, 1, 4, 9]

@@ -270,3 +270,42 @@ def test_study_ros_check_runs_grid_points_through_the_graph(tmp_path, capsys):
         assert c["max_abs_diff"] <= 1e-12 and math.isclose(c["p_ros"], c["p_in_process"], rel_tol=1e-12)
         assert (out / c["bag"] / "metadata.yaml").is_file()
     assert "largest difference from in-process" in capsys.readouterr().out
+
+
+def test_results_csv_rewritten_batch_by_batch_equals_one_written_at_once(tmp_path):
+    """The runner re-renders only new rows (all of them when a metric column first appears); the file it writes
+    after every batch is the one written from the whole journal, by an independent writer."""
+    import csv
+    import io
+
+    from mixed_coord.study.runner import ResultsTable
+
+    study = load_study(str(small_study(tmp_path)))
+
+    def by_hand(rows):  # the format: study columns, metric columns in order of first appearance, message last
+        cols = []
+        for r in rows:
+            cols += [k for k in r["metrics"] if k not in cols and k != "message"]
+        buf = io.StringIO()
+        w = csv.writer(buf, lineterminator="\n")
+        w.writerow(["run", "run_id", *study.columns, *cols, "message"])
+        for r in sorted(rows, key=lambda r: r["index"]):
+            vals = [r["index"], r["run_id"], *(r["columns"].get(c, "") for c in study.columns)]
+            vals += [r["metrics"].get(c, "") for c in cols] + [r["metrics"].get("message", "")]
+            w.writerow([repr(v) if isinstance(v, float) else ("" if v is None else v) for v in vals])
+        return buf.getvalue()
+
+    runs = list(reversed(study.runs))  # recorded out of order, as batches finish
+    recs = []
+    for n, r in enumerate(runs):
+        metrics = {"p_form": 0.1 * n + 1 / 3, "status": "completed", "samples": 301}
+        if n >= 5:  # a column that appears only in later batches, and a message
+            metrics["settle_1_fleet_max_s"] = None if n == 7 else 2.0 / (n + 1)
+        if n == 9:
+            metrics = {"message": 'diverged, "robot 2"', **metrics, "status": "diverged"}
+        recs.append({"run_id": r.run_id, "index": r.index, "columns": r.columns, "metrics": metrics})
+    table, journal = ResultsTable(study), {}
+    for a in range(0, len(recs), 4):
+        journal.update({rec["run_id"]: rec for rec in recs[a : a + 4]})
+        assert table.text(journal) == by_hand(list(journal.values()))
+    assert len(by_hand(recs).splitlines()) == 1 + len(study.runs) == 13
