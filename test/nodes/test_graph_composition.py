@@ -7,6 +7,7 @@ lock-step and go on in real time; a killed container's robots are all named; Ctr
 """
 
 import os
+import re
 import signal
 import time
 
@@ -131,7 +132,10 @@ def test_node_failing_in_a_shared_process_is_named_and_the_others_stop(graph_env
     assert rc == 1, child.describe()
     g = s["graph"]
     assert g["status"] == "failed" and g["missing_nodes"] == ["robot_2"], g
-    assert "lock-step run stopped at sample 120" in g["message"] and "robot_2 stopped answering" in g["message"]
+    # it fails measuring sample 120, right after sending its record of 119, which its writer, destroyed with
+    # it, may or may not have delivered
+    assert re.search(r"lock-step run stopped at sample 1(19|20) ", g["message"]), g["message"]
+    assert "robot_2 stopped answering" in g["message"]
     assert g["died"] == {"robot_2": 1} and "robot_2 (pid" in g["message"], g
     log = (out / "logs" / f"{g['nodes']['robot_2']['process']}.log").read_text()
     assert "node robot_2 failed" in log and "fault injected into robot_2 at sample 120" in log
@@ -195,7 +199,8 @@ def test_realtime_node_failing_in_a_shared_process_leaves_the_others_running(gra
     g = s["graph"]
     assert list(g["gaps"]) == ["2"], g["gaps"]  # the others kept ticking: not one of their samples is missing
     ((a, b),) = g["gaps"]["2"]
-    assert a == fault_at and b == steps, g["gaps"]
+    # from the sample it failed at (or the one before: its last record may go down with its writer)
+    assert a in (fault_at - 1, fault_at) and b == steps, g["gaps"]
     assert g["died"] == {"robot_2": 1}, g
     for i in (1, 3, 4, 5):
         assert g["nodes"][f"robot_{i}"]["returncode"] == 0 and g["nodes"][f"robot_{i}"]["stats"]["samples"] == steps + 1
