@@ -156,7 +156,9 @@ class _Dask:
                     threads_per_worker=1,
                     processes=True,
                     host="127.0.0.1",
-                    dashboard_address=None,
+                    # the scheduler's HTTP server (health routes, no dashboard without bokeh) on a free loopback
+                    # port: its default, 8787, may be another cluster's
+                    dashboard_address="127.0.0.1:0",
                     silence_logs=logging.CRITICAL,
                 )
                 self.client = Client(self.cluster)
