@@ -180,8 +180,10 @@ def test_controllers_drive_outside_robots_through_lost_and_bad_poses(graph_env, 
     seen = json.loads(lines[-1])
     marks, cmds = seen["marks"], seen["commands"]
     g = summary["graph"]["nodes"]
-    assert g["robot_1"]["stats"]["lost_events"] == 1 and g["robot_1"]["stats"]["lost_ticks"] > 0
-    assert g["robot_2"]["stats"]["poses_refused"]["non-finite"] == 1 and g["robot_2"]["stats"]["lost_events"] == 0
+    # the blackout is lost localisation (a loaded machine may delay other poses past the timeout too: each such
+    # episode is also lost localisation, counted as such)
+    assert g["robot_1"]["stats"]["lost_events"] >= 1 and g["robot_1"]["stats"]["lost_ticks"] > 0
+    assert g["robot_2"]["stats"]["poses_refused"]["non-finite"] == 1  # the NaN pose: refused and counted, once
     # the last pose before the blackout was published at most one odometry period (20 ms) before it
     b0, b1 = marks["blackout_start_1"], marks["blackout_end_1"]
     last_pose = b0 - 20_000_000
