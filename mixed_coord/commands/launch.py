@@ -266,6 +266,9 @@ _nonneg = number_type("a finite number of seconds >= 0")
 
 #: how many nodes start at once (processes.start_in_waves), and how long one may take to be built
 START_WAVE, NODE_UP_TIMEOUT_S = 6, 30.0
+#: how long the other nodes may take to end by themselves once the supervisor has (each ends on its
+#: /lockstep/finished; a process's teardown on a loaded machine takes seconds); then they are stopped
+END_GRACE_S = 10.0
 
 #: the default graph-size limit of launch (robots per CPU core; measured on a 2-core machine, see README)
 ROBOTS_PER_CORE = 16
@@ -475,7 +478,7 @@ def run(args) -> int:
             for name in n.node_names
             if n.node_status(name) not in (None, 0)
         }
-        stop_all(nodes, grace_s=0.0 if stop.signal is not None else 3.0)
+        stop_all(nodes, grace_s=0.0 if stop.signal is not None else END_GRACE_S)
         if live is not None:
             live.stop()
         for s, h in old.items():

@@ -22,28 +22,22 @@ the metrics of k and runs the divergence check (the reference engine's rule; aft
 nothing later is recorded). Log times are t_k. If sample k is not complete within ``step_timeout_s``
 the run ends as failed, naming what is missing: a robot without its tracking error stopped answering;
 all errors in but no ``/lockstep/relay_done`` for k: the relay; otherwise the robots without a record. At the end (any
-status) it publishes ``/lockstep/finished``.
+status) it publishes ``/lockstep/finished`` and, in either mode, stays (at most 2 s) until every node has it.
 
 Real-time: once every node is ready (bounded by ``startup_timeout_s``) it announces the start instant on
 ``/realtime/start`` and in ``graph_start.json`` next to the status file (GraphNode.announce_start); then it
-ticks at Ts like every node, publishes /clock, records with
-wall-clock log times (receive time: it wakes on the sample records, and a
-robot's tracking error, published just before its record, is taken with it;
-the MCAP publish time is the nominal wall
-time of the message's sample, start + k Ts, the sample a record names for
-its parts; every message is attributed to its sample by its stamp, never by
-when it was handled here). Sample k is finalised (metrics, divergence check)
-once every robot has reported it or has gone on to a later sample: a robot
-publishes its samples in order (reliable, transient local: a late-matched
-recorder still gets them), so a robot that reported k + 1 will never report k.
-A robot that reports nothing more counts as missing at k once other robots have
-reported samples ``collect_lag_s`` later than k (or the last one), or, if no robot reports,
-5 ``collect_lag_s`` after k's tick; whatever of a sample arrives after it was
-finalised is not recorded but counted (``late_messages``), so the bag and the
-metrics hold the same samples. Gaps are noted per robot (the sample ranges
-whose odom or tracking error never came); the metrics are taken over the
-samples where every robot reported. The run ends once sample N is finalised:
-``completed`` if nothing is missing, else ``incomplete`` with the gaps.
+ticks at Ts like every node, publishes /clock, records with wall-clock log times (receive time: it wakes on the
+sample records, and a robot's tracking error, published just before its record, is taken with it; the MCAP
+publish time is the nominal wall time of the message's sample, start + k Ts, the sample a record names for its
+parts; every message is attributed to its sample by its stamp, never by when it was handled here).
+Sample k is finalised (metrics, divergence check) once every robot has reported it or has gone on to a later
+sample: a robot publishes its samples in order (reliable, transient local: a late-matched recorder still gets
+them), so a robot that reported k + 1 will never report k. A robot that reports nothing more counts as missing at k
+once other robots have reported samples ``collect_lag_s`` later than k (or the last one), or, if no robot reports,
+5 ``collect_lag_s`` after k's tick; whatever of a sample arrives after it was finalised is not recorded but counted
+(``late_messages``), so the bag and the metrics hold the same samples. Gaps are noted per robot (the sample ranges
+whose odom or tracking error never came); the metrics are taken over the samples where every robot reported. The
+run ends once sample N is finalised: ``completed`` if nothing is missing, else ``incomplete`` with the gaps.
 
 What is kept of each sample and the rules above (who is blamed, when a sample is settled, the gap
 ranges) are in :mod:`mixed_coord.nodes.samples` (ROS-free); this module is the ROS side.
@@ -61,6 +55,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from rclpy.duration import Duration
 from rclpy.serialization import serialize_message
 
 from ..core import topics as tp
@@ -107,6 +102,7 @@ from .view import FleetView, tf_pose_robots
 
 #: topics the supervisor subscribes per robot (raw CDR, recorded unchanged)
 _MSG = {"tracking_error": TrackingError}
+NO_WAIT = Duration(seconds=0)  # wait_for_all_acked: only ask
 from .supervisor_realtime import RealtimeSupervision  # noqa: E402
 
 
@@ -541,6 +537,8 @@ class Supervisor(RealtimeSupervision, GraphNode):
                 self.pub_finished.publish(step_done_msg(SUPERVISOR_ID, self.get_name(), max(self.k, 0), self.ts))
                 # The robots' final link statistics (published with their last sample) are recorded too.
                 yield from self.loop.until(lambda: self.stats_seen >= self.m + 2 * len(self.sc.topology.links), 0.5)
+                # every node ends on /lockstep/finished: it must reach them all before this participant goes
+                yield from self.loop.until(lambda: self.pub_finished.wait_for_all_acked(NO_WAIT), 2.0, 0.01)
             except Exception:
                 pass
         return self._close()

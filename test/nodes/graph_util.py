@@ -8,7 +8,6 @@ tests then check).
 import json
 import math
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
@@ -98,6 +97,20 @@ def assert_no_node_left(out: Path) -> None:
     assert not alive, f"node processes still running: {alive}"
 
 
+def assert_clean_exit(out: Path) -> None:
+    """Every process of the run exited by itself with status 0 (no signal was needed); on failure the
+    message names each other process with its status, the signals sent and the end of its log."""
+    bad = {}
+    for name, n in graph_nodes(out).items():
+        if n["returncode"] != 0 or n["signals"]:
+            try:
+                tail = Path(n["log"]).read_text(errors="replace").splitlines()[-8:]
+            except OSError:
+                tail = []
+            bad[name] = {"returncode": n["returncode"], "signals": n["signals"], "log": tail}
+    assert not bad, json.dumps(bad, indent=1)
+
+
 def wait_for_log(out: Path, node: str, text: str, timeout_s: float) -> bool:
     log = out / "logs" / f"{node}.log"
 
@@ -108,25 +121,6 @@ def wait_for_log(out: Path, node: str, text: str, timeout_s: float) -> bool:
             return False
 
     return bool(wait_until(found, timeout_s))
-
-
-def wait_for_sample(out: Path, k: int, timeout_s: float) -> bool:
-    """Wait until the supervisor's bag holds /clock of sample >= k (read from metadata-free MCAP)."""
-    from mixed_coord.bag.reader import open_bag
-
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        try:
-            last = -1
-            for msg in open_bag(out / "bag", topics=["/clock"]):
-                c = msg.message.clock
-                last = int(round((c.sec * 1e9 + c.nanosec) / 1e7))
-            if last >= k:
-                return True
-        except Exception:
-            pass
-        time.sleep(0.2)
-    return False
 
 
 def assert_equals_simulate(out: Path, compare_received: bool = True) -> None:

@@ -121,29 +121,6 @@ class NetnsLab:
         stats = json.loads(r.stdout)[0]["stats64"]
         return int(stats["rx"]["bytes"]), int(stats["tx"]["bytes"])
 
-    def udp_sockets(self, pid: int) -> set:
-        """The local (address, port) of every IPv4 UDP socket process ``pid`` holds (in its namespace)."""
-        inodes = set()
-        try:
-            for fd in os.listdir(f"/proc/{pid}/fd"):
-                try:
-                    target = os.readlink(f"/proc/{pid}/fd/{fd}")
-                except OSError:
-                    continue
-                if target.startswith("socket:["):
-                    inodes.add(target[8:-1])
-            with open(f"/proc/{pid}/net/udp") as fh:
-                rows = fh.readlines()[1:]
-        except OSError:
-            return set()
-        out = set()
-        for line in rows:
-            cols = line.split()
-            if cols[9] in inodes:
-                addr, port = cols[1].split(":")
-                out.add((".".join(str(int(addr[i : i + 2], 16)) for i in (6, 4, 2, 0)), int(port, 16)))
-        return out
-
     # --- the end ---------------------------------------------------------------------------------------------
 
     def destroy(self) -> None:

@@ -7,10 +7,18 @@ the same scenario file, read its bag, and check that every node process is gone.
 
 import json
 import os
+import signal
 
 import pytest
 
-from graph_util import assert_equals_simulate, assert_no_node_left, graph_nodes, run_launch, write_scenario
+from graph_util import (
+    assert_clean_exit,
+    assert_equals_simulate,
+    assert_no_node_left,
+    graph_nodes,
+    run_launch,
+    write_scenario,
+)
 from rosutil import start_python, wait_until
 
 pytestmark = pytest.mark.ros
@@ -135,8 +143,7 @@ def test_orchestrator_leaves_no_process(lockstep_runs, name):
     nodes = graph_nodes(out)
     assert sorted(nodes) == ["delay_relay", "robot_1", "robot_2", "robot_3", "robot_4", "supervisor"]
     # a clean run: every node finished by itself, nothing needed a signal
-    assert all(n["returncode"] == 0 for n in nodes.values()), nodes
-    assert all(not n["signals"] for n in nodes.values()), nodes
+    assert_clean_exit(out)
 
 
 def test_summary_and_counters(lockstep_runs):
@@ -291,20 +298,26 @@ def _sockets(pid: int) -> tuple[set, set]:
 def test_graph_traffic_stays_on_loopback_udp(graph_env, tmp_path):
     """Every node's DDS sockets are UDP bound to 127.0.0.1 (nothing can be sent to or received from another
     host), none maps Fast DDS shared memory, and the run still equals the in-process engine."""
-    from graph_util import start_launch, wait_for_sample
+    from graph_util import start_launch, wait_for_log
 
-    scenario = write_scenario(tmp_path / "input.yaml", {"time.steps": 1000, "perturbations": []})
+    scenario = write_scenario(tmp_path / "input.yaml", {"time.steps": 3000, "perturbations": []})
     out = tmp_path / "run"
-    child = start_launch(out, graph_env, scenario)
+    child = start_launch(out, graph_env, scenario, "--timeout", 60)
     try:
-        assert wait_for_sample(out, 10, 120), child.describe()
-        seen = {}
-        for name, node in graph_nodes(out).items():
-            udp, shm = _sockets(node["pid"])
-            seen[name] = udp
+        assert wait_for_log(out, "supervisor", "are ready; running", 120), child.describe()
+        nodes = graph_nodes(out)
+        # the clock master held while the sockets are read: every node waits for its next /clock and so stays
+        # (a loaded machine could otherwise let the run end under the inspection; the bag's samples are no
+        # sign of a run in progress, they show once a chunk is written)
+        os.kill(nodes["supervisor"]["pid"], signal.SIGSTOP)
+        try:
+            seen = {name: _sockets(node["pid"]) for name, node in nodes.items()}
+        finally:
+            os.kill(nodes["supervisor"]["pid"], signal.SIGCONT)
+        assert len(seen) == 6
+        for name, (udp, shm) in seen.items():
             assert udp and {a for a, _ in udp} == {"127.0.0.1"}, (name, udp)
             assert not shm, (name, shm)
-        assert len(seen) == 6
         assert child.wait(180) == 0, child.describe()
     finally:
         child.close()

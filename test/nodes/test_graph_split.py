@@ -12,7 +12,15 @@ import signal
 import numpy as np
 import pytest
 
-from graph_util import assert_equals_simulate, assert_no_node_left, graph_nodes, read_json, run_launch, write_scenario
+from graph_util import (
+    assert_clean_exit,
+    assert_equals_simulate,
+    assert_no_node_left,
+    graph_nodes,
+    read_json,
+    run_launch,
+    write_scenario,
+)
 from rosutil import start_python, wait_until
 
 pytestmark = pytest.mark.ros
@@ -64,7 +72,7 @@ def test_split_lockstep_equals_the_in_process_engine(split_runs, name):
     assert_equals_simulate(out, compare_received=True)
     nodes = graph_nodes(out)
     assert sorted(n for n in nodes if n.startswith("plant_")) == ["plant_1", "plant_2", "plant_3", "plant_4"]
-    assert all(n["returncode"] == 0 and not n["signals"] for n in nodes.values()), nodes
+    assert_clean_exit(out)
     assert_no_node_left(out)
     g = read_json(out / "summary.json")["graph"]["nodes"]
     for i in range(1, 5):
