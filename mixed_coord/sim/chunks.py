@@ -2,7 +2,7 @@
 
 References that members share are computed once (:class:`~mixed_coord.sim.plan.Plan`'s
 ``ref_owner``) and laid out per slot for a chunk of samples when it starts
-(:func:`load_references`). The phases keep each sample's pose and errors; when
+(:func:`load_references`). The phases keep each sample's pose; when
 the chunk ends, :func:`close_chunk` computes the metric terms of all its samples
 (|p_ref − p|², the pair-distance errors δ², the settling band), sums them in
 sample order (the same sums, bit for bit, as one sample at a time) and runs the
@@ -17,6 +17,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..core.metrics import SETTLE_TOLERANCE_M
+from .inplace import ErrorBuffers, measure_into
 from .metrics import divergence_message, finish_metrics, settle_threshold
 
 
@@ -115,7 +116,7 @@ def close_chunk(st, k0: int, n: int) -> bool:
     """Metrics and divergence of the chunk's n samples k0 .. k0 + n − 1; False when no member is left."""
     ms, S = st.sums, st.slots
     NS = ms.NS
-    q, e, ref = st.pose_hist[:n], st.error_hist[:n], st.ref[:n]
+    q, ref = st.pose_hist[:n], st.ref[:n]
     terms = np.empty((n, ms.sums.size))
     pe2 = terms[:, :NS]
     dx = ref[:, 0] - q[:, 0]
@@ -129,12 +130,12 @@ def close_chunk(st, k0: int, n: int) -> bool:
         dist = np.sqrt(d[:, 0] + d[:, 1])
         dl = np.subtract(ms.ref_dist[:n], dist, out=dist)
         np.multiply(dl, dl, out=terms[:, NS:])  # δ² per pair and member
-    # Divergence: the reference engine's test. |p_ref − p|² well below max² with finite headings is
-    # conclusive (|e| = |p_ref − p| up to rounding); otherwise the exact test, sample by sample.
+    # Divergence: the reference engine's test. |p_ref − p|² well below max² with finite headings and errors (the
+    # wrap's shortcut held) is conclusive (|e| = |p_ref − p| up to rounding); otherwise the exact test, sample by
+    # sample.
     last_row = None
-    th, eth = q[:, 2], e[:, 2]
-    if not (np.maximum.reduce(pe2, axis=None) < ms.max_e2 and np.isfinite(th).all() and not np.isnan(eth).any()):
-        last_row = _diverged(st, k0, n, q, e)
+    if not (np.maximum.reduce(pe2, axis=None) < ms.max_e2 and np.isfinite(q[:, 2]).all() and all(st.wrapped[:n])):
+        last_row = _diverged(st, k0, n, q, _chunk_errors(st, n))
     elif not ms.alive.all():
         last_row = np.where(ms.alive, n - 1, -1)
     if last_row is not None:
@@ -158,11 +159,23 @@ def close_chunk(st, k0: int, n: int) -> bool:
     if st.histories:
         H, sidx = st.H, S.sidx
         H["q"][k0 : k0 + n] = q[:, :, sidx].transpose(0, 2, 3, 1)
-        H["e"][k0 : k0 + n] = e[:, :, sidx].transpose(0, 2, 3, 1)
+        H["e"][k0 : k0 + n] = st.error_hist[:n][:, :, sidx].transpose(0, 2, 3, 1)
         H["q_ref"][k0 : k0 + n] = ref[:, 0:3][:, :, sidx].transpose(0, 2, 3, 1)
     if not ms.alive.all():
         _reset(st, n)
     return bool(ms.alive.any())
+
+
+def _chunk_errors(st, n: int):
+    """The errors of the chunk's n samples (n, 3, NS): kept for histories, else measured again from the kept
+    poses (the same operations on the same numbers: the same bits)."""
+    if st.error_hist is not None:
+        return st.error_hist[:n]
+    e = np.empty((n, 3, st.NS))
+    buf = ErrorBuffers(st.NS, st.slots.n_body)
+    for j in range(n):
+        measure_into(e[j], st.ref_pose[j], st.pose_hist[j], st.slots.n_body, buf)
+    return e
 
 
 def _diverged(st, k0, n, q, e):

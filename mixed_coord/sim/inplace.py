@@ -41,13 +41,24 @@ maxr, minr = np.maximum.reduce, np.minimum.reduce
 
 
 class ErrorBuffers:
-    """Work arrays of :func:`measure_into` for n slots, the first ``n_body`` in the body frame."""
+    """Work arrays of :func:`measure_into` for n slots, the first ``n_body`` in the body frame, and the views it
+    uses of them and of its E and Q, made once for each pair of arrays (a view costs as much as a small ufunc call)."""
 
     def __init__(self, n: int, n_body: int):
         self.cs = np.empty((2, n_body))  # cos θ, sin θ of the body-frame slots
         self.ta, self.tb = np.empty((2, n_body)), np.empty((2, n_body))
         self.wt1, self.wt2 = np.empty(n), np.empty(n)
         self.wb = np.empty(n, dtype=bool)
+        self._of = self._views = None
+
+    def views(self, E, Q, n_body: int):
+        """(θ, e_x, e_y, e_θ, cos θ, sin θ, ta0, ta1, tb0, tb1) of the body-frame slots (e_θ of every slot)."""
+        if self._of is None or self._of[0] is not E or self._of[1] is not Q:
+            cs, ta, tb = self.cs, self.ta, self.tb
+            nb = slice(0, n_body)
+            self._views = (Q[2, nb], E[0, nb], E[1, nb], E[2], cs[0], cs[1], ta[0], ta[1], tb[0], tb[1])
+            self._of = (E, Q)
+        return self._views
 
 
 def measure_into(E, ref_pose, Q, n_body: int, buf: ErrorBuffers) -> bool:
@@ -56,18 +67,17 @@ def measure_into(E, ref_pose, Q, n_body: int, buf: ErrorBuffers) -> bool:
 
     Returns whether the wrap took its exact shortcut (False also when some θ is not finite).
     """
+    th, ex, ey, eth, c, s, ta0, ta1, tb0, tb1 = buf.views(E, Q, n_body)
     sub(ref_pose, Q, out=E)  # dx = x_r − x, dy = y_r − y, θ_r − θ
     if n_body:
-        th = Q[2, :n_body]
+        cos(th, out=c)
+        sin(th, out=s)
         cs, ta, tb = buf.cs, buf.ta, buf.tb
-        cos(th, out=cs[0])
-        sin(th, out=cs[1])
-        ex, ey = E[0, :n_body], E[1, :n_body]
         mul(cs, ex, out=ta)  # c dx, s dx
         mul(cs, ey, out=tb)  # c dy, s dy
-        add(ta[0], tb[1], out=ex)  # c dx + s dy
-        sub(tb[0], ta[1], out=ey)  # −s dx + c dy (= c dy − s dx exactly)
-    return wrap_into(E[2], buf)
+        add(ta0, tb1, out=ex)  # c dx + s dy
+        sub(tb0, ta1, out=ey)  # −s dx + c dy (= c dy − s dx exactly)
+    return wrap_into(eth, buf)
 
 
 def wrap_into(a, buf: ErrorBuffers) -> bool:
@@ -87,11 +97,21 @@ def wrap_into(a, buf: ErrorBuffers) -> bool:
 
 
 class ZohBuffers:
-    """Work arrays of :func:`zoh_into` for n slots."""
+    """Work arrays of :func:`zoh_into` for n slots, and the views it uses of them and of its Q and U, made once
+    for each pair of arrays."""
 
     def __init__(self, n: int):
         self.half, self.scale, self.mid = np.empty(n), np.empty(n), np.empty(n)
         self.cs, self.p1, self.p2 = np.empty((2, n)), np.empty((2, n)), np.empty((2, n))
+        self._of = self._views = None
+
+    def views(self, Q, U):
+        """(u, s, r, θ, (x, y), cos, sin, p1 rows, p2 rows)."""
+        if self._of is None or self._of[0] is not Q or self._of[1] is not U:
+            cs, p1, p2 = self.cs, self.p1, self.p2
+            self._views = (U[0], U[1], U[2], Q[2], Q[0:2], cs[0], cs[1], p1[0], p1[1], p2[0], p2[1])
+            self._of = (Q, U)
+        return self._views
 
 
 def zoh_into(Q, U, h, h2, buf: ZohBuffers) -> None:
@@ -99,8 +119,7 @@ def zoh_into(Q, U, h, h2, buf: ZohBuffers) -> None:
 
     Q (3, n) rows (x, y, θ); U (3, n) rows (u, s, r); ``h2`` = h / 2.
     """
-    u, s, r = U
-    th = Q[2]
+    u, s, r, th, xy, c, sn, p10, p11, p20, p21 = buf.views(Q, U)
     half, scale, mid, cs, p1, p2 = buf.half, buf.scale, buf.mid, buf.cs, buf.p1, buf.p2
     mul(r, h2, out=half)  # r h / 2
     sin(half, out=scale)
@@ -108,14 +127,14 @@ def zoh_into(Q, U, h, h2, buf: ZohBuffers) -> None:
     fmin(scale, 1.0, out=scale)  # sinc(r h / 2)
     mul(h, scale, out=scale)  # h sinc(r h / 2)
     add(th, half, out=mid)
-    cos(mid, out=cs[0])
-    sin(mid, out=cs[1])
+    cos(mid, out=c)
+    sin(mid, out=sn)
     mul(cs, u, out=p1)  # c u, s u
     mul(cs, s, out=p2)  # c s, s s
-    sub(p1[0], p2[1], out=p1[0])  # c u − s s
-    add(p1[1], p2[0], out=p1[1])  # s u + c s
+    sub(p10, p21, out=p10)  # c u − s s
+    add(p11, p20, out=p11)  # s u + c s
     mul(scale, p1, out=p1)
-    add(Q[0:2], p1, out=Q[0:2])
+    add(xy, p1, out=xy)
     mul(r, h, out=half)
     add(th, half, out=th)
 

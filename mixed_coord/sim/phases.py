@@ -24,10 +24,13 @@ from .inplace import measure_into, zoh_into
 
 
 def measure(st, j: int) -> None:
-    """Errors of the chunk's sample j into ``st.error``; the pose and the errors are kept for the chunk."""
-    measure_into(st.error, st.ref[j, 0:3], st.pose, st.slots.n_body, st.error_bufs)
-    st.pose_hist[j] = st.pose
-    st.error_hist[j] = st.error
+    """Errors of the chunk's sample j into ``st.error``; the pose is kept for the chunk, with whether the errors'
+    wrap took its exact shortcut (all finite), and the errors too for histories (the chunk's divergence test
+    recomputes them where it needs them)."""
+    st.wrapped[j] = measure_into(st.error, st.ref_pose[j], st.pose, st.slots.n_body, st.error_bufs)
+    np.copyto(st.pose_rows[j], st.pose)
+    if st.histories:
+        st.error_hist[j] = st.error
 
 
 class Perturbation:
@@ -86,18 +89,15 @@ def control(st, j: int, pert: Perturbation) -> None:
     """Per model group: input = the model's law with the coupling term, then its limits (or a drive-away's
     fixed twist through the model's inverse), kept as the group's previous input; its body twist into
     ``st.twist``."""
-    ref = st.ref[j]
-    U = st.twist
     fixed = pert.fixed
     for gs in st.groups:
         if gs.group.per_slot:
-            _control_per_slot(st, gs, ref, pert)
+            _control_per_slot(st, gs, st.ref[j], pert)
             continue
         sl, g, model = gs.sl, gs.group, gs.model
         gs.turn ^= 1  # this sample's rows (the previous input stays in the other set)
-        inp = step.command_into(
-            model, gs.out[gs.turn], gs.work, gs.e, ref[3:8, sl], g.gains, gs.c, gs.th, g.wheel, gs.prev, gs.h, g.limited
-        )
+        out, ref = gs.out[gs.turn], gs.refs_of(j)
+        inp = step.command_into(model, out, gs.work, gs.e, ref, g.gains, gs.c, gs.th, g.wheel, gs.prev, gs.h, g.limited)
         if fixed is not None:
             fx = fixed[sl]
             if fx.any():
@@ -105,7 +105,7 @@ def control(st, j: int, pert: Perturbation) -> None:
                 inp_f = step.fixed_command(model, (tw[0], tw[1], tw[2]), gs.prev, gs.h, g.limited)
                 inp = tuple(np.where(fx, a, b) for a, b in zip(inp_f, inp))
         gs.prev = inp
-        model.twist_into(U[:, sl], inp, gs.work)
+        model.twist_into(gs.U, inp, gs.work)
         if st.inputs is not None:
             for a, v in enumerate(inp):
                 st.inputs[a, sl] = v

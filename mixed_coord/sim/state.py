@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..core.models.base import WORK_ROWS
+from ..core.models.base import WORK_ROWS, Rows
 from .inplace import ErrorBuffers, ZohBuffers
 from .links import Links
 from .slots import Slots, uniform
@@ -44,7 +44,7 @@ class GroupState:
         The input each slot applied at the previous sample (a stateful model's limit reads it).
     """
 
-    def __init__(self, group, E, C, Q, h):
+    def __init__(self, group, E, C, Q, U, ref, h):
         sl = group.sl
         self.group, self.model, self.sl = group, group.model, sl
         self.e = (E[0, sl], E[1, sl], E[2, sl])
@@ -53,10 +53,23 @@ class GroupState:
         self.h = h if np.ndim(h) == 0 else h[sl]
         self.h_slots = [float(x) for x in np.broadcast_to(self.h, (group.n,))] if group.per_slot else None
         self.prev = group.initial_input()
-        if not group.per_slot:  # the law's rows, two sets used in turn (``prev`` is the other one), and scratch
-            self.out = [np.empty((group.input_size, group.n)) for _ in range(2)]
+        if not group.per_slot:
+            # the law's rows, two sets used in turn (``prev`` is the other one), scratch, the group's twist
+            # columns, as Rows; its reference rows (v_r, ω_r, ẋ_r, ẏ_r, θ̇_r) per sample of a chunk as Rows
+            # made on first use (:meth:`refs_of`), then used again by every later chunk
+            self.out = [Rows(np.empty((group.input_size, group.n))) for _ in range(2)]
             self.turn = 0
-            self.work = np.empty((WORK_ROWS, group.n))
+            self.work = Rows(np.empty((WORK_ROWS, group.n)))
+            self.U = Rows(U[:, sl])
+            self.ref = ref
+            self.refs = [None] * len(ref)
+
+    def refs_of(self, j: int) -> Rows:
+        """The group's reference rows at sample j of the chunk."""
+        r = self.refs[j]
+        if r is None:
+            r = self.refs[j] = Rows(self.ref[j, 3:8, self.sl])
+        return r
 
 
 class State:
@@ -86,8 +99,14 @@ class State:
         Samples per chunk.
     ref : ndarray (chunk, 8, NS)
         The chunk's reference rows per slot.
-    pose_hist, error_hist : ndarray (chunk, 3, NS)
-        Poses and errors of the chunk's samples.
+    ref_pose : list of ndarray (3, NS)
+        Rows (x_r, y_r, θ_r) of ``ref`` per sample of the chunk (views made once).
+    pose_hist : ndarray (chunk, 3, NS)
+        Poses of the chunk's samples (``pose_rows``: per sample).
+    wrapped : list of bool
+        Per sample of the chunk: the errors' wrap took its exact shortcut (every e_θ finite).
+    error_hist : ndarray (chunk, 3, NS) or None
+        Errors of the chunk's samples (histories only).
     """
 
     def __init__(self, plan, histories: bool):
@@ -105,15 +124,20 @@ class State:
         self.inputs = np.zeros((plan.input_size, NS)) if histories else None
         self.error_bufs = ErrorBuffers(NS, S.n_body)
         self.zoh_bufs = ZohBuffers(NS)
-        self.groups = [GroupState(g, self.error, self.coupling, self.pose, self.h) for g in S.groups]
         self.links = Links(plan, S, self.error, self.pose) if plan.G else None
         # chunks of samples
         T = plan.N + 1
         per_step = 8 * (REF_ROWS * NS + 7 * NS + PAIR_WORDS * len(plan.pairs) * plan.B)
         self.chunk = int(max(1, min(T, CHUNK_BYTES // max(per_step, 1))))
         self.ref = np.empty((self.chunk, REF_ROWS, NS))
+        self.groups = [
+            GroupState(g, self.error, self.coupling, self.pose, self.twist, self.ref, self.h) for g in S.groups
+        ]
+        self.ref_pose = [self.ref[j, 0:3] for j in range(self.chunk)]
         self.pose_hist = np.empty((self.chunk, 3, NS))
-        self.error_hist = np.empty((self.chunk, 3, NS))
+        self.pose_rows = list(self.pose_hist)
+        self.wrapped = [True] * self.chunk
+        self.error_hist = np.empty((self.chunk, 3, NS)) if histories else None
         self.ref_k0 = 0
         # perturbations: per slot of (b, i)
         self.perturbed_steps = plan.perturbed_steps.tolist()

@@ -13,7 +13,7 @@ import pytest
 
 from mixed_coord.core import step
 from mixed_coord.core.models import MODELS
-from mixed_coord.core.models.base import WORK_ROWS
+from mixed_coord.core.models.base import WORK_ROWS, Rows
 
 N = 7
 
@@ -72,8 +72,8 @@ def test_control_into_equals_control_bit_for_bit(name):
         for wheel in wheels:
             with np.errstate(all="ignore"):
                 want = stacked.control(e, ref, gains, c, th, wheel, prev)
-                out = np.full((len(cls.input_names), N), 123.0)
-                work = np.full((WORK_ROWS, N), -7.0)
+                out = Rows(np.full((len(cls.input_names), N), 123.0))
+                work = Rows(np.full((WORK_ROWS, N), -7.0))
                 got = stacked.control_into(out, e, ref, gains, c, th, wheel, prev, work)
             assert len(got) == len(want) == len(cls.input_names)
             for a, (g, w) in enumerate(zip(got, want)):
@@ -108,10 +108,10 @@ def test_twist_into_equals_twist_of_bit_for_bit(name):
     stacked = cls.stacked(_variants(cls))
     rng = np.random.default_rng(3)
     inp = tuple(rng.normal(0, 1.0, N) for _ in cls.input_names)
-    U = np.full((3, N), 5.0)
-    work = np.full((WORK_ROWS, N), 9.0)
+    U = Rows(np.full((3, N), 5.0))
+    work = Rows(np.full((WORK_ROWS, N), 9.0))
     stacked.twist_into(U, inp, work)
-    for row, w in zip(U, stacked.twist_of(inp)):
+    for row, w in zip(U.array, stacked.twist_of(inp)):
         assert row.tobytes() == _bits(w, N)
 
 
@@ -125,7 +125,7 @@ def test_the_engine_runs_the_in_place_forms():
     real = Unicycle.control_into
 
     def spy(self, *a, **k):
-        calls.append(a[0].shape)
+        calls.append(a[0].array.shape)
         return real(self, *a, **k)
 
     Unicycle.control_into = spy

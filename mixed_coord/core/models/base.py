@@ -93,6 +93,24 @@ def ratio(value, lim):
 WORK_ROWS = 11
 
 
+class Rows(tuple):
+    """The rows of a 2-D array as views made once: ``rows[i]`` is a tuple index where ``array[i]`` would make a
+    new view each time (which costs as much as a small ufunc call). ``rows.array`` is the array and
+    ``rows.block(i, j)`` its rows i..j-1 as one view, made once. The in-place model forms take their arrays so."""
+
+    def __new__(cls, array):
+        self = super().__new__(cls, array)  # a 2-D array iterates over its rows
+        self.array = array
+        self._blocks = {}
+        return self
+
+    def block(self, i: int, j: int):
+        b = self._blocks.get((i, j))
+        if b is None:
+            b = self._blocks[i, j] = self.array[i:j]
+        return b
+
+
 def select(mask, a, b):
     """``a`` where ``mask`` else ``b``: a Python choice for a bool, ``np.where`` for an array of bools."""
     if mask is True or mask is False:
@@ -177,21 +195,23 @@ class RobotModel:
     # --- in-place forms for a stacked model (the batched engine's hot loop) --------------------------------
 
     def control_into(self, out, e, ref, gains, c, th, wheel, prev, work) -> tuple:
-        """:meth:`control` on array components, written into ``out`` (input_size, n); returns its rows.
+        """:meth:`control` on array components, written into ``out`` (:class:`Rows` of an (input_size, n)
+        array); returns its rows.
 
-        ``work`` is scratch space (:data:`WORK_ROWS` rows of n). A model may override this with the same
-        operations in the same order on preallocated rows (no temporaries), which gives the same numbers bit
-        for bit (``test/core/test_inplace_models.py`` checks every registered model); this default calls
+        ``ref`` holds the five reference rows (a :class:`Rows` or a 2-D array), ``work`` is scratch space
+        (:class:`Rows` of :data:`WORK_ROWS` rows of n). A model may override this with the same operations in
+        the same order on preallocated rows (no temporaries), which gives the same numbers bit for bit
+        (``test/core/test_inplace_models.py`` checks every registered model); this default calls
         :meth:`control` and copies.
         """
         for a, v in enumerate(self.control(e, ref, gains, c, th, wheel, prev)):
-            out[a] = v
+            out[a][...] = v
         return tuple(out)
 
     def twist_into(self, U, inp, work) -> None:
-        """:meth:`twist_of` of array inputs written into ``U`` (3, n) (the rows u, s, r)."""
+        """:meth:`twist_of` of array inputs written into ``U`` (:class:`Rows` of a (3, n) array: u, s, r)."""
         u, s, r = self.twist_of(inp)
-        U[0], U[1], U[2] = u, s, r
+        U[0][...], U[1][...], U[2][...] = u, s, r
 
     def check_reference(self, robot: int, t, v_ref, omega_ref) -> None:
         """Refuse a reference this model cannot follow; robot is 0-based, arrays over t."""

@@ -117,7 +117,7 @@ class OmniWheel3(RobotModel):
         kx, ky, kt = gains
         cx, cy = c
         mul, add = np.multiply, np.add
-        vx, vy, vt, cs0, cs1, a, b, t = (work[i] for i in range(8))
+        vx, vy, vt, cs0, cs1, a, b, t = work[0:8]
         tx, ty = select(wheel, 0.0, cx), select(wheel, 0.0, cy)
         mul(kx, ex, out=vx)
         add(ref[2], vx, out=vx)
@@ -135,18 +135,18 @@ class OmniWheel3(RobotModel):
         mul(cs0, vy, out=b)
         mul(cs1, vx, out=t)
         np.subtract(b, t, out=b)  # −s v_x + c v_y as c v_y − s v_x (the same sum)
-        _columns_into(self.Bic, a, b, vt, out[0:3], work[8:11])
-        w1, w2, w3 = out[0], out[1], out[2]
+        _columns_into(self.Bic, a, b, vt, out.array, work.block(8, 11))
+        w1, w2, w3 = out
         if wheel is True:
             add(w1, cx, out=w1)
             add(w2, cy, out=w2)
         elif wheel is not False:
-            out[0] = np.where(wheel, w1 + cx, w1)
-            out[1] = np.where(wheel, w2 + cy, w2)
+            w1[...] = np.where(wheel, w1 + cx, w1)
+            w2[...] = np.where(wheel, w2 + cy, w2)
         return w1, w2, w3
 
     def twist_into(self, U, inp, work):
-        _columns_into(self.Bc, inp[0], inp[1], inp[2], U, work[8:11])
+        _columns_into(self.Bc, inp[0], inp[1], inp[2], U.array, work.block(8, 11))
 
     def limit(self, inp, prev, h):
         w1, w2, w3 = inp

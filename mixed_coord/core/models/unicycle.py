@@ -109,9 +109,9 @@ class Unicycle(RobotModel):
         return v, w
 
     def twist_into(self, U, inp, work):
-        U[0] = inp[0]
-        U[1] = 0.0
-        U[2] = inp[1]
+        U[0][...] = inp[0]
+        U[1][...] = 0.0
+        U[2][...] = inp[1]
 
     def limit(self, inp, prev, h):
         v, w = inp
