@@ -216,9 +216,9 @@ class Channels:
     ts_s: float = field(default=0.01, repr=False)
     steps: int = field(default=0, repr=False)
 
-    @property
+    @cached_property
     def random(self) -> bool:
-        """Whether any link has jitter or loss (otherwise deliveries follow the constant delays)."""
+        """Whether any link has jitter or loss (otherwise deliveries follow the constant delays); found once."""
         return any(lc.random for lc in self.links)
 
     @property

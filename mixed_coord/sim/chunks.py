@@ -130,9 +130,8 @@ def close_chunk(st, k0: int, n: int) -> bool:
         dist = np.sqrt(d[:, 0] + d[:, 1])
         dl = np.subtract(ms.ref_dist[:n], dist, out=dist)
         np.multiply(dl, dl, out=terms[:, NS:])  # δ² per pair and member
-    # Divergence: the reference engine's test. |p_ref − p|² well below max² with finite headings and errors (the
-    # wrap's shortcut held) is conclusive (|e| = |p_ref − p| up to rounding); otherwise the exact test, sample by
-    # sample.
+    # Divergence: the reference engine's test. |p_ref − p|² well below max² with finite headings and no NaN e_θ
+    # is conclusive (|e| = |p_ref − p| up to rounding); otherwise the exact test, sample by sample.
     last_row = None
     if not (np.maximum.reduce(pe2, axis=None) < ms.max_e2 and np.isfinite(q[:, 2]).all() and all(st.wrapped[:n])):
         last_row = _diverged(st, k0, n, q, _chunk_errors(st, n))

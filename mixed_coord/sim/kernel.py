@@ -108,7 +108,7 @@ def run_numba(plan):
     """Metrics-only run of a plan through the compiled kernel -> BatchMetrics."""
     k = get_kernel()
     B, m, N = plan.B, plan.m, plan.N
-    x0 = np.stack([s.initial_state() for s in plan.scs])
+    x0 = plan.initial_states()
     comps = []
     for ref in plan.references():
         comps.append(

@@ -24,10 +24,11 @@ from .inplace import measure_into, zoh_into
 
 
 def measure(st, j: int) -> None:
-    """Errors of the chunk's sample j into ``st.error``; the pose is kept for the chunk, with whether the errors'
-    wrap took its exact shortcut (all finite), and the errors too for histories (the chunk's divergence test
-    recomputes them where it needs them)."""
-    st.wrapped[j] = measure_into(st.error, st.ref_pose[j], st.pose, st.slots.n_body, st.error_bufs)
+    """Errors of the chunk's sample j into ``st.error``; the pose is kept for the chunk, with whether every e_θ is
+    a number (the wrap's shortcut says so, else a test), and the errors too for histories (the chunk's divergence
+    test measures them again where it needs them)."""
+    shortcut = measure_into(st.error, st.ref_pose[j], st.pose, st.slots.n_body, st.error_bufs)
+    st.wrapped[j] = shortcut or not np.isnan(st.error[2]).any()
     np.copyto(st.pose_rows[j], st.pose)
     if st.histories:
         st.error_hist[j] = st.error

@@ -246,3 +246,8 @@ class Plan:
     def references(self):
         """The R FleetReference objects, in ``ref_id`` order."""
         return [self.scs[b].reference for b in self.ref_owner]
+
+    def initial_states(self):
+        """(B, m, 3) initial poses, each distinct scenario's computed once."""
+        q0 = {b: self.scs[b].initial_state() for b in self.unique}
+        return np.stack([q0[b] for b in self.rep])

@@ -104,7 +104,7 @@ class State:
     pose_hist : ndarray (chunk, 3, NS)
         Poses of the chunk's samples (``pose_rows``: per sample).
     wrapped : list of bool
-        Per sample of the chunk: the errors' wrap took its exact shortcut (every e_θ finite).
+        Per sample of the chunk: every e_θ is a number (not NaN).
     error_hist : ndarray (chunk, 3, NS) or None
         Errors of the chunk's samples (histories only).
     """
@@ -115,7 +115,7 @@ class State:
         NS = self.NS = S.n
         self.h = uniform(S.of_member(plan.ts))
         self.h2 = 0.5 * self.h
-        q0 = np.stack([s.initial_state() for s in plan.scs]).reshape(plan.B * plan.m, 3)
+        q0 = plan.initial_states().reshape(plan.B * plan.m, 3)
         self.pose = np.ascontiguousarray(q0[S.bm].T)
         self.x, self.y, self.th = self.pose
         self.error = np.zeros((3, NS))
