@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import ClassVar
 
@@ -61,7 +62,8 @@ class Unicycle(RobotModel):
 
     @property
     def has_limits(self) -> bool:
-        return any(np.any(np.isfinite(x)) for x in self.lims)
+        # one robot's limits are floats (math: an engine asks this of every robot of a batch)
+        return any(math.isfinite(x) if isinstance(x, float) else bool(np.isfinite(x).any()) for x in self.lims)
 
     def twist_of(self, inp):
         return inp[0], 0.0, inp[1]
