@@ -323,7 +323,7 @@ class GraphNode(Node):
         if failing() and not under_way() and not self.finished:
             self.get_logger().warning(f"starting without: {'; '.join(failing())}")
         if self.finished or not (yield from self.clock.check()):  # this node's clock against the supervisor's
-            if self.finished:
+            if self.finished and self.clock.refused is None:  # (a node that refused has said why)
                 self.get_logger().error("the supervisor ended the run before it started")
             return False
         self.announce_ready(node_id)

@@ -40,6 +40,7 @@ import socket
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rclpy.duration import Duration
 from sensor_msgs.msg import TimeReference
 
 from ..core.topics import SUPERVISOR_NODE
@@ -56,6 +57,9 @@ MAX_CLOCK_OFFSET_S = 0.005
 ROUNDS = 8
 #: how long a node waits for one reply before it counts the round as lost (s)
 ROUND_TIMEOUT_S = 1.0
+#: how long a node that refuses to start stays for the supervisor to take its refusal, s
+REFUSAL_WAIT_S = 5.0
+NO_WAIT = Duration(seconds=0)
 
 
 def ntp_round(t1: int, t2: int, t3: int, t4: int) -> tuple[int, int]:
@@ -98,6 +102,7 @@ class ClockSync:
         self.result = None  # the check's outcome (client): offset, round trip, rounds
         self.offsets = {}  # the supervisor: node name -> its report
         self._refusal = None  # the supervisor: (node, message) of the first node that refused
+        self.refused = None  # a node: why it refused to start
         self._sent, self._replies = {}, {}
         self._pub_req = self._sub_reply = self._pub_diag = None
 
@@ -170,9 +175,11 @@ class ClockSync:
                     if not loop.ok():
                         return False
         if not self._replies:
-            return self._refuse(
-                f"refusing to start: no answer from the {SUPERVISOR_NODE}'s clock on "
-                f"{node.fleet_topic(CLOCK_REQUEST_TOPIC)} within {node.timeout_s:g} s"
+            return (
+                yield from self._refuse(
+                    f"refusing to start: no answer from the {SUPERVISOR_NODE}'s clock on "
+                    f"{node.fleet_topic(CLOCK_REQUEST_TOPIC)} within {node.timeout_s:g} s"
+                )
             )
         offset, delay = best_round(self._replies.values())
         self.result = {
@@ -188,17 +195,26 @@ class ClockSync:
         # refused only where the offset is past the bound whatever the asymmetry of the exchange: the true offset
         # lies within half the round trip of the measured one (a loaded machine lengthens round trips, not offsets)
         if self.max_offset_s > 0 and abs(offset) - delay / 2 > self.max_offset_s * 1e9:
-            return self._refuse(
-                f"refusing to start: {text}, more than max_clock_offset_s = {self.max_offset_s:g} s allows; "
-                "synchronise the machines' clocks (NTP, PTP) or raise --max-clock-offset"
+            return (
+                yield from self._refuse(
+                    f"refusing to start: {text}, more than max_clock_offset_s = {self.max_offset_s:g} s allows; "
+                    "synchronise the machines' clocks (NTP, PTP) or raise --max-clock-offset"
+                )
             )
         log.info(text)
         self._publish_status(DiagnosticStatus.OK, text)
         return True
 
-    def _refuse(self, text: str) -> bool:
+    def _refuse(self, text: str):
+        """``yield from`` it: log and publish a refusal, then stay (at most :data:`REFUSAL_WAIT_S`) until the
+        supervisor has it (a latched message that no reader took dies with its writer); False."""
+        self.refused = text
         self.node.get_logger().error(text)
         self._publish_status(DiagnosticStatus.ERROR, text)
+        pub = self._pub_diag
+        yield from self.node.loop.until(
+            lambda: pub.get_subscription_count() >= 1 and pub.wait_for_all_acked(NO_WAIT), REFUSAL_WAIT_S, 0.01
+        )
         return False
 
     def _publish_status(self, level, text: str) -> None:

@@ -22,7 +22,7 @@ the metrics of k and runs the divergence check (the reference engine's rule; aft
 nothing later is recorded). Log times are t_k. If sample k is not complete within ``step_timeout_s``
 the run ends as failed, naming what is missing: a robot without its tracking error stopped answering;
 all errors in but no ``/lockstep/relay_done`` for k: the relay; otherwise the robots without a record. At the end (any
-status) it publishes ``/lockstep/finished`` and, in either mode, stays (at most 2 s) until every node has it.
+status) it publishes ``/lockstep/finished`` and, in either mode, stays (at most 5 s) until every node has it.
 
 Real-time: once every node is ready (bounded by ``startup_timeout_s``) it announces the start instant on
 ``/realtime/start`` and in ``graph_start.json`` next to the status file (GraphNode.announce_start); then it
@@ -537,8 +537,12 @@ class Supervisor(RealtimeSupervision, GraphNode):
                 self.pub_finished.publish(step_done_msg(SUPERVISOR_ID, self.get_name(), max(self.k, 0), self.ts))
                 # The robots' final link statistics (published with their last sample) are recorded too.
                 yield from self.loop.until(lambda: self.stats_seen >= self.m + 2 * len(self.sc.topology.links), 0.5)
-                # every node ends on /lockstep/finished: it must reach them all before this participant goes
-                yield from self.loop.until(lambda: self.pub_finished.wait_for_all_acked(NO_WAIT), 2.0, 0.01)
+                # every node ends on /lockstep/finished: it must reach them all (the robots and the relay not known
+                # gone, even where discovery was slow) before this participant goes
+                pub, want = self.pub_finished, self.m + 1 - len(self.missing_nodes) - (self.clock.refusal() is not None)
+                yield from self.loop.until(
+                    lambda: pub.get_subscription_count() >= want and pub.wait_for_all_acked(NO_WAIT), 5.0, 0.01
+                )
             except Exception:
                 pass
         return self._close()
