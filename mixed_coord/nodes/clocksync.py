@@ -40,12 +40,11 @@ import socket
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from rclpy.duration import Duration
 from sensor_msgs.msg import TimeReference
 
 from ..core.topics import SUPERVISOR_NODE
 from .messages import stamp, stamp_ns
-from .qos import DATA, LATCHED, LATCHED_READER
+from .qos import DATA, LATCHED, LATCHED_READER, NO_WAIT
 
 CLOCK_REQUEST_TOPIC = "/clock_sync/request"
 CLOCK_REPLY_TOPIC = "/clock_sync/reply"
@@ -59,7 +58,6 @@ ROUNDS = 8
 ROUND_TIMEOUT_S = 1.0
 #: how long a node that refuses to start stays for the supervisor to take its refusal, s
 REFUSAL_WAIT_S = 5.0
-NO_WAIT = Duration(seconds=0)
 
 
 def ntp_round(t1: int, t2: int, t3: int, t4: int) -> tuple[int, int]:

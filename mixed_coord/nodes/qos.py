@@ -18,6 +18,7 @@
 
 from __future__ import annotations
 
+from rclpy.duration import Duration
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 DATA_DEPTH = 1000
@@ -79,3 +80,14 @@ VIEW = QoSProfile(
     reliability=ReliabilityPolicy.RELIABLE,
     durability=DurabilityPolicy.VOLATILE,
 )
+
+
+#: ``Publisher.wait_for_all_acked`` without waiting: only ask
+NO_WAIT = Duration(seconds=0)
+
+
+def delivered(pub, peak: list, want: int) -> bool:
+    """Whether ``want`` readers have matched ``pub`` at some time (``peak[0]``, the most seen, updated here: a
+    reader that has the message may leave) and every reader matched now has acknowledged everything."""
+    peak[0] = max(peak[0], pub.get_subscription_count())
+    return peak[0] >= want and pub.wait_for_all_acked(NO_WAIT)

@@ -55,7 +55,6 @@ import time
 from pathlib import Path
 
 import numpy as np
-from rclpy.duration import Duration
 from rclpy.serialization import serialize_message
 
 from ..core import topics as tp
@@ -95,14 +94,15 @@ from .messages import (
     TrackingError,
     step_done_msg,
 )
-from .qos import DATA, DATA_DEPTH, HISTORY, LATCHED, STATS, VIEW, VIEW_DEPTH, history, latched
+from .qos import DATA, DATA_DEPTH, HISTORY, LATCHED, STATS, VIEW, VIEW_DEPTH, delivered, history, latched
 from .recorder import open_recorder, qos_yaml
 from .samples import RECORD_PARTS, Sample, add_gap, blame
 from .view import FleetView, tf_pose_robots
 
 #: topics the supervisor subscribes per robot (raw CDR, recorded unchanged)
 _MSG = {"tracking_error": TrackingError}
-NO_WAIT = Duration(seconds=0)  # wait_for_all_acked: only ask
+
+
 from .supervisor_realtime import RealtimeSupervision  # noqa: E402
 
 
@@ -534,15 +534,14 @@ class Supervisor(RealtimeSupervision, GraphNode):
         self.t_end = time.monotonic()
         if self.loop.ok():
             try:
-                self.pub_finished.publish(step_done_msg(SUPERVISOR_ID, self.get_name(), max(self.k, 0), self.ts))
+                pub, want = self.pub_finished, self.m + 1 - len(self.missing_nodes)  # a refusing node waits too
+                peak = [pub.get_subscription_count()]  # readers matched at any time since (a node that has it leaves)
+                pub.publish(step_done_msg(SUPERVISOR_ID, self.get_name(), max(self.k, 0), self.ts))
                 # The robots' final link statistics (published with their last sample) are recorded too.
                 yield from self.loop.until(lambda: self.stats_seen >= self.m + 2 * len(self.sc.topology.links), 0.5)
                 # every node ends on /lockstep/finished: it must reach them all (the robots and the relay not known
                 # gone, even where discovery was slow) before this participant goes
-                pub, want = self.pub_finished, self.m + 1 - len(self.missing_nodes) - (self.clock.refusal() is not None)
-                yield from self.loop.until(
-                    lambda: pub.get_subscription_count() >= want and pub.wait_for_all_acked(NO_WAIT), 5.0, 0.01
-                )
+                yield from self.loop.until(lambda: delivered(pub, peak, want), 5.0, 0.01)
             except Exception:
                 pass
         return self._close()
