@@ -44,7 +44,7 @@ from sensor_msgs.msg import TimeReference
 
 from ..core.topics import SUPERVISOR_NODE
 from .messages import stamp, stamp_ns
-from .qos import DATA, LATCHED, LATCHED_READER, NO_WAIT
+from .qos import DATA, LATCHED, LATCHED_READER, delivered
 
 CLOCK_REQUEST_TOPIC = "/clock_sync/request"
 CLOCK_REPLY_TOPIC = "/clock_sync/reply"
@@ -209,10 +209,8 @@ class ClockSync:
         self.refused = text
         self.node.get_logger().error(text)
         self._publish_status(DiagnosticStatus.ERROR, text)
-        pub = self._pub_diag
-        yield from self.node.loop.until(
-            lambda: pub.get_subscription_count() >= 1 and pub.wait_for_all_acked(NO_WAIT), REFUSAL_WAIT_S, 0.01
-        )
+        pub, peak = self._pub_diag, [0]
+        yield from self.node.loop.until(lambda: delivered(pub, peak, 1), REFUSAL_WAIT_S, 0.01)
         return False
 
     def _publish_status(self, level, text: str) -> None:

@@ -101,8 +101,6 @@ from .view import FleetView, tf_pose_robots
 
 #: topics the supervisor subscribes per robot (raw CDR, recorded unchanged)
 _MSG = {"tracking_error": TrackingError}
-
-
 from .supervisor_realtime import RealtimeSupervision  # noqa: E402
 
 

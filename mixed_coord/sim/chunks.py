@@ -133,7 +133,7 @@ def close_chunk(st, k0: int, n: int) -> bool:
     # Divergence: the reference engine's test. |p_ref − p|² well below max² with finite headings and no NaN e_θ
     # is conclusive (|e| = |p_ref − p| up to rounding); otherwise the exact test, sample by sample.
     last_row = None
-    if not (np.maximum.reduce(pe2, axis=None) < ms.max_e2 and np.isfinite(q[:, 2]).all() and all(st.wrapped[:n])):
+    if not (np.maximum.reduce(pe2, axis=None) < ms.max_e2 and np.isfinite(q[:, 2]).all() and all(st.eth_numeric[:n])):
         last_row = _diverged(st, k0, n, q, _chunk_errors(st, n))
     elif not ms.alive.all():
         last_row = np.where(ms.alive, n - 1, -1)

@@ -28,7 +28,7 @@ def measure(st, j: int) -> None:
     a number (the wrap's shortcut says so, else a test), and the errors too for histories (the chunk's divergence
     test measures them again where it needs them)."""
     shortcut = measure_into(st.error, st.ref_pose[j], st.pose, st.slots.n_body, st.error_bufs)
-    st.wrapped[j] = shortcut or not np.isnan(st.error[2]).any()
+    st.eth_numeric[j] = shortcut or not np.isnan(st.error[2]).any()
     np.copyto(st.pose_rows[j], st.pose)
     if st.histories:
         st.error_hist[j] = st.error

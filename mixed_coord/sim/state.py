@@ -103,7 +103,7 @@ class State:
         Rows (x_r, y_r, θ_r) of ``ref`` per sample of the chunk (views made once).
     pose_hist : ndarray (chunk, 3, NS)
         Poses of the chunk's samples (``pose_rows``: per sample).
-    wrapped : list of bool
+    eth_numeric : list of bool
         Per sample of the chunk: every e_θ is a number (not NaN).
     error_hist : ndarray (chunk, 3, NS) or None
         Errors of the chunk's samples (histories only).
@@ -136,7 +136,7 @@ class State:
         self.ref_pose = [self.ref[j, 0:3] for j in range(self.chunk)]
         self.pose_hist = np.empty((self.chunk, 3, NS))
         self.pose_rows = list(self.pose_hist)
-        self.wrapped = [True] * self.chunk
+        self.eth_numeric = [True] * self.chunk
         self.error_hist = np.empty((self.chunk, 3, NS)) if histories else None
         self.ref_k0 = 0
         # perturbations: per slot of (b, i)
