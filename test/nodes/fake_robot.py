@@ -10,8 +10,8 @@ of the pose. ``--blackout I:T0:T1``: robot I publishes no odometry from T0
 to T1 s after its first command; ``--nan I:T``: at T s robot I publishes one
 odometry with a NaN position. It watches ``NAMESPACE/diagnostics``. Prints
 ``READY``, then at the end one JSON line: every robot's commands (ROS time
-stamp ns, u, s, r), the times its blackout began and ended, the
-diagnostics seen (header stamp, name, level, message), when DURATION_S has
+stamp ns, u, s, r), the times its blackout began and ended and the stamp
+of its last odometry before the blackout, the diagnostics seen (header stamp, name, level, message), when DURATION_S has
 passed or on SIGINT. Exits 0.
 """
 
@@ -140,6 +140,7 @@ def _take_all(node) -> None:
 
 
 def run(node, sc, now_ns, t_next, period, end, blackout, first_cmd, marks, step_to, publish):
+    last_pub = [None] * sc.m
     while time.monotonic() < end and rclpy.ok():
         _take_all(node)
         t = now_ns()
@@ -153,11 +154,13 @@ def run(node, sc, now_ns, t_next, period, end, blackout, first_cmd, marks, step_
                 rel = (t - first_cmd[i]) / 1e9
                 if a <= rel < b:
                     marks.setdefault(f"blackout_start_{i + 1}", t)
+                    marks.setdefault(f"last_pose_{i + 1}", last_pub[i])
                     step_to(i, t)
                     continue
                 if rel >= b and f"blackout_start_{i + 1}" in marks:
                     marks.setdefault(f"blackout_end_{i + 1}", t)
             publish(i, t)
+            last_pub[i] = t
 
 
 if __name__ == "__main__":

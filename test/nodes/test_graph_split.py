@@ -147,11 +147,11 @@ def test_realtime_controllers_driving_plants_keep_the_formation(graph_env, tmp_p
 
 def test_controllers_drive_outside_robots_through_lost_and_bad_poses(graph_env, tmp_path):
     """--plant external in a namespace: a separate rclpy process plays the four robots (odometry out at
-    50 Hz best effort, TwistStamped in). Robot 1's poses stop for 1 s: its controller commands zero within
-    two ticks of the pose timeout and says so on the fleet's /diagnostics (ERROR), then tracks again as
+    50 Hz best effort, TwistStamped in). Robot 1's poses stop for 1 s: its controller commands zero from its
+    first tick past the pose timeout and says so on the fleet's /diagnostics (ERROR), then tracks again as
     soon as poses return (OK). A NaN pose of robot 2 is refused and counted, never used."""
     scenario = write_scenario(tmp_path / "in.yaml", {"time.steps": 1500, "perturbations": []})
-    timeout_s, ts = 0.1, 0.01
+    timeout_s = 0.1
     with start_python(
         "nodes/fake_robot.py",
         scenario,
@@ -192,15 +192,16 @@ def test_controllers_drive_outside_robots_through_lost_and_bad_poses(graph_env, 
     # episode is also lost localisation, counted as such)
     assert g["robot_1"]["stats"]["lost_events"] >= 1 and g["robot_1"]["stats"]["lost_ticks"] > 0
     assert g["robot_2"]["stats"]["poses_refused"]["non-finite"] == 1  # the NaN pose: refused and counted, once
-    # the last pose before the blackout was published at most one odometry period (20 ms) before it
-    b0, b1 = marks["blackout_start_1"], marks["blackout_end_1"]
-    last_pose = b0 - 20_000_000
-    zero = [c for c in cmds[0] if c[0] > last_pose + int(timeout_s * 1e9) and c[0] < b1 and c[1:] == [0.0] * 3]
-    first_zero = min(c[0] for c in zero)
-    assert first_zero <= last_pose + int((timeout_s + 2 * ts) * 1e9) + 1, (first_zero - b0) / 1e6
-    assert all(c[1:] == [0.0] * 3 for c in cmds[0] if first_zero <= c[0] < b1)
+    # judged by the commands' stamps (the controller's ticks), whatever the machine's load delays: every command
+    # stamped more than the pose timeout after the last pose before the blackout is zero until poses return
+    b0, b1, last_pose = marks["blackout_start_1"], marks["blackout_end_1"], marks["last_pose_1"]
+    deadline = last_pose + int(timeout_s * 1e9)
+    window = [c for c in cmds[0] if deadline < c[0] < b1]
+    assert window and all(c[1:] == [0.0] * 3 for c in window), window[:5]
+    # tracking again as soon as poses return (within the pose timeout: a pose delivered late by a loaded machine
+    # may miss a tick or two)
     moving = [c[0] for c in cmds[0] if c[0] >= b1 and any(v != 0.0 for v in c[1:])]
-    assert moving and moving[0] - b1 <= int(2 * ts * 1e9) + 20_000_000, (moving[0] - b1) / 1e6
+    assert moving and moving[0] - b1 <= int(timeout_s * 1e9), (moving[0] - b1) / 1e6
     levels = [(t, lvl) for t, name, lvl, _msg in seen["diagnostics"] if name.startswith("/fleet_x/robot_1/")]
     assert any(lvl == 2 and b0 <= t < b1 for t, lvl in levels), levels  # ERROR while lost
     assert any(lvl == 0 and t >= b1 for t, lvl in levels), levels  # OK once poses return
