@@ -89,18 +89,23 @@ def model_arrays(plan) -> dict:
         "o_lim": np.full((B, m, 3), inf),
     }
     for b in plan.unique:
-        for i, mo in enumerate(plan.scs[b].models):
-            if mo.name == "omni3":
-                out["Bm"][b, i], out["Bi"][b, i] = mo.B, mo.B_inv
-                out["o_lim"][b, i] = mo.lim
-            else:
-                out["u_r"][b, i], out["u_b"][b, i] = mo.wheel_radius_m, mo.track_width_m
-                out["u_lim"][b, i] = mo.lims[:2]
-                out["u_wheel"][b, i] = mo.lims[2]
+        models = plan.scs[b].models
+        om = [i for i, mo in enumerate(models) if mo.name == "omni3"]
+        un = [i for i, mo in enumerate(models) if mo.name != "omni3"]
+        if om:
+            out["Bm"][b, om] = [models[i].B for i in om]
+            out["Bi"][b, om] = [models[i].B_inv for i in om]
+            out["o_lim"][b, om] = np.array([models[i].lim for i in om])[:, None]
+        if un:
+            out["u_r"][b, un] = [models[i].wheel_radius_m for i in un]
+            out["u_b"][b, un] = [models[i].track_width_m for i in un]
+            out["u_lim"][b, un] = [models[i].lims[:2] for i in un]
+            out["u_wheel"][b, un] = np.array([models[i].lims[2] for i in un])[:, None]
     if len(plan.unique) < B:
         for a in out.values():
             a[:] = a[plan.rep]
-    limited = any(mo.has_limits for b in plan.unique for mo in plan.scs[b].models)
+    # a finite limit anywhere (what model.has_limits says of each transcribed robot, asked of the arrays at once)
+    limited = any(bool(np.isfinite(out[k]).any()) for k in ("u_lim", "u_wheel", "o_lim"))
     return dict(out, limited=limited)
 
 
