@@ -145,29 +145,22 @@ def machine() -> dict:
     }
 
 
-def run_benchmarks(
-    quick: bool = False,
-    peers: bool = False,
-    ros: bool = True,
-    log=print,
-    engines: bool = True,
-    cluster_studies=(),
-    cluster_reps: int | None = None,
-) -> dict:
-    """All measurements; ``quick`` shrinks sizes and repetitions (for a smoke run)."""
+def engine_benchmarks(quick: bool = False, on_result=None) -> list[dict]:
+    """The in-process engines' figures: the reference engine, the batched engine (numpy, and numba where it is
+    installed) over the sizes below, and the paper study; ``on_result`` is called with each as it is taken."""
     from .sim.kernel import available as numba_available
 
     reps = 3 if quick else 5
     steps = 300 if quick else 1000
-    out: dict = {"machine": machine(), "reps": reps, "results": []}
+    out: list[dict] = []
 
-    def add(r):
-        out["results"].append(r)
-        log(_line(r))
+    def put(r):
+        out.append(r)
+        if on_result is not None:
+            on_result(r)
 
-    kernels = (["numpy"] + (["numba"] if numba_available() else [])) if engines else []
-    if engines:
-        add(bench_reference(reps, steps))
+    put(bench_reference(reps, steps))
+    kernels = ["numpy"] + (["numba"] if numba_available() else [])
     sizes = [
         (1, 4, "complete"),
         (196, 4, "complete"),
@@ -185,12 +178,68 @@ def run_benchmarks(
             n = steps if B * m <= 4096 else max(50, steps // 10)
             # P_T^form over all m(m-1)/2 pairs is O(m^2) by definition; large fleets use the graph's edges.
             if m < 1024:
-                add(bench_batched(B, m, topo, n, reps, kernel))
+                put(bench_batched(B, m, topo, n, reps, kernel))
             if m >= 64 and topo == "ring":
-                add(bench_batched(B, m, topo, n, reps, kernel, pairs="edges"))
+                put(bench_batched(B, m, topo, n, reps, kernel, pairs="edges"))
             elif m >= 1024:
-                add(bench_batched(B, m, topo, n, reps, kernel, pairs="edges"))
-        add(bench_paper_study(reps if not quick else 1, kernel))
+                put(bench_batched(B, m, topo, n, reps, kernel, pairs="edges"))
+        put(bench_paper_study(reps if not quick else 1, kernel))
+    return out
+
+
+def merge_processes(runs: list[list[dict]]) -> list[dict]:
+    """One entry per case from the same cases timed in several processes: ``median_s`` the median of the
+    processes' medians, ``process_medians_s`` each process's, ``seconds`` every repetition. On a VM a process's
+    memory layout can shift its speed by up to a factor of two while repetitions inside it agree, so a
+    comparison of two trees wants the median over processes, not over one process's repetitions."""
+    merged: dict = {}
+    for run in runs:
+        for r in run:
+            key = (r["engine"], r.get("B"), r.get("m"), r.get("topology"), r.get("pairs"), r.get("what"))
+            merged.setdefault(key, []).append(r)
+    out = []
+    for rs in merged.values():
+        meds = [r["median_s"] for r in rs]
+        med = statistics.median(meds)
+        e = dict(rs[0])
+        e.update(
+            seconds=[t for r in rs for t in r["seconds"]],
+            process_medians_s=meds,
+            median_s=med,
+            robot_steps_per_s=rs[0]["robot_steps_per_s"] * rs[0]["median_s"] / med,
+        )
+        out.append(e)
+    return out
+
+
+def run_benchmarks(
+    quick: bool = False,
+    peers: bool = False,
+    ros: bool = True,
+    log=print,
+    engines: bool = True,
+    cluster_studies=(),
+    cluster_reps: int | None = None,
+    processes: int = 1,
+) -> dict:
+    """All measurements; ``quick`` shrinks sizes and repetitions (for a smoke run); ``processes`` > 1 times the
+    engines in that many fresh processes, one after the other (:func:`merge_processes`)."""
+    reps = 3 if quick else 5
+    out: dict = {"machine": machine(), "reps": reps, "processes": processes, "results": []}
+
+    def add(r):
+        out["results"].append(r)
+        log(_line(r))
+
+    if engines and processes > 1:
+        runs = []
+        for n in range(processes):
+            runs.append(_in_child("engines", int(quick)))
+            log(f"engines: process {n + 1} of {processes} done")
+        for r in merge_processes(runs):
+            add(r)
+    elif engines:
+        engine_benchmarks(quick, add)
     if peers:
         r = peer_irsim(6000 if not quick else 600, reps)
         if r:
@@ -273,9 +322,12 @@ def _in_child(*args) -> dict:
 
 
 def _child(argv: list[str]) -> None:
-    """``study SPEC OUT jobs|cluster N``: load SPEC, then time ``run_study`` into OUT; ``start N``: time opening
-    a local cluster of N workers, and closing it. Prints one JSON line, with the CPU seconds of every process of
-    the timed part."""
+    """``engines QUICK``: :func:`engine_benchmarks`, its list as one JSON line. ``study SPEC OUT jobs|cluster N``:
+    load SPEC, then time ``run_study`` into OUT; ``start N``: time opening a local cluster of N workers, and closing
+    it. Prints one JSON line, with the CPU seconds of every process of the timed part."""
+    if argv[0] == "engines":
+        print(json.dumps(engine_benchmarks(quick=bool(int(argv[1])))))
+        return
     from .study.pool import open_pool
 
     cpu0 = _cpu_s()
@@ -329,9 +381,13 @@ def _line(r: dict) -> str:
     if "robot_steps_per_s" in r:
         sz = f"B={r.get('B', '-')} m={r.get('m', 4)} {r.get('topology', '')} {r.get('pairs', '')}".rstrip()
         extra = f", setup {r['setup_s']:.2f} s" if r.get("setup_s") else ""
+        of = f"of {len(r.get('seconds', []))}"
+        if r.get("process_medians_s"):
+            pm = r["process_medians_s"]
+            of = f"of {len(pm)} processes' medians, {min(pm):.3f}-{max(pm):.3f} s"
         return (
             f"{r['engine']:<16} {sz:<34} {r['robot_steps_per_s'] / 1e6:9.3f} M robot-steps/s "
-            f"(median {r['median_s']:.3f} s of {len(r.get('seconds', []))}{extra})"
+            f"(median {r['median_s']:.3f} s {of}{extra})"
         )
     return f"{r.get('engine')}: {json.dumps({k: v for k, v in r.items() if k != 'engine'})}"
 

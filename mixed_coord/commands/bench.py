@@ -1,4 +1,4 @@
-"""``mixed-coord bench [--quick] [--json FILE] [--peers] [--no-ros]``: speed, measured side by side."""
+"""``mixed-coord bench [--quick] [--json FILE] [--peers] [--no-ros] [--processes N]``: speed, measured side by side."""
 
 from __future__ import annotations
 
@@ -21,6 +21,14 @@ def add_arguments(p) -> None:
     )
     p.add_argument("--no-ros", action="store_true", help="skip the ROS 2 graph benchmarks")
     p.add_argument("--no-engines", action="store_true", help="skip the in-process engine benchmarks")
+    p.add_argument(
+        "--processes",
+        type=_positive_int,
+        metavar="N",
+        default=1,
+        help="time the engines in N fresh processes, one after the other, and report per case the median of "
+        "their medians and their range (a process's memory layout can shift its speed; default 1: this process)",
+    )
     p.add_argument(
         "--cluster",
         nargs="*",
@@ -51,6 +59,7 @@ def run(args) -> int:
         engines=not args.no_engines,
         cluster_studies=studies,
         cluster_reps=args.cluster_reps,
+        processes=args.processes,
     )
     if args.json:
         atomic_write_text(args.json, json.dumps(out, indent=2) + "\n")
