@@ -187,6 +187,11 @@ def engine_benchmarks(quick: bool = False, on_result=None) -> list[dict]:
     return out
 
 
+def case_key(r: dict) -> tuple:
+    """What names a benchmark case: its engine and size (the paper study by ``what``)."""
+    return (r["engine"], r.get("B"), r.get("m"), r.get("topology"), r.get("pairs"), r.get("what"))
+
+
 def merge_processes(runs: list[list[dict]]) -> list[dict]:
     """One entry per case from the same cases timed in several processes: ``median_s`` the median of the
     processes' medians, ``process_medians_s`` each process's, ``seconds`` every repetition. On a VM a process's
@@ -195,8 +200,7 @@ def merge_processes(runs: list[list[dict]]) -> list[dict]:
     merged: dict = {}
     for run in runs:
         for r in run:
-            key = (r["engine"], r.get("B"), r.get("m"), r.get("topology"), r.get("pairs"), r.get("what"))
-            merged.setdefault(key, []).append(r)
+            merged.setdefault(case_key(r), []).append(r)
     out = []
     for rs in merged.values():
         meds = [r["median_s"] for r in rs]

@@ -5,7 +5,7 @@ import statistics
 
 import pytest
 
-from mixed_coord.benchmarks import merge_processes
+from mixed_coord.benchmarks import case_key, merge_processes
 from mixed_coord.cli import main
 
 
@@ -39,7 +39,7 @@ def test_bench_in_two_processes_reports_every_case_of_one(tmp_path, capsys):
     data = json.loads(out.read_text())
     assert data["processes"] == 2
     rows = [r for r in data["results"] if "median_s" in r]
-    names = {(r["engine"], r.get("B"), r.get("m"), r.get("topology"), r.get("pairs"), r.get("what")) for r in rows}
+    names = {case_key(r) for r in rows}
     assert len(names) == len(rows) and ("reference", 1, 4, "complete", None, None) in names
     assert any(r["engine"] == "batched-numpy" and r.get("what") for r in rows)  # the paper study
     for r in rows:

@@ -11,8 +11,9 @@ to T1 s after its first command; ``--nan I:T``: at T s robot I publishes one
 odometry with a NaN position. It watches ``NAMESPACE/diagnostics``. Prints
 ``READY``, then at the end one JSON line: every robot's commands (ROS time
 stamp ns, u, s, r), the times its blackout began and ended and the stamp
-of its last odometry before the blackout, the diagnostics seen (header stamp, name, level, message), when DURATION_S has
-passed or on SIGINT. Exits 0.
+of its last odometry before the blackout, the diagnostics seen (header
+stamp, name, level, message), when DURATION_S has passed or on SIGINT.
+Exits 0.
 """
 
 import json
