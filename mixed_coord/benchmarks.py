@@ -430,6 +430,19 @@ def ratios(results: list[dict]) -> dict:
         out["numba / numpy (B=196 m=4)"] = rate("batched-numba", 196, 4, "complete") / rate(
             "batched-numpy", 196, 4, "complete"
         )
+    for f in results:  # the graph against its message pattern with nodes that do nothing else
+        if f.get("engine") != "ros-floor" or not f.get("samples_per_s"):
+            continue
+        for g in results:
+            m, k = f["m"], f["robots_per_process"]
+            if (
+                g.get("engine") == "ros-lockstep"
+                and g.get("samples_per_s")
+                and (g["m"], g["robots_per_process"]) == (m, k)
+            ):
+                out[f"ros-lockstep m={m} K={k} / its message pattern alone (ros-floor)"] = (
+                    g["samples_per_s"] / f["samples_per_s"]
+                )
     return out
 
 

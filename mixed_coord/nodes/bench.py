@@ -1,5 +1,6 @@
 """Speed of the ROS 2 graph for ``mixed-coord bench``: lock-step samples per second, start-up time and
-real-time overruns, one process per robot and composed side by side (no rclpy here).
+real-time overruns, one process per robot and composed side by side (no rclpy here), and beside each
+composed layout the same message pattern with nodes that do nothing else (:mod:`.bench_floor`).
 
 Each repetition is one ``mixed-coord launch`` of the paper scenario scaled to m robots in a child
 process (its own free ROS domain, localhost discovery) into a temporary folder; the rate is the
@@ -23,6 +24,7 @@ import time
 from pathlib import Path
 
 from ..core.topics import ROBOT_NODE_PREFIX
+from .bench_floor import floor_rate
 
 #: the supervisor's log line once every node is ready (lock-step)
 _READY_TEXT = "are ready; running"
@@ -151,6 +153,7 @@ def ros_benchmarks(quick: bool, reps: int, log=print) -> list[dict]:
     for m, steps, n, layouts in lockstep:
         layouts = tuple(k for k in dict.fromkeys(layouts) if k > 1 or m <= separate_max)
         runs = {k: [] for k in layouts}
+        floors = {k: [] for k in layouts if k > 1 or m <= 4}  # the pattern alone (bench_floor), same layout
         for r in range(n):
             for k in layouts:  # alternated: the machine's load changes affect every layout alike
                 try:
@@ -158,12 +161,27 @@ def ros_benchmarks(quick: bool, reps: int, log=print) -> list[dict]:
                 except (RuntimeError, subprocess.TimeoutExpired) as exc:
                     log(f"ROS lock-step benchmark (m={m}, K={k}) failed: {exc}")
                     runs[k].append({"error": str(exc)})
+                else:
+                    runs[k].append(g)
+                    log(
+                        f"ros-lockstep m={m} K={k} {steps} steps: {g['samples_per_s']:.0f} samples/s, ready after "
+                        f"{g['start_s'] or float('nan'):.1f} s, load {g['load']:.2f} ({r + 1}/{n})"
+                    )
+                if k not in floors:
                     continue
-                runs[k].append(g)
+                try:
+                    f = floor_rate(m, k, steps)
+                except (RuntimeError, subprocess.TimeoutExpired) as exc:
+                    log(f"ROS floor benchmark (m={m}, K={k}) failed: {exc}")
+                    floors[k].append({"error": str(exc)})
+                    continue
+                floors[k].append(f)
                 log(
-                    f"ros-lockstep m={m} K={k} {steps} steps: {g['samples_per_s']:.0f} samples/s, ready after "
-                    f"{g['start_s'] or float('nan'):.1f} s, load {g['load']:.2f} ({r + 1}/{n})"
+                    f"ros-floor m={m} K={k} {steps} steps: {f['samples_per_s'] or float('nan'):.0f} samples/s, "
+                    f"{f['cpu_ms_per_sample_all']:.2f} ms CPU per sample, complete {f['complete']} ({r + 1}/{n})"
                 )
+        for k, fs in floors.items():
+            out.append(_floor_entry(m, k, steps, fs))
         for k, gs in runs.items():
             e = _lockstep_entry(m, k, steps, gs)
             out.append(e)
@@ -200,6 +218,25 @@ def ros_benchmarks(quick: bool, reps: int, log=print) -> list[dict]:
                 }
             )
     return out
+
+
+def _floor_entry(m: int, k: int, steps: int, runs: list) -> dict:
+    """The median of the floor runs (:func:`~mixed_coord.nodes.bench_floor.floor_rate`) of one layout."""
+    good = [f for f in runs if f.get("complete")]
+    entry = {"engine": "ros-floor", "m": m, "robots_per_process": k, "steps": steps, "runs": len(runs)}
+    if not good:
+        return {**entry, "error": next((f["error"] for f in runs if "error" in f), "no run completed")}
+    roles = good[0]["cpu_ms_per_sample"]
+    return {
+        **entry,
+        "B": 1,
+        "topology": "complete" if m == 4 else "ring",
+        "samples_per_s": statistics.median(f["samples_per_s"] for f in good),
+        "rates": [f["samples_per_s"] for f in good],
+        "cpu_ms_per_sample": {r: statistics.median(f["cpu_ms_per_sample"][r] for f in good) for r in roles},
+        "cpu_ms_per_sample_all": statistics.median(f["cpu_ms_per_sample_all"] for f in good),
+        "failed": len(runs) - len(good),
+    }
 
 
 def _lockstep_entry(m: int, k: int, steps: int, runs: list) -> dict:

@@ -1,0 +1,45 @@
+"""The lock-step message pattern alone (``mixed-coord bench``'s floor): every message of every sample arrives,
+and the benchmark sets the graph's rate against it."""
+
+from mixed_coord.benchmarks import ratios
+from mixed_coord.nodes.bench import _floor_entry
+from mixed_coord.nodes.bench_floor import expected_counts, floor_rate
+
+
+def test_the_pattern_delivers_every_message_of_every_sample(graph_env, monkeypatch):
+    for key, value in graph_env.items():
+        monkeypatch.setenv(key, value)
+    f = floor_rate(5, 2, 40, timeout_s=60.0, domain=int(graph_env["ROS_DOMAIN_ID"]))
+    # relay, containers of robots 1-2, 3-4, 5, supervisor: each took what 41 samples of 5 robots send it
+    assert f["counts"] == [
+        {"tracking_error": 205},
+        {"clock": 41, "neighbour_errors": 82},
+        {"clock": 41, "neighbour_errors": 82},
+        {"clock": 41, "neighbour_errors": 41},
+        {"record": 205, "tracking_error": 205, "done": 41},
+    ]
+    assert f["counts"][1] == expected_counts(5, (1, 2), "container", 40)
+    assert f["complete"] and f["samples_per_s"] > 0
+    assert set(f["cpu_ms_per_sample"]) == {"supervisor", "relay", "containers"}
+    assert f["cpu_ms_per_sample_all"] == sum(f["cpu_ms_per_sample"].values())
+
+
+def test_the_benchmark_sets_the_graph_against_its_pattern():
+    runs = [
+        {
+            "complete": True,
+            "samples_per_s": r,
+            "cpu_ms_per_sample": {"supervisor": c, "relay": 1.0},
+            "cpu_ms_per_sample_all": c + 1,
+        }
+        for r, c in ((500.0, 1.0), (600.0, 3.0), (400.0, 2.0))
+    ] + [{"complete": False, "samples_per_s": 9000.0}, {"error": "launch failed"}]
+    floor = _floor_entry(16, 8, 600, runs)
+    assert floor["samples_per_s"] == 500.0 and floor["rates"] == [500.0, 600.0, 400.0]
+    assert floor["cpu_ms_per_sample"] == {"supervisor": 2.0, "relay": 1.0} and floor["cpu_ms_per_sample_all"] == 3.0
+    assert floor["runs"] == 5 and floor["failed"] == 2
+    graph = {"engine": "ros-lockstep", "m": 16, "robots_per_process": 8, "samples_per_s": 125.0}
+    other = {"engine": "ros-lockstep", "m": 16, "robots_per_process": 1, "samples_per_s": 60.0}
+    assert ratios([floor, other, graph]) == {"ros-lockstep m=16 K=8 / its message pattern alone (ros-floor)": 0.25}
+    none = _floor_entry(16, 8, 600, [{"error": "launch failed"}])
+    assert none["error"] == "launch failed" and "samples_per_s" not in none
