@@ -188,6 +188,17 @@ def test_metadata_matches_rosbag2_jazzy_layout(tmp_path):
     ]
 
 
+def test_metadata_text_is_pyyamls_safe_dump_whichever_dumper_writes_it(tmp_path):
+    # the writer dumps with libyaml where PyYAML has it: the text must be the pure-Python dumper's
+    with BagWriter(tmp_path / "run", custom_data={"mixed_coord.note": "a: 'b'\nc"}) as w:
+        for r in range(1, 4):
+            h = w.add_topic(f"/robot_{r}/odom", "nav_msgs/msg/Odometry", qos_profiles_yaml(depth=r))
+            w.write(h, b"\x00\x01\x00\x00" + bytes(8 * r), r * 10**9)
+    text = (tmp_path / "run" / "metadata.yaml").read_text()
+    assert text == yaml.dump(yaml.safe_load(text), Dumper=yaml.SafeDumper, sort_keys=False)
+    assert yaml.safe_load(text)["rosbag2_bagfile_information"]["custom_data"] == {"mixed_coord.note": "a: 'b'\nc"}
+
+
 def test_rosbags_and_mcap_read_the_writer_bag(tmp_path):
     from mcap.reader import make_reader
     from mcap_ros2.decoder import DecoderFactory
