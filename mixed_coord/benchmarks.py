@@ -382,9 +382,18 @@ def _line(r: dict) -> str:
         )
     if "error" in r:
         return f"{r.get('engine', r.get('tool'))}: error {r['error']}"
+    if r.get("engine") == "ros-floor":
+        cpu = ", ".join(f"{k} {v:.2f}" for k, v in r["cpu_ms_per_sample"].items())
+        return (
+            f"ros-floor m={r['m']} K={r['robots_per_process']}: the message pattern alone, median "
+            f"{r['samples_per_s']:.0f} samples/s of {r['runs']} runs, CPU per sample "
+            f"{r['cpu_ms_per_sample_all']:.2f} ms ({cpu})"
+        )
     if "robot_steps_per_s" in r:
         sz = f"B={r.get('B', '-')} m={r.get('m', 4)} {r.get('topology', '')} {r.get('pairs', '')}".rstrip()
         extra = f", setup {r['setup_s']:.2f} s" if r.get("setup_s") else ""
+        if r.get("cpu_ms_per_sample_all"):
+            extra += f", CPU per sample {r['cpu_ms_per_sample_all']:.2f} ms"
         of = f"of {len(r.get('seconds', []))}"
         if r.get("process_medians_s"):
             pm = r["process_medians_s"]

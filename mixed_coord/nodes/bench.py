@@ -246,6 +246,7 @@ def _lockstep_entry(m: int, k: int, steps: int, runs: list) -> dict:
         return {**entry, "error": runs[-1]["error"] if runs else "not run"}
     rate = statistics.median(g["samples_per_s"] for g in good)
     starts = [g["start_s"] for g in good if g["start_s"] is not None]
+    cpu = [c for c in map(graph_cpu_ms_per_sample, good) if c is not None]
     entry.update(
         B=1,
         topology="complete" if m == 4 else "ring",
@@ -259,4 +260,18 @@ def _lockstep_entry(m: int, k: int, steps: int, runs: list) -> dict:
         failed=len(runs) - len(good),
         load=[g["load"] for g in runs if "load" in g],
     )
+    if cpu:
+        entry["cpu_ms_per_sample_all"] = statistics.median(cpu)
     return entry
+
+
+def graph_cpu_ms_per_sample(graph: dict) -> float | None:
+    """The CPU (ms) that all the graph's processes used per sample while it ran: each process's ``cpu_run_s``
+    once (a container's nodes report their process's), over the samples; None without counters."""
+    per_pid = {}
+    for node in graph.get("nodes", {}).values():
+        stats = node.get("stats") or {}
+        if "cpu_run_s" in stats:
+            per_pid[node.get("pid")] = stats["cpu_run_s"]
+    samples = graph.get("samples") or 0
+    return 1000.0 * sum(per_pid.values()) / samples if per_pid and samples else None

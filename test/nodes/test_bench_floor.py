@@ -1,8 +1,10 @@
 """The lock-step message pattern alone (``mixed-coord bench``'s floor): every message of every sample arrives,
 and the benchmark sets the graph's rate against it."""
 
+import statistics
+
 from mixed_coord.benchmarks import ratios
-from mixed_coord.nodes.bench import _floor_entry
+from mixed_coord.nodes.bench import _floor_entry, _lockstep_entry, graph_cpu_ms_per_sample
 from mixed_coord.nodes.bench_floor import expected_counts, floor_rate
 
 
@@ -43,3 +45,29 @@ def test_the_benchmark_sets_the_graph_against_its_pattern():
     assert ratios([floor, other, graph]) == {"ros-lockstep m=16 K=8 / its message pattern alone (ros-floor)": 0.25}
     none = _floor_entry(16, 8, 600, [{"error": "launch failed"}])
     assert none["error"] == "launch failed" and "samples_per_s" not in none
+
+
+def test_the_graphs_cpu_per_sample_counts_each_process_once():
+    def node(pid, cpu):
+        return {"pid": pid, "stats": {"cpu_run_s": cpu}}
+
+    # a container's two robots report their one process's CPU; the supervisor and the relay have their own
+    graph = {
+        "samples": 400,
+        "samples_per_s": 100.0,
+        "wall_s": 4.0,
+        "launch_s": 9.0,
+        "start_s": 2.0,
+        "load": 1.0,
+        "nodes": {
+            "supervisor": node(10, 1.0),
+            "delay_relay": node(11, 0.6),
+            "robot_1": node(12, 2.4),
+            "robot_2": node(12, 2.4),
+        },
+    }
+    assert graph_cpu_ms_per_sample(graph) == 1000.0 * (1.0 + 0.6 + 2.4) / 400
+    assert graph_cpu_ms_per_sample({"samples": 400, "nodes": {"supervisor": {"pid": 10}}}) is None
+    faster = {**graph, "samples": 800}
+    entry = _lockstep_entry(16, 2, 399, [graph, faster, {"error": "x"}])
+    assert entry["cpu_ms_per_sample_all"] == statistics.median([10.0, 5.0]) and entry["failed"] == 1
