@@ -47,6 +47,12 @@ def _k(raw) -> int:
     return int.from_bytes(bytes(raw[4:8]), "little")
 
 
+def _tally(counts: dict, key) -> int:
+    """One more of ``key`` in ``counts``; how many now."""
+    counts[key] = counts.get(key, 0) + 1
+    return counts[key]
+
+
 def _role(argv: list[str]) -> None:
     """One process of the pattern (``python -m mixed_coord.nodes.bench_floor ROLE [FIRST LAST]``); its counts and
     CPU time as one JSON line on stdout."""
@@ -71,7 +77,7 @@ def _role(argv: list[str]) -> None:
         subs.append((sub, wake))
 
     def count(name):
-        counts[name] = counts.get(name, 0) + 1
+        _tally(counts, name)
 
     if role == "supervisor":
         clock = node.create_publisher(Clock, CLOCK_TOPIC, DATA)
@@ -79,8 +85,7 @@ def _role(argv: list[str]) -> None:
 
         def on_record(raw):
             count("record")
-            k = _k(raw)
-            records[k] = records.get(k, 0) + 1
+            _tally(records, _k(raw))
 
         subscribe(SampleRecord, SAMPLE_RECORD_TOPIC, on_record, history(DATA_DEPTH * m))
         for r in range(1, m + 1):
@@ -98,8 +103,7 @@ def _role(argv: list[str]) -> None:
         def on_error(raw):
             count("tracking_error")
             k = _k(raw)
-            have[k] = have.get(k, 0) + 1
-            if have[k] == m:
+            if _tally(have, k) == m:
                 del have[k]
                 msg = _payload("neighbour_errors", k)
                 for pub in pubs:
