@@ -125,15 +125,16 @@ def lockstep_rate(steps: int, timeout_s: float = 900.0, scenario: str = "paper",
     return launch_graph(steps, m, "lockstep", timeout_s, scenario)
 
 
-def overrun_rate(graph: dict) -> float:
-    """Share of the robots' ticks that started more than Ts/2 late or were missed (real-time mode)."""
+def overrun_rate(graph: dict, counter: str = "overruns") -> float:
+    """Share of the robots' ticks that started more than Ts/2 late or were missed (real-time mode); with
+    ``counter="late_commands"``, the share whose command came more than Ts/2 after the tick's deadline."""
     robots = [
         n["stats"]
         for name, n in graph.get("nodes", {}).items()
         if name.startswith(ROBOT_NODE_PREFIX) and n.get("stats")
     ]
     ticks = sum(max(int(st.get("samples", 0)), 1) for st in robots)
-    return sum(int(st.get("overruns", 0)) for st in robots) / ticks if ticks else float("nan")
+    return sum(int(st.get(counter, 0)) for st in robots) / ticks if ticks else float("nan")
 
 
 def ros_benchmarks(quick: bool, reps: int, log=print) -> list[dict]:
@@ -202,8 +203,11 @@ def ros_benchmarks(quick: bool, reps: int, log=print) -> list[dict]:
                 log(f"ROS real-time benchmark (m={m}, K={k}) failed: {exc}")
                 out.append({"engine": "ros-realtime", "m": m, "robots_per_process": k, "error": str(exc)})
                 continue
-            rate = overrun_rate(g)
-            log(f"ros-realtime m={m} K={k} {steps} steps at Ts = 0.01 s: overruns {rate:.2%} of robot ticks")
+            rate, late = overrun_rate(g), overrun_rate(g, "late_commands")
+            log(
+                f"ros-realtime m={m} K={k} {steps} steps at Ts = 0.01 s: overruns {rate:.2%} of robot ticks, "
+                f"commands later than Ts/2 {late:.2%}"
+            )
             out.append(
                 {
                     "engine": "ros-realtime",
@@ -212,6 +216,7 @@ def ros_benchmarks(quick: bool, reps: int, log=print) -> list[dict]:
                     "steps": steps,
                     "ts_s": 0.01,
                     "overrun_rate": rate,
+                    "late_command_rate": late,
                     "gaps": g.get("gaps"),
                     "launch_s": g["launch_s"],
                     "load": g["load"],

@@ -199,6 +199,7 @@ class RobotNode(GraphNode):
         self.messages = 0
         self.viz_samples = 0  # samples published on the visualisation topics
         self.stray_markers = 0
+        self.late_commands = 0  # real time: commands applied more than Ts/2 after their tick's deadline
 
     def own_topic(self, name: str) -> str:
         """One of this robot's topics: relative to the node's namespace (<fleet>/robot_<i>), or
@@ -443,6 +444,7 @@ class RobotNode(GraphNode):
             "overruns": self.ticker.overruns,
             "late_ticks": self.ticker.late,
             "skipped_ticks": self.ticker.skipped,
+            "late_commands": self.late_commands,
             "joined_at": self.joined_at,
             "delivered_by_sender": {str(j + 1): n for j, n in self.delivered.items()},
             "rejected_by_sender": {str(s): n for s, n in sorted(self.rejected_by.items())},
@@ -546,6 +548,8 @@ class RobotNode(GraphNode):
                     self._command(held=self.last_cmd)
             if self._measure(next_k) is not None:
                 self._command()
+                if time.monotonic_ns() - t.deadline_ns(next_k) > t.ts_ns // 2:
+                    self.late_commands += 1
             if next_k % stats_every == 0 and next_k < self.N:
                 self.publish_stats(next_k)
             next_k += 1

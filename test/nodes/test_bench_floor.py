@@ -4,7 +4,7 @@ and the benchmark sets the graph's rate against it."""
 import statistics
 
 from mixed_coord.benchmarks import ratios
-from mixed_coord.nodes.bench import _floor_entry, _lockstep_entry, graph_cpu_ms_per_sample
+from mixed_coord.nodes.bench import _floor_entry, _lockstep_entry, graph_cpu_ms_per_sample, overrun_rate
 from mixed_coord.nodes.bench_floor import expected_counts, floor_rate
 
 
@@ -71,3 +71,14 @@ def test_the_graphs_cpu_per_sample_counts_each_process_once():
     faster = {**graph, "samples": 800}
     entry = _lockstep_entry(16, 2, 399, [graph, faster, {"error": "x"}])
     assert entry["cpu_ms_per_sample_all"] == statistics.median([10.0, 5.0]) and entry["failed"] == 1
+
+
+def test_real_time_rates_are_shares_of_the_robots_ticks():
+    def robot(samples, overruns, late):
+        return {"stats": {"samples": samples, "overruns": overruns, "late_commands": late}}
+
+    graph = {
+        "nodes": {"robot_1": robot(1001, 10, 30), "robot_2": robot(1001, 0, 2), "supervisor": robot(1001, 500, 500)}
+    }
+    assert overrun_rate(graph) == 10 / 2002  # the supervisor's ticks are not robot ticks
+    assert overrun_rate(graph, "late_commands") == 32 / 2002

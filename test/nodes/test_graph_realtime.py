@@ -122,6 +122,9 @@ def test_realtime_under_a_cpu_hog_loses_nothing_and_has_one_truth(graph_env, tmp
     assert_no_node_left(out)
     g = s["graph"]
     assert g["status"] == "completed" and g["gaps"] == {} and g["late_messages"] == 0, g
+    for i in range(1, 5):  # a tick that starts more than Ts/2 late commands late (the last sample has no command)
+        st = g["nodes"][f"robot_{i}"]["stats"]
+        assert st["late_ticks"] - 1 <= st["late_commands"] <= steps, st
     for i in range(1, 5):  # one odom, reference, tracking error per sample; one cmd_vel, coupling per command
         for topic, n in (
             ("odom", steps + 1),
