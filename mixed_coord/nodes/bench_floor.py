@@ -182,8 +182,11 @@ def _role(argv: list[str]) -> None:
     out["counts"] = counts
     print(json.dumps(out), flush=True)
     time.sleep(0.5)  # reliable writers' last messages
-    node.destroy_node()
-    rclpy.try_shutdown()
+    # Exit without destroying the node: Fast DDS's writers, whose readers in the other processes of the
+    # pattern may be gone already, can spin for minutes in their destruction (seen: 64 robots, a container
+    # at 90 % CPU in destroy_node). Nothing is left behind: the transport is UDP only, no shared memory.
+    sys.stdout.flush()
+    os._exit(0)
 
 
 def _cpu_s() -> float:
