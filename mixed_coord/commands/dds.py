@@ -59,6 +59,12 @@ SOCKET_BUFFER_BYTES = 2**21
 EXTRA_PARTICIPANTS = 16
 
 
+def _duration_xml(seconds: float) -> str:
+    """A Fast DDS XML duration: whole seconds and the nanoseconds below one second (nanosec < 10^9)."""
+    sec, nsec = divmod(int(round(seconds * 1e9)), 1_000_000_000)
+    return f"<sec>{sec}</sec><nanosec>{nsec}</nanosec>"
+
+
 def discovery_profile_xml(domain: int, participants: int, shared_memory: bool = False) -> str:
     """A Fast DDS profile for a graph on this host: initial peers 127.0.0.1 at the discovery port of
     every participant id 0..participants-1 of ``domain``; unless ``shared_memory``, one UDPv4
@@ -142,14 +148,14 @@ def discovery_profile_xml(domain: int, participants: int, shared_memory: bool = 
           <metatrafficUnicastLocatorList>{loopback}</metatrafficUnicastLocatorList>"""
     )
     kind = "shared memory and UDP" if shared_memory else "UDP on 127.0.0.1 only"
-    ms = int(HEARTBEAT_S * 1e9)
+    hb = _duration_xml(HEARTBEAT_S)
     writer = (
         ""
         if shared_memory
         else f"""
     <data_writer profile_name="mixed_coord_writer" is_default_profile="true">
       <times>
-        <heartbeatPeriod><sec>0</sec><nanosec>{ms}</nanosec></heartbeatPeriod>
+        <heartbeatPeriod>{hb}</heartbeatPeriod>
       </times>
     </data_writer>"""
     )
@@ -400,7 +406,7 @@ def network_profile_xml(
             </discoveryServersList>"""
         disc = f"""
           <metatrafficUnicastLocatorList>{meta}</metatrafficUnicastLocatorList>"""
-    ms = int(HEARTBEAT_S * 1e9)
+    hb = _duration_xml(HEARTBEAT_S)
     return f"""<?xml version="1.0" encoding="UTF-8" ?>
 <!-- written by mixed-coord launch: several machines, UDP on {address} only, {what}; domain {domain} -->
 <dds xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
@@ -428,7 +434,7 @@ def network_profile_xml(
     </participant>
     <data_writer profile_name="mixed_coord_writer" is_default_profile="true">
       <times>
-        <heartbeatPeriod><sec>0</sec><nanosec>{ms}</nanosec></heartbeatPeriod>
+        <heartbeatPeriod>{hb}</heartbeatPeriod>
       </times>
     </data_writer>
   </profiles>

@@ -326,12 +326,22 @@ def test_discovery_profile_reaches_every_participant_port():
         (writer,) = root.findall("d:profiles/d:data_writer", ns)
         hb = writer.find("d:times/d:heartbeatPeriod", ns)
         assert writer.get("is_default_profile") == "true" and int(hb.find("d:nanosec", ns).text) == 50_000_000
+        assert int(hb.find("d:sec", ns).text) == 0
         assert [t.text for t in rtps.findall("d:userTransports/d:transport_id", ns)] == [
             desc.find("d:transport_id", ns).text
         ]
         for where in ("d:defaultUnicastLocatorList", "d:builtin/d:metatrafficUnicastLocatorList"):
             assert [a.text for a in rtps.findall(where + "/d:locator/d:udpv4/d:address", ns)] == ["127.0.0.1"]
         assert rtps.find("d:builtin/d:metatrafficMulticastLocatorList", ns) is None
+
+
+def test_profile_durations_keep_nanoseconds_below_a_second():
+    from mixed_coord.commands.dds import _duration_xml
+
+    # Fast DDS reads <nanosec> as the part below one second: 10^9 there is not a valid duration
+    assert _duration_xml(0.05) == "<sec>0</sec><nanosec>50000000</nanosec>"
+    assert _duration_xml(1.0) == "<sec>1</sec><nanosec>0</nanosec>"
+    assert _duration_xml(2.25) == "<sec>2</sec><nanosec>250000000</nanosec>"
 
 
 def test_discovery_profile_only_under_localhost_fastdds(tmp_path):
