@@ -4,7 +4,7 @@
 and containers of K robots, each a process with one rclpy context, exchange per sample exactly the
 messages of a lock-step sample of the graph, on the graph's topics, message types, QoS profiles and
 localhost Fast DDS profile, with payloads of the graph's sizes (the paper scenario's bag: tracking error
-88 bytes, neighbour errors 165, a sample record with one delivery 341, /clock 12):
+88 bytes, neighbour errors 165, a sample record with one delivery 341, /clock 12, relay_done 52):
 
 - the supervisor publishes ``/clock`` t_k;
 - each container, on t_k, publishes every robot's ``tracking_error`` (read by the relay and the
@@ -34,7 +34,7 @@ import time
 from pathlib import Path
 
 #: payload bytes per message (CDR with its header): the graph's, from the paper scenario's bag
-SIZES = {"clock": 12, "tracking_error": 88, "neighbour_errors": 165, "record": 341, "done": 40}
+SIZES = {"clock": 12, "tracking_error": 88, "neighbour_errors": 165, "record": 341, "done": 52}
 _ROLES = ("supervisor", "relay", "container")
 
 
