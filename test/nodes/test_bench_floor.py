@@ -3,6 +3,8 @@ and the benchmark sets the graph's rate against it."""
 
 import statistics
 
+import pytest
+
 from mixed_coord.benchmarks import ratios
 from mixed_coord.nodes.bench import _floor_entry, _lockstep_entry, graph_cpu_ms_per_sample, overrun_rate
 from mixed_coord.nodes.bench_floor import expected_counts, floor_rate
@@ -23,7 +25,7 @@ def test_the_pattern_delivers_every_message_of_every_sample(graph_env, monkeypat
     assert f["counts"][1] == expected_counts(5, (1, 2), "container", 40)
     assert f["complete"] and f["samples_per_s"] > 0
     assert set(f["cpu_ms_per_sample"]) == {"supervisor", "relay", "containers"}
-    assert f["cpu_ms_per_sample_all"] == sum(f["cpu_ms_per_sample"].values())
+    assert f["cpu_ms_per_sample_all"] == pytest.approx(sum(f["cpu_ms_per_sample"].values()), rel=1e-12)
 
 
 def test_the_benchmark_sets_the_graph_against_its_pattern():
