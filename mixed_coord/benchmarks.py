@@ -442,8 +442,8 @@ def ratios(results: list[dict]) -> dict:
     for f in results:  # the graph against its message pattern with nodes that do nothing else
         if f.get("engine") != "ros-floor" or not f.get("samples_per_s"):
             continue
+        m, k = f["m"], f["robots_per_process"]
         for g in results:
-            m, k = f["m"], f["robots_per_process"]
             if (
                 g.get("engine") == "ros-lockstep"
                 and g.get("samples_per_s")

@@ -373,7 +373,7 @@ class GraphNode(Node):
     def _mark_run_cpu(self) -> None:
         """Note the process's CPU time as the run begins: ``cpu_run_s`` in the stats is what it used since."""
         if self._cpu_at_run is None:
-            self._cpu_at_run = _cpu_s()
+            self._cpu_at_run = process_cpu_s()
 
     def check_fault(self, k: int) -> None:
         """Fault injection (:data:`FAULT_ENV`): raise at sample ``k`` if this node is named for it."""
@@ -385,7 +385,7 @@ class GraphNode(Node):
         ru = resource.getrusage(resource.RUSAGE_SELF)  # every thread of the process, DDS's included
         cpu = {"cpu_user_s": ru.ru_utime, "cpu_sys_s": ru.ru_stime}
         if self._cpu_at_run is not None:
-            cpu["cpu_run_s"] = _cpu_s() - self._cpu_at_run
+            cpu["cpu_run_s"] = process_cpu_s() - self._cpu_at_run
         doc = {"node": self.get_name(), **stats, **self.clock.stats(), **cpu, "node_name": self.get_name()}
         print(STATS_PREFIX + json.dumps(doc, sort_keys=True), flush=True)
 
@@ -428,7 +428,8 @@ def run_nodes(specs, args=None) -> int:
         prof.dump_stats(str(Path(prof_dir) / f"{name}.prof"))
 
 
-def _cpu_s() -> float:
+def process_cpu_s() -> float:
+    """This process's CPU time, every thread's (DDS's included), user and system, s."""
     ru = resource.getrusage(resource.RUSAGE_SELF)
     return ru.ru_utime + ru.ru_stime
 

@@ -26,7 +26,6 @@ from __future__ import annotations
 
 import json
 import os
-import resource
 import subprocess
 import sys
 import tempfile
@@ -62,6 +61,7 @@ def _role(argv: list[str]) -> None:
     from rosgraph_msgs.msg import Clock
 
     from ..core.topics import CLOCK_TOPIC, RELAY_DONE_TOPIC, SAMPLE_RECORD_TOPIC, robot_topic
+    from .base import process_cpu_s
     from .qos import DATA, DATA_DEPTH, HISTORY, history
 
     m, steps, containers = (int(os.environ[f"MIXED_COORD_FLOOR_{v}"]) for v in ("M", "STEPS", "CONTAINERS"))
@@ -161,7 +161,7 @@ def _role(argv: list[str]) -> None:
         ):
             spin(50_000_000)
         time.sleep(1.0)  # the others' readers of the supervisor's writers, matched too
-        cpu0, t0 = _cpu_s(), time.monotonic()
+        cpu0, t0 = process_cpu_s(), time.monotonic()
         for k in range(steps + 1):
             clock.publish(_payload("clock", k))
             while records.get(k, 0) < m and time.monotonic() < deadline:
@@ -170,15 +170,15 @@ def _role(argv: list[str]) -> None:
                 break
         else:
             out["wall_s"] = time.monotonic() - t0
-        out["cpu_s"] = _cpu_s() - cpu0
+        out["cpu_s"] = process_cpu_s() - cpu0
         spin(200_000_000)  # the last relay_done and tracking errors
     else:
         cpu0 = None
         while not state["done"] and time.monotonic() < deadline:
             spin(100_000_000)
             if cpu0 is None:
-                cpu0 = _cpu_s()
-        out["cpu_s"] = _cpu_s() - (cpu0 or _cpu_s())
+                cpu0 = process_cpu_s()
+        out["cpu_s"] = process_cpu_s() - (cpu0 or process_cpu_s())
     out["counts"] = counts
     print(json.dumps(out), flush=True)
     time.sleep(0.5)  # reliable writers' last messages
@@ -187,11 +187,6 @@ def _role(argv: list[str]) -> None:
     # at 90 % CPU in destroy_node). Nothing is left behind: the transport is UDP only, no shared memory.
     sys.stdout.flush()
     os._exit(0)
-
-
-def _cpu_s() -> float:
-    ru = resource.getrusage(resource.RUSAGE_SELF)
-    return ru.ru_utime + ru.ru_stime
 
 
 def expected_counts(m: int, first_last: tuple[int, int] | None, role: str, steps: int) -> dict:
@@ -208,29 +203,24 @@ def expected_counts(m: int, first_last: tuple[int, int] | None, role: str, steps
 def floor_rate(
     m: int, robots_per_process: int, steps: int, timeout_s: float = 300.0, domain: int | None = None
 ) -> dict:
-    """One run of the pattern for m robots, K to a process, on ROS domain ``domain`` (default: a free one in
-    10..99), localhost only: samples/s, CPU per sample (ms) per role and in all, and whether every message of
-    every sample arrived (``complete``)."""
-    from ..commands.dds import add_discovery_profile
-    from .processes import pick_domain
+    """One run of the pattern for m robots, K to a process, in the environment a launch gives its nodes
+    (:func:`~mixed_coord.commands.dds.graph_env`: ROS domain ``domain``, default the caller's or a free one;
+    localhost-only discovery with the generated profile): samples/s, CPU per sample (ms) per role and in all,
+    and whether every message of every sample arrived (``complete``)."""
+    from types import SimpleNamespace
+
+    from ..commands.dds import add_discovery_profile, graph_env
 
     k = max(1, int(robots_per_process))
     groups = [(a, min(a + k - 1, m)) for a in range(1, m + 1, k)]
     with tempfile.TemporaryDirectory(prefix="mixed-coord-floor-") as tmp:
-        env = dict(os.environ)
-        for var in ("FASTRTPS_DEFAULT_PROFILES_FILE", "ROS_STATIC_PEERS", "ROS_LOCALHOST_ONLY"):
-            env.pop(var, None)
+        env = graph_env(SimpleNamespace(domain_id=domain, discovery_range=None))  # a launch's environment
         env.update(
-            ROS_DOMAIN_ID=str(pick_domain(os.getpid()) if domain is None else domain),
-            ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
-            RMW_IMPLEMENTATION="rmw_fastrtps_cpp",
-            PYTHONUNBUFFERED="1",
             MIXED_COORD_FLOOR_M=str(m),
             MIXED_COORD_FLOOR_STEPS=str(steps),
             MIXED_COORD_FLOOR_CONTAINERS=str(len(groups)),
             MIXED_COORD_FLOOR_TIMEOUT_S=str(timeout_s),
         )
-        env.setdefault("AMENT_PREFIX_PATH", sys.prefix)
         add_discovery_profile(env, Path(tmp), len(groups) + 2)
         roles = [["relay"], *(["container", str(a), str(b)] for a, b in groups), ["supervisor"]]
         procs = []
