@@ -48,15 +48,23 @@ def rodrigues(axis, angle):
 def interpolated(m0, m1, r):
     """The reference interpolation: translation linear, rotation R0 exp(r log(R0ᵀ R1))."""
     rel = m0[:3, :3].T @ m1[:3, :3]
-    angle = math.acos(max(-1.0, min(1.0, (np.trace(rel) - 1) / 2)))
+    # sin(angle) * axis from the skew part, cos(angle) from the trace: atan2 of the two keeps small angles
+    # (acos of the trace alone rounds every angle below ~1.5e-8 rad to 0)
+    v = np.array([rel[2, 1] - rel[1, 2], rel[0, 2] - rel[2, 0], rel[1, 0] - rel[0, 1]]) / 2
+    angle = math.atan2(np.linalg.norm(v), (np.trace(rel) - 1) / 2)
     out = np.eye(4)
     out[:3, 3] = m0[:3, 3] + r * (m1[:3, 3] - m0[:3, 3])
-    if angle < 1e-12:
+    if angle == 0.0:
         out[:3, :3] = m0[:3, :3]
         return out
-    axis = np.array([rel[2, 1] - rel[1, 2], rel[0, 2] - rel[2, 0], rel[1, 0] - rel[0, 1]]) / (2 * math.sin(angle))
-    out[:3, :3] = m0[:3, :3] @ rodrigues(axis, r * angle)
+    out[:3, :3] = m0[:3, :3] @ rodrigues(v / np.linalg.norm(v), r * angle)
     return out
+
+
+def test_the_reference_interpolation_keeps_rotations_too_small_for_acos():
+    """Half of a 2e-9 rad turn about z is 1e-9 rad: the reference itself, against the closed form."""
+    m = interpolated(matrix((0, 0, 0), quat((0, 0, 1), 0.0)), matrix((0, 0, 0), quat((0, 0, 1), 2e-9)), 0.5)
+    assert m[1, 0] == pytest.approx(1e-9, rel=1e-6) and m[0, 1] == pytest.approx(-1e-9, rel=1e-6)
 
 
 def as_matrix(lk):

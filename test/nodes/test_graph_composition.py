@@ -23,6 +23,7 @@ from graph_util import (
     wait_for_log,
     write_scenario,
 )
+from mixed_coord.core.topics import LOCKSTEP_WINDOW
 
 pytestmark = pytest.mark.ros
 
@@ -132,9 +133,11 @@ def test_node_failing_in_a_shared_process_is_named_and_the_others_stop(graph_env
     assert rc == 1, child.describe()
     g = s["graph"]
     assert g["status"] == "failed" and g["missing_nodes"] == ["robot_2"], g
-    # it fails measuring sample 120, right after sending its record of 119, which its writer, destroyed with
-    # it, may or may not have delivered
-    assert re.search(r"lock-step run stopped at sample 1(19|20) ", g["message"]), g["message"]
+    # it fails measuring sample 120, right after sending its records up to 119, which its writer, destroyed
+    # with it, may or may not have delivered; it measured 120 once /clock had reached 120 - LOCKSTEP_WINDOW,
+    # so the supervisor had every record before that and stops at the first record of robot_2 it lacks
+    stopped = re.search(r"lock-step run stopped at sample (\d+) ", g["message"])
+    assert stopped and 120 - LOCKSTEP_WINDOW <= int(stopped.group(1)) <= 120, g["message"]
     assert "robot_2 stopped answering" in g["message"]
     assert g["died"] == {"robot_2": 1} and "robot_2 (pid" in g["message"], g
     log = (out / "logs" / f"{g['nodes']['robot_2']['process']}.log").read_text()
