@@ -26,6 +26,8 @@
 PYTHON ?= python3
 VENV ?= .venv
 PYTEST_ARGS ?=
+# pytest-xdist workers of `make test` (0: one process); files are handed out whole, the ROS graph ones first
+PYTEST_JOBS ?= 2
 
 VENV_PY := $(VENV)/bin/python3
 PIP := $(VENV_PY) -m pip
@@ -83,7 +85,7 @@ lint: venv
 	$(VENV)/bin/ruff format --check .
 
 test: venv lint
-	$(VENV_PY) -m pytest $(PYTEST_ARGS)
+	$(VENV_PY) -m pytest -n $(PYTEST_JOBS) --dist loadfile --no-loadscope-reorder $(PYTEST_ARGS)
 
 run: venv
 	$(VENV)/bin/mixed-coord study paper --out study-paper --jobs 2

@@ -60,9 +60,11 @@ setup(
     ],
     extras_require={
         # foxglove-sdk and websockets (the tests' Foxglove WebSocket client) so the suite tests the live view
-        # dask[distributed] for the cluster tests; ruff pinned so that `make lint` judges every tree alike
+        # dask[distributed] for the cluster tests; pytest-xdist runs the suite's files on two workers (make test);
+        # ruff pinned so that `make lint` judges every tree alike
         "test": [
             "pytest",
+            "pytest-xdist",
             "hypothesis",
             "matplotlib",
             "numba",

@@ -17,6 +17,16 @@ settings.register_profile("explore", derandomize=False)
 settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "ci"))
 
 
+def pytest_collection_modifyitems(items):
+    """The modules that start ROS graphs first, the others after them, each in its own order.
+
+    ``make test`` runs the files on two pytest-xdist workers (``--dist loadfile``, a file's tests on one
+    worker, so a module's fixtures run once): handing out the long graph files first and the short
+    in-process ones last keeps both workers busy to the end.
+    """
+    items.sort(key=lambda item: item.get_closest_marker("ros") is None)
+
+
 @pytest.fixture(scope="session")
 def ros_env():
     """Environment variables for child processes that join a private ROS graph.
@@ -24,13 +34,15 @@ def ros_env():
     Returns
     -------
     dict of str to str
-        A copy of ``os.environ`` with ``ROS_DOMAIN_ID`` in 100..200, derived
-        from this pytest process's pid so that concurrent test runs on one
-        machine do not see each other, and discovery limited to this machine
-        (``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``, Jazzy).
+        A copy of ``os.environ`` with a ``ROS_DOMAIN_ID`` of this run's own
+        (:func:`rosutil.private_domain`), so that concurrent test runs and
+        xdist workers on one machine do not see each other, and discovery
+        limited to this machine (``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``, Jazzy).
     """
+    from rosutil import private_domain
+
     env = dict(os.environ)
-    env["ROS_DOMAIN_ID"] = str(100 + os.getpid() % 101)
+    env["ROS_DOMAIN_ID"] = str(private_domain())
     env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     # Jazzy deprecates ROS_LOCALHOST_ONLY in favour of the range above, and
     # static peers would widen discovery again.

@@ -7,15 +7,39 @@ used by the child scripts to pass messages through JSON.
 """
 
 import array
+import itertools
 import os
 import signal
 import subprocess
 import sys
 import tempfile
 import time
+import zlib
 from pathlib import Path
 
 TEST_DIR = Path(__file__).resolve().parent
+
+#: the ROS domains the tests use: 100..200 (Fast DDS takes 0..232; 0, the default, and its neighbours stay free)
+DOMAINS = range(100, 201)
+_domains_taken = itertools.count()
+
+
+def private_domain() -> int:
+    """A ROS_DOMAIN_ID for one graph of this test run, not one another graph of the run is using.
+
+    A killed node's participant can linger in discovery for a while, so every graph gets a domain of its
+    own. Under pytest-xdist (``make test`` runs two workers) each worker draws from its own share of
+    ``DOMAINS``, in turn; a test run of its own (no xdist) draws from all of them. Where in its share a
+    run starts comes from the run's id (xdist) or the pid, so that two test runs on one machine are
+    unlikely to meet in one domain.
+    """
+    workers = int(os.environ.get("PYTEST_XDIST_WORKER_COUNT", "1"))
+    worker = os.environ.get("PYTEST_XDIST_WORKER", "gw0")
+    index = int(worker[2:]) if worker[2:].isdigit() else 0
+    span = len(DOMAINS) // workers
+    run = os.environ.get("PYTEST_XDIST_TESTRUNUID")
+    start = zlib.crc32(run.encode()) if run else os.getpid()
+    return DOMAINS[index * span + (start + next(_domains_taken)) % span]
 
 
 class ChildProcess:

@@ -10,7 +10,6 @@ own. Every wait is bounded; the launch child is stopped by its pid, and the brid
 
 import json
 import math
-import os
 import sys
 import time
 from types import SimpleNamespace
@@ -20,7 +19,7 @@ import pytest
 from foxglove_client import SUBPROTOCOLS, FoxgloveClient, assert_tf_and_markers
 from graph_util import assert_no_node_left, pid_alive, start_launch, write_scenario
 from mixed_coord.core import topics as tp
-from rosutil import ChildProcess, wait_until
+from rosutil import ChildProcess, private_domain, wait_until
 
 pytestmark = pytest.mark.ros
 
@@ -49,8 +48,7 @@ def _enough(c: FoxgloveClient) -> bool:
 
 @pytest.fixture(scope="module")
 def live_run(ros_env, tmp_path_factory):
-    env = dict(ros_env)
-    env["ROS_DOMAIN_ID"] = str(100 + (os.getpid() + 53) % 101)
+    env = dict(ros_env, ROS_DOMAIN_ID=str(private_domain()))
     tmp = tmp_path_factory.mktemp("live")
     sc = write_scenario(tmp / "in.yaml", {"time.steps": STEPS, "perturbations": []})
     out = tmp / "run"

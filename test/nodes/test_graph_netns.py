@@ -20,6 +20,7 @@ import pytest
 
 from graph_util import LaunchChild, assert_equals_simulate, read_json, write_scenario
 from netns_lab import ADDRESSES, NetnsError, NetnsLab
+from rosutil import private_domain
 
 pytestmark = pytest.mark.ros
 
@@ -92,7 +93,7 @@ def _check_profile(path, address):
 
 def test_lockstep_over_three_machines_equals_simulate(lab, ros_env, tmp_path):
     scenario = write_scenario(tmp_path / "input.yaml", SCENARIO)
-    env = _env(ros_env, 100 + (int(ros_env["ROS_DOMAIN_ID"]) - 100 + 47) % 101)
+    env = _env(ros_env, private_domain())
     before = {m: lab.link_bytes(m) for m in PARTS}
     peers = ",".join(ADDRESSES.values())
     done = _run_parts(lab, tmp_path, env, scenario, "--domain-id", env["ROS_DOMAIN_ID"], "--peers", peers)
@@ -116,7 +117,7 @@ def test_realtime_over_three_machines_with_a_discovery_server(lab, ros_env, tmp_
     from mixed_coord.bag.reader import open_bag
 
     scenario = write_scenario(tmp_path / "input.yaml", dict(SCENARIO, **{"time.steps": 300}))
-    env = _env(ros_env, 100 + (int(ros_env["ROS_DOMAIN_ID"]) - 100 + 59) % 101)
+    env = _env(ros_env, private_domain())
     server = ADDRESSES["a"]
     done = _run_parts(
         lab,
@@ -157,7 +158,7 @@ def test_realtime_over_three_machines_with_a_discovery_server(lab, ros_env, tmp_
 
 def test_node_past_the_clock_bound_refuses_to_start(lab, ros_env, tmp_path):
     scenario = write_scenario(tmp_path / "input.yaml", dict(SCENARIO, **{"time.steps": 300}))
-    env = _env(ros_env, 100 + (int(ros_env["ROS_DOMAIN_ID"]) - 100 + 71) % 101)
+    env = _env(ros_env, private_domain())
     params = tmp_path / "skew.yaml"
     # fault injection: robot 3's machine's clock 50 ms ahead (a parameter of robot 3's node only)
     params.write_text("/robot_3/robot_3:\n  ros__parameters:\n    fault_clock_offset_s: 0.05\n")
