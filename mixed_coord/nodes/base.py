@@ -349,6 +349,11 @@ class GraphNode(Node):
         self._set_start(start)
         return start
 
+    def stopped_status(self) -> int:
+        """The exit status of a node stopped by a shutdown in the middle of a step (:mod:`.loop`): 0 after the
+        end of run, else 130, as :meth:`wait_finished` gives."""
+        return EXIT_OK if self.finished else EXIT_INTERRUPTED
+
     def wait_finished(self):
         """After its last sample (``yield from`` it): wait (bounded by timeout_s) for the supervisor's end of
         run; the exit status."""

@@ -29,6 +29,10 @@ messages on each topic is kept.
 A node whose step machine or callback raises fails alone: the hub logs the
 error with the node's name, gives it exit status 1, destroys it (its
 endpoints leave the graph, as a dead process's do) and drives the others on.
+Once the context is shut down (rclpy's signal thread does that on SIGINT or
+SIGTERM, at any moment of a step) a publish or take raises; a node that
+raises then has been stopped, not failed: it ends with its
+``stopped_status()`` (130 where it has none).
 """
 
 from __future__ import annotations
@@ -266,6 +270,19 @@ class Hub:
             self._fail(m, "")
 
     def _fail(self, m: _Member, where: str) -> None:
+        if not self.context.ok():
+            # rclpy's signal thread shut the context down (SIGINT, SIGTERM) while the node ran, and a publish or
+            # take on it raised: that is the node's stop, not a failure
+            err = sys.exc_info()[1]
+            where = f" {where}" if where else ""
+            print(f"node {m.name} stopped by the shutdown{where} ({err!r})", file=sys.stderr, flush=True)
+            try:
+                m.gen.close()
+            except Exception:
+                pass
+            stopped = getattr(m.node, "stopped_status", None)
+            self._finish(m, stopped() if callable(stopped) else EXIT_INTERRUPTED)
+            return
         text = traceback.format_exc()
         print(f"error: node {m.name} failed{' ' + where if where else ''}:\n{text}", file=sys.stderr, flush=True)
         try:

@@ -520,6 +520,12 @@ class PlantNode(Node):
         doc = {"node": self.get_name(), **self.stats(), "cpu_user_s": ru.ru_utime, "cpu_sys_s": ru.ru_stime}
         print(STATS_PREFIX + json.dumps(doc, sort_keys=True), flush=True)
 
+    @staticmethod
+    def stopped_status() -> int:
+        """A plant runs until it is stopped: stopped in the middle of a step (:mod:`.loop`), it ends as
+        :meth:`steps` does on a stop, with 0."""
+        return EXIT_OK
+
     def steps(self):
         """The node's step machine (:mod:`~mixed_coord.nodes.loop`): commands are handled as they arrive;
         in real time odom is published every 1 / odom_rate_hz (and, with pose_latency_s, what is due is

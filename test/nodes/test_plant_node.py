@@ -44,26 +44,6 @@ def scenario(tmp_path):
     return write_scenario(tmp_path / "scenario.yaml", OVERRIDES)
 
 
-@pytest.fixture
-def rclpy_ctx(graph_env, monkeypatch):
-    """A private rclpy context in this process on the test's domain (what an outside controller would be)."""
-    import rclpy
-    from rclpy.context import Context
-    from rclpy.signals import SignalHandlerOptions
-
-    for key in ("ROS_AUTOMATIC_DISCOVERY_RANGE", "RMW_IMPLEMENTATION", "AMENT_PREFIX_PATH"):
-        monkeypatch.setenv(key, graph_env[key])
-    monkeypatch.setenv("ROS_DOMAIN_ID", graph_env["ROS_DOMAIN_ID"])
-    monkeypatch.delenv("ROS_LOCALHOST_ONLY", raising=False)
-    monkeypatch.delenv("ROS_STATIC_PEERS", raising=False)
-    ctx = Context()
-    rclpy.init(context=ctx, domain_id=int(graph_env["ROS_DOMAIN_ID"]), signal_handler_options=SignalHandlerOptions.NO)
-    try:
-        yield ctx
-    finally:
-        rclpy.try_shutdown(context=ctx)
-
-
 def start_plant(env, scenario, robot, *params):
     argv = [
         sys.executable,
