@@ -36,10 +36,10 @@ def private_domain() -> int:
     workers = int(os.environ.get("PYTEST_XDIST_WORKER_COUNT", "1"))
     worker = os.environ.get("PYTEST_XDIST_WORKER", "gw0")
     index = int(worker[2:]) if worker[2:].isdigit() else 0
-    span = len(DOMAINS) // workers
+    span = max(1, len(DOMAINS) // workers)  # more workers than domains (-n 128): shares of one, reused
     run = os.environ.get("PYTEST_XDIST_TESTRUNUID")
     start = zlib.crc32(run.encode()) if run else os.getpid()
-    return DOMAINS[index * span + (start + next(_domains_taken)) % span]
+    return DOMAINS[(index * span + (start + next(_domains_taken)) % span) % len(DOMAINS)]
 
 
 class ChildProcess:
