@@ -17,6 +17,26 @@ settings.register_profile("explore", derandomize=False)
 settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "ci"))
 
 
+def _import_the_package() -> None:
+    """Every module of mixed_coord, imported before any test runs.
+
+    Hypothesis draws a few of its examples from the constants of the project's modules that the process
+    has imported so far (test files aside), so which examples a derandomized test draws would depend on
+    which files ran before it in the same process: under pytest-xdist, on how the files were shared out.
+    With every module imported first, one pytest process and each xdist worker draw the same examples.
+    """
+    import importlib
+    import pkgutil
+
+    import mixed_coord
+
+    for module in pkgutil.walk_packages(mixed_coord.__path__, "mixed_coord."):
+        importlib.import_module(module.name)
+
+
+_import_the_package()
+
+
 def pytest_collection_modifyitems(items):
     """The modules that start ROS graphs first, the others after them, each in its own order.
 

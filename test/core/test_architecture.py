@@ -221,3 +221,13 @@ def test_every_registry_is_filled():
     assert "platoon" in FORMATIONS and "triangle" in FORMATIONS
     assert COUPLINGS.names() == ["consensus", "consensus-saturated", "paper"]
     assert TOPOLOGIES.names() == ["complete", "cross-pairs", "none", "pairs", "path", "ring", "star"]
+
+
+def test_every_module_of_the_package_is_imported_before_any_test():
+    """test/conftest.py imports the whole package first: Hypothesis draws some examples from the constants of
+    the modules a process has imported, so without it a derandomized test's examples would depend on which
+    files an xdist worker ran before it."""
+    import pkgutil
+
+    names = {m.name for m in pkgutil.walk_packages(mixed_coord.__path__, "mixed_coord.")}
+    assert len(names) > 100 and names <= set(sys.modules), sorted(names - set(sys.modules))
