@@ -22,7 +22,10 @@ from rosutil import ChildProcess, wait_until
 
 pytestmark = pytest.mark.ros
 
-STEPS = 1200
+# 20 s of run: the restarted node (a Python start-up, then discovery) must join more than 100 samples before
+# the end, which took longer than the 8.5 s a 1200-sample run leaves beside three busy loops and the suite's
+# other xdist worker on two cores
+STEPS = 2000
 KILL_AT, RESTART_AT = 150, 250
 EXIT_INCOMPLETE = 3
 
