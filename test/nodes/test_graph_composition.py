@@ -29,6 +29,8 @@ pytestmark = pytest.mark.ros
 
 STEPS = 300
 M = 5
+#: real time: the most samples of a failed or killed robot's records that may go down with its writer (0.5 s)
+LOST_MAX = 50
 FLEET = {
     "robots.types": "o-u-u-o-u",
     "communication.topology": "ring",
@@ -202,8 +204,9 @@ def test_realtime_node_failing_in_a_shared_process_leaves_the_others_running(gra
     g = s["graph"]
     assert list(g["gaps"]) == ["2"], g["gaps"]  # the others kept ticking: not one of their samples is missing
     ((a, b),) = g["gaps"]["2"]
-    # from the sample it failed at (or the one before: its last record may go down with its writer)
-    assert a in (fault_at - 1, fault_at) and b == steps, g["gaps"]
+    # from the sample it failed at, or earlier: records it published that its writer had not delivered yet go
+    # down with it, a sample or two on a quiet machine, 17 once on a loaded one (the bound here: 0.5 s of samples)
+    assert fault_at - LOST_MAX <= a <= fault_at and b == steps, g["gaps"]
     assert g["died"] == {"robot_2": 1}, g
     for i in (1, 3, 4, 5):
         assert g["nodes"][f"robot_{i}"]["returncode"] == 0 and g["nodes"][f"robot_{i}"]["stats"]["samples"] == steps + 1
