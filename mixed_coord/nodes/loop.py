@@ -270,26 +270,21 @@ class Hub:
             self._fail(m, "")
 
     def _fail(self, m: _Member, where: str) -> None:
-        if not self.context.ok():
+        where = f" {where}" if where else ""
+        if self.context.ok():
+            print(f"error: node {m.name} failed{where}:\n{traceback.format_exc()}", file=sys.stderr, flush=True)
+            status = EXIT_FAILED
+        else:
             # rclpy's signal thread shut the context down (SIGINT, SIGTERM) while the node ran, and a publish or
             # take on it raised: that is the node's stop, not a failure
-            err = sys.exc_info()[1]
-            where = f" {where}" if where else ""
-            print(f"node {m.name} stopped by the shutdown{where} ({err!r})", file=sys.stderr, flush=True)
-            try:
-                m.gen.close()
-            except Exception:
-                pass
+            print(f"node {m.name} stopped by the shutdown{where} ({sys.exc_info()[1]!r})", file=sys.stderr, flush=True)
             stopped = getattr(m.node, "stopped_status", None)
-            self._finish(m, stopped() if callable(stopped) else EXIT_INTERRUPTED)
-            return
-        text = traceback.format_exc()
-        print(f"error: node {m.name} failed{' ' + where if where else ''}:\n{text}", file=sys.stderr, flush=True)
+            status = stopped() if stopped else EXIT_INTERRUPTED
         try:
             m.gen.close()
         except Exception:
             pass
-        self._finish(m, EXIT_FAILED)
+        self._finish(m, status)
 
     def _finish(self, m: _Member, status: int) -> None:
         if m.status is not None:

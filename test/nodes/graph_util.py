@@ -14,6 +14,10 @@ import numpy as np
 
 from rosutil import ChildProcess, wait_until
 
+#: real time: how many samples of a failed or killed robot's records may go down with its writer, published but
+#: not delivered yet (0.5 s at Ts = 0.01 s; a sample or two on a quiet machine, 17 seen on a loaded one)
+LOST_MAX = 50
+
 
 def write_scenario(path: Path, overrides: dict) -> Path:
     """The paper scenario with ``overrides`` (dotted fields), fully resolved, as YAML at ``path``."""

@@ -14,6 +14,7 @@ import time
 import pytest
 
 from graph_util import (
+    LOST_MAX,
     assert_equals_simulate,
     assert_no_node_left,
     graph_nodes,
@@ -29,8 +30,6 @@ pytestmark = pytest.mark.ros
 
 STEPS = 300
 M = 5
-#: real time: the most samples of a failed or killed robot's records that may go down with its writer (0.5 s)
-LOST_MAX = 50
 FLEET = {
     "robots.types": "o-u-u-o-u",
     "communication.topology": "ring",
@@ -204,8 +203,7 @@ def test_realtime_node_failing_in_a_shared_process_leaves_the_others_running(gra
     g = s["graph"]
     assert list(g["gaps"]) == ["2"], g["gaps"]  # the others kept ticking: not one of their samples is missing
     ((a, b),) = g["gaps"]["2"]
-    # from the sample it failed at, or earlier: records it published that its writer had not delivered yet go
-    # down with it, a sample or two on a quiet machine, 17 once on a loaded one (the bound here: 0.5 s of samples)
+    # from the sample it failed at, or up to LOST_MAX earlier: records its writer had not delivered go down with it
     assert fault_at - LOST_MAX <= a <= fault_at and b == steps, g["gaps"]
     assert g["died"] == {"robot_2": 1}, g
     for i in (1, 3, 4, 5):

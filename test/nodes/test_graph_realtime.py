@@ -17,7 +17,7 @@ import time
 import numpy as np
 import pytest
 
-from graph_util import assert_no_node_left, graph_nodes, read_json, run_launch, start_launch, write_scenario
+from graph_util import LOST_MAX, assert_no_node_left, graph_nodes, read_json, run_launch, start_launch, write_scenario
 from rosutil import ChildProcess, wait_until
 
 pytestmark = pytest.mark.ros
@@ -79,9 +79,9 @@ def test_killed_robot_leaves_a_gap_and_rejoins(graph_env, tmp_path):
     gaps = s["graph"]["gaps"]
     assert list(gaps) == ["2"], gaps  # the others kept ticking: not one of their samples is missing
     ((a, b),) = gaps["2"]
-    # robot 2 is missing from the kill (or up to 0.5 s before it: records its writer had not delivered yet die
-    # with the process) until the restarted process (a Python start-up) joins the run
-    assert KILL_AT - 50 <= a <= KILL_AT + 15 and RESTART_AT <= b < STEPS - 100, gaps["2"]
+    # robot 2 is missing from the kill (or up to LOST_MAX samples before it: records its writer had not
+    # delivered die with the process) until the restarted process (a Python start-up) joins the run
+    assert KILL_AT - LOST_MAX <= a <= KILL_AT + 15 and RESTART_AT <= b < STEPS - 100, gaps["2"]
     # it rejoined at the sample it found when it came up, from its reference pose, and ran to the end; what
     # it published from then on reached the recorder (transient local), so the gap ends where it joined
     assert stats["joined_at"] == b + 1 and stats["samples"] == STEPS + 1, (stats, gaps["2"])
