@@ -46,6 +46,29 @@ from ..core.topics import SUPERVISOR_NODE
 from .messages import stamp, stamp_ns
 from .qos import DATA, LATCHED, LATCHED_READER, delivered
 
+#: readings of a clock pair taken for one offset; the tightest is kept
+PAIR_TRIES = 5
+#: a pair read within this long is tight enough to stop trying (ns)
+PAIR_TIGHT_NS = 20_000
+
+
+def offset_from_monotonic_ns(read_ns=time.time_ns, tries: int = PAIR_TRIES) -> int:
+    """``read_ns()`` minus CLOCK_MONOTONIC, in ns, from the tightest of up to ``tries`` readings of ``read_ns``
+    bracketed by two of the monotonic clock (the midpoint of the bracket against the reading). One unbracketed
+    pair of readings puts whatever ran between them into the offset: a process preempted there (a loaded
+    machine) would be off by the preemption for the rest of the run, in every tick it maps."""
+    best = None
+    for _ in range(max(1, tries)):
+        m0 = time.monotonic_ns()
+        r = read_ns()
+        m1 = time.monotonic_ns()
+        if best is None or m1 - m0 < best[0]:
+            best = (m1 - m0, r - (m0 + (m1 - m0) // 2))
+        if m1 - m0 <= PAIR_TIGHT_NS:
+            break
+    return best[1]
+
+
 CLOCK_REQUEST_TOPIC = "/clock_sync/request"
 CLOCK_REPLY_TOPIC = "/clock_sync/reply"
 DIAGNOSTICS_TOPIC = "/diagnostics"
@@ -112,11 +135,11 @@ class ClockSync:
 
     def to_monotonic(self, system_ns: int) -> int:
         """The CLOCK_MONOTONIC time of this machine at which its system clock reads ``system_ns``."""
-        return int(system_ns) - (self.now_ns() - time.monotonic_ns())
+        return int(system_ns) - offset_from_monotonic_ns(self.now_ns)
 
     def to_system(self, monotonic_ns: int) -> int:
         """The system clock's reading at this machine's CLOCK_MONOTONIC time ``monotonic_ns``."""
-        return int(monotonic_ns) + (self.now_ns() - time.monotonic_ns())
+        return int(monotonic_ns) + offset_from_monotonic_ns(self.now_ns)
 
     @property
     def tolerance_ns(self) -> int:

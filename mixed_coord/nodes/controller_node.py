@@ -35,7 +35,8 @@ so the bag's odometry names them and /tf links a driver's odometry frame F to
 
 Stamps are honoured. Real time: tick k is at t_k on the node's clock (the
 graph's start instant on CLOCK_MONOTONIC moved onto ROS time once, at the
-start); the pose used is the newest one stamped no later than t_k,
+first tick; its final counters print sample 0's tick on that clock as
+``tick0_ros_ns``); the pose used is the newest one stamped no later than t_k,
 extrapolated over t_k − stamp with its body twist by the exact ZOH step
 (``extrapolate``). A pose older than ``pose_timeout_s`` is lost localisation:
 the controller commands zero, says so on ``/diagnostics``
@@ -69,6 +70,7 @@ from ..core.step import advance
 from ..core.tfbuffer import BUFFER_S, LOOKUP_FAILURES, REFUSALS, TFBuffer, TransformError
 from ..core.topics import TF_TOPIC, WORLD_FRAME, sample_of_ns, sample_time_ns
 from .base import BadParameter, run_node
+from .clocksync import offset_from_monotonic_ns
 from .messages import Odometry, TFMessage, TwistStamped
 from .qos import DATA, HISTORY, POSES_REALTIME, VIEW, latched
 from .robot_node import RobotNode, _positive
@@ -376,7 +378,7 @@ class ControllerNode(RobotNode):
 
     def _tick_ros_ns(self, k: int) -> int:
         if self._ros_offset_ns is None:
-            self._ros_offset_ns = self.get_clock().now().nanoseconds - time.monotonic_ns()
+            self._ros_offset_ns = offset_from_monotonic_ns(lambda: self.get_clock().now().nanoseconds)
         return self.ticker.deadline_ns(k) + self._ros_offset_ns
 
     def _observe(self, k: int) -> None:
@@ -496,6 +498,7 @@ class ControllerNode(RobotNode):
                 "poses_refused": dict(self.pose_refused),
                 "lost_ticks": self.lost_ticks,
                 "lost_events": self.lost_events,
+                "tick0_ros_ns": None if self._ros_offset_ns is None else self._tick_ros_ns(0),
             }
         )
         if self.tf is not None:

@@ -116,6 +116,7 @@ from ..core.topics import (
     sample_time_ns,
 )
 from .base import EXIT_OK, BadParameter, cached_scenario, node_options, run_node
+from .clocksync import offset_from_monotonic_ns
 from .loop import WaitLoop
 from .messages import StepDone
 from .plant_parts import _copy_odom, _floats, _same, parse_twist  # noqa: E402
@@ -361,7 +362,7 @@ class PlantNode(Node):
         # sample 0's instant on CLOCK_MONOTONIC, moved onto this node's clock
         mono = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
         if self.start_ros_ns is None:
-            self.start_ros_ns = mono + (self.get_clock().now().nanoseconds - time.monotonic_ns())
+            self.start_ros_ns = mono + offset_from_monotonic_ns(lambda: self.get_clock().now().nanoseconds)
 
     def _push_lockstep(self, k: int) -> None:
         """Lock-step: a push active at sample k moves the robot by its velocity · Ts (as the in-process step)."""

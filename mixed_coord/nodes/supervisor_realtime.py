@@ -13,6 +13,7 @@ from ..core.topics import (
     RELAY_NODE,
     robot_node_name,
 )
+from .clocksync import offset_from_monotonic_ns
 from .samples import settled
 
 
@@ -32,7 +33,7 @@ class RealtimeSupervision:
             return False
         absent = [names[n] for n in names if n not in self.ready]
         start = self.announce_start(self.start_time_ns)
-        self.wall_start_ns = time.time_ns() - (time.monotonic_ns() - start)
+        self.wall_start_ns = start + offset_from_monotonic_ns()
         atomic_write_text(
             Path(self.status_path).with_name("graph_start.json"),
             json.dumps(

@@ -98,48 +98,128 @@ def _in_process_p_form(scenario_path):
     return summary_for(sc, simulate(sc))["p_form"]
 
 
+def _zoh(q, twist, h):
+    """Poses (n, 3) after holding the body twists (n, 3) for h (n,) seconds, integrated in closed form (the
+    test's own: the body displacement of a constant twist, rotated into the world)."""
+    u, s, r = twist.T
+    rh = r * h
+    small = np.abs(r) < 1e-12
+    r_ = np.where(small, 1.0, r)
+    sin_over = np.where(small, h, np.sin(rh) / r_)  # ∫ cos(r t) dt over [0, h]
+    vers_over = np.where(small, 0.0, 2.0 * np.sin(rh / 2) ** 2 / r_)  # ∫ sin(r t) dt
+    bx, by = u * sin_over - s * vers_over, u * vers_over + s * sin_over
+    c, sn = np.cos(q[:, 2]), np.sin(q[:, 2])
+    return np.stack([q[:, 0] + c * bx - sn * by, q[:, 1] + sn * bx + c * by, q[:, 2] + rh], axis=1)
+
+
+def _pose_residuals(q, tick_ns, states, timeout_s, window_ns=5_000_000_000, extrapolate=True):
+    """For each pose q[k] (x, y, θ) a controller recorded at its tick ``tick_ns[k]`` (the plants' clock): the
+    distance from the nearest pose it may have computed from the plant's exact states ``states`` (a list of
+    [stamp_ns, x, y, θ, held twist]): a state stamped s <= t_k (the newest it had received, whichever that
+    was), extrapolated over t_k - s under its held twist where 0 < t_k - s <= timeout_s, taken as it is where
+    older (lost localisation). NaN where no state lies in the window before the tick. (T,)"""
+    states = sorted(states, key=lambda row: row[0])
+    stamps = np.array([row[0] for row in states], dtype=np.int64)  # ns since 1970 need all 64 bits
+    values = np.array([row[1:] for row in states], dtype=float)
+    out = np.full(len(q), np.nan)
+    for k, (pose, t) in enumerate(zip(q, tick_ns)):
+        lo, hi = np.searchsorted(stamps, t - window_ns), np.searchsorted(stamps, t, side="right")
+        if lo == hi:
+            continue
+        age = (int(t) - stamps[lo:hi]) / 1e9
+        near = values[lo:hi, :3].copy()
+        ext = extrapolate & (age > 0) & (age <= timeout_s)
+        near[ext] = _zoh(near[ext], values[lo:hi][ext, 3:6], age[ext])
+        dth = np.remainder(pose[2] - near[:, 2] + np.pi, 2 * np.pi) - np.pi
+        out[k] = np.sqrt((pose[0] - near[:, 0]) ** 2 + (pose[1] - near[:, 1]) ** 2 + dth**2).min()
+    return out
+
+
 @pytest.mark.parametrize("latency_s", [0.0, 0.02])
 def test_realtime_controllers_driving_plants_keep_the_formation(graph_env, tmp_path, latency_s):
     """Controllers at 100 Hz (Ts = 0.01 s), plants publishing odometry at 50 Hz (not aligned with the
-    ticks; with 20 ms of latency on every pose) keep the formation: every sample of every robot, every
-    robot back in the 5 cm band at the end, P_T^form near the in-process run's.
+    ticks; with 20 ms of latency on every pose) keep the formation, judged by what does not depend on how the
+    machine schedules the processes:
 
-    On a quiet machine P_T^form is within ~1 % of the in-process run (docs/real-robots.md has the
-    figures); a loaded machine makes controllers miss ticks (each holds its command through them), which
-    costs formation accuracy, so the bound here is 50 %: what it catches is a controller that uses poses
-    at the wrong time or in the wrong frame, which moves P_T^form by far more."""
+    - every pose a controller used is its plant's exact state (recorded by an outside subscriber of
+      plant_state) extrapolated to the controller's tick under the twist the plant held, to 1e-12: the
+      right time (the ticks on the plants' clock from sample 0's as the controller reports it, which is the
+      supervisor's announced start), the right frame, the right extrapolation; shifting the ticks by half a
+      sample, or not extrapolating, misses by far more;
+    - every sample of every robot is in the record, and after the drive-away (1 m) the whole fleet is back in
+      the 5 cm band (for ten samples running at least: a quiet machine keeps it to the end, ~6 s; a machine
+      that stalls both cores 0.8 s in every 3 s for 30 samples and more between the stalls).
+
+    P_T^form itself is not bounded here: on a quiet machine it is within ~1 % of the in-process run
+    (docs/real-robots.md), but a machine that stalls the processes (other loads, a shared VM's steal) lets
+    every robot drive its held command through the stall, which costs formation accuracy as it would on real
+    robots (+59 % once on a loaded CI machine, +89 % with both cores taken 0.8 s in every 3 s)."""
+    from mixed_coord.sim.result import Result
+
+    steps, ts_ns, timeout_s = 2000, 10_000_000, 0.5
     scenario = write_scenario(
         tmp_path / "in.yaml",
         {
-            "time.steps": 2000,
+            "time.steps": steps,
             "perturbations": [
                 {"kind": "drive-away", "robot": 2, "start_step": 500, "stop_step": 700, "twist": [0.5, 0.0, 0.0]}
             ],
         },
     )
-    rc, summary, child = run_launch(
-        tmp_path / "run",
-        graph_env,
-        scenario,
-        "--split",
-        "--mode",
-        "realtime",
-        "--odom-rate",
-        50,
-        "--pose-latency",
-        latency_s,
-        timeout_s=200,
-    )
-    assert rc == 0, child.describe()
+    with start_python("nodes/state_recorder.py", 300, 4, env=graph_env, name="states") as rec:
+        assert wait_until(lambda: "READY" in rec.stdout() or rec.proc.poll() is not None, 30), rec.describe()
+        rc, summary, child = run_launch(
+            tmp_path / "run",
+            graph_env,
+            scenario,
+            "--split",
+            "--mode",
+            "realtime",
+            "--odom-rate",
+            50,
+            "--pose-latency",
+            latency_s,
+            "--pose-timeout",
+            timeout_s,
+            "--start-delay",
+            3,
+            timeout_s=200,
+        )
+        assert rc == 0, child.describe()
+        rec.proc.send_signal(signal.SIGINT)
+        assert wait_until(lambda: rec.proc.poll() is not None, 30), rec.describe()
+        lines = [line for line in rec.stdout().splitlines() if line.startswith("{")]
+        assert lines, rec.describe()
+    states = {int(i): v for i, v in json.loads(lines[-1]).items()}
+    assert summary["graph"]["complete_samples"] == steps + 1
     want = _in_process_p_form(tmp_path / "run" / "scenario.yaml")
-    got = summary["p_form"]
-    assert abs(got - want) <= 0.50 * want, (got, want)
-    assert summary["graph"]["complete_samples"] == 2001
-    from mixed_coord.sim.result import Result
+    print(f"P_T^form {summary['p_form']:.6g} m, in process {want:.6g} m ({summary['p_form'] / want - 1:+.1%})")
 
     r = Result.load(tmp_path / "run" / "result.npz")
-    last = np.hypot(r.e[-200:, :, 0], r.e[-200:, :, 1])
-    assert np.nanmax(last) < 0.05, np.nanmax(last, axis=0)
+    start = read_json(tmp_path / "run" / "graph_start.json")["start_time_system_ns"]
+    g = summary["graph"]["nodes"]
+    for i in range(1, 5):
+        tick0 = g[f"robot_{i}"]["stats"]["tick0_ros_ns"]
+        assert abs(tick0 - start) < 1_000_000, (i, tick0 - start)  # one machine: the announced start, to rounding
+        ticks = tick0 + np.arange(steps + 1, dtype=np.int64) * ts_ns
+        q = r.q[:, i - 1]
+        res = _pose_residuals(q, ticks, states[i], timeout_s)
+        # the recorder matched the plant before sample 0 (the start is 3 s after the launch), or on a loaded
+        # machine soon after: from a second past its first state on, whatever the controller used, it has it
+        first = min(row[0] for row in states[i])
+        checked = np.flatnonzero(ticks >= first + 1_000_000_000)
+        assert len(checked) and checked[0] < 300 and np.isfinite(res[checked]).all(), (i, checked[:1])
+        assert res[checked].max() < 1e-12, (i, res[checked].max(), int(checked[np.argmax(res[checked])]))
+        # the check resolves the time and the extrapolation: half a sample off, or the states unextrapolated,
+        # and most poses are micrometres off at least
+        shifted = _pose_residuals(q[checked], ticks[checked] + ts_ns // 2, states[i], timeout_s)
+        held = _pose_residuals(q[checked], ticks[checked], states[i], timeout_s, extrapolate=False)
+        assert np.nanmedian(shifted) > 1e-6 and np.median(held) > 1e-6, (i, np.nanmedian(shifted), np.median(held))
+
+    err = np.nanmax(np.hypot(r.e[:, :, 0], r.e[:, :, 1]), axis=1)  # the fleet's largest position error
+    inside = np.concatenate([[0], (err[700:] < 0.05).astype(int), [0]])
+    edges = np.flatnonzero(np.diff(inside))
+    assert (edges[1::2] - edges[::2]).max(initial=0) >= 10, err[700:].min()
     for i in range(1, 5):
         st = _stats(tmp_path / "run", f"plant_{i}")
         assert st["odom_published"] > 0 and sum(st["commands_refused"].values()) == 0
@@ -178,6 +258,8 @@ def test_controllers_drive_outside_robots_through_lost_and_bad_poses(graph_env, 
             "fleet_x",
             "--pose-timeout",
             timeout_s,
+            "--start-delay",
+            3,
             timeout_s=200,
         )
         assert rc == 0, child.describe()

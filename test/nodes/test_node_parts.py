@@ -371,3 +371,31 @@ def test_discovery_profile_only_under_localhost_fastdds(tmp_path):
         e.pop("FASTRTPS_DEFAULT_PROFILES_FILE", None) if "FASTRTPS_DEFAULT_PROFILES_FILE" not in other else None
         before = dict(e)
         assert add_discovery_profile(e, tmp_path / "x", 66) is None and e == before
+
+
+def test_clock_offset_is_not_moved_by_a_stall_between_the_readings():
+    """A reading of the clock that stalls (a process preempted between it and the monotonic clock's reading)
+    moves an unbracketed offset by the stall; the bracketed one keeps the tightest of its readings and agrees
+    with an undisturbed measurement to well under the stall."""
+    import time
+
+    from mixed_coord.nodes.clocksync import offset_from_monotonic_ns
+
+    stall_ns = 20_000_000
+    calls = []
+
+    def stalling_read():
+        r = time.time_ns()
+        if not calls:  # the first reading stalls after reading its clock, before the monotonic one
+            t = time.monotonic_ns()
+            while time.monotonic_ns() - t < stall_ns:
+                pass
+        calls.append(r)
+        return r
+
+    undisturbed = offset_from_monotonic_ns()
+    bracketed = offset_from_monotonic_ns(stalling_read)
+    calls.clear()
+    unbracketed = stalling_read() - time.monotonic_ns()  # one pair, as a plain difference reads it
+    assert abs(unbracketed - undisturbed) > stall_ns * 0.9
+    assert abs(bracketed - undisturbed) < stall_ns / 10, (bracketed - undisturbed, len(calls))
