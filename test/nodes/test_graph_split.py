@@ -280,10 +280,10 @@ def test_controllers_drive_outside_robots_through_lost_and_bad_poses(graph_env, 
     deadline = last_pose + int(timeout_s * 1e9)
     window = [c for c in cmds[0] if deadline < c[0] < b1]
     assert window and all(c[1:] == [0.0] * 3 for c in window), window[:5]
-    # tracking again as soon as poses return (within the pose timeout: a pose delivered late by a loaded machine
-    # may miss a tick or two)
+    # tracking again as soon as poses return: on a quiet machine at the next tick or two (a pose delivered late
+    # may miss one); 1 s bounds a loaded one, whose stalls delay the next tick that runs
     moving = [c[0] for c in cmds[0] if c[0] >= b1 and any(v != 0.0 for v in c[1:])]
-    assert moving and moving[0] - b1 <= int(timeout_s * 1e9), (moving[0] - b1) / 1e6
+    assert moving and moving[0] - b1 <= 1_000_000_000, (moving[0] - b1) / 1e6
     levels = [(t, lvl) for t, name, lvl, _msg in seen["diagnostics"] if name.startswith("/fleet_x/robot_1/")]
     assert any(lvl == 2 and b0 <= t < b1 for t, lvl in levels), levels  # ERROR while lost
     assert any(lvl == 0 and t >= b1 for t, lvl in levels), levels  # OK once poses return

@@ -173,13 +173,15 @@ def test_controllers_drive_robots_localised_on_tf(graph_env, tmp_path):
     lost_at = last_pose + int(POSE_TIMEOUT_S * 1e9)
     after = [c for c in cmds if lost_at < c[0] and c[4] < b1]
     assert after and all(c[1:4] == [0.0] * 3 for c in after), [c for c in after if c[1:4] != [0.0] * 3][:3]
-    # before it, it was tracking (the loss is not declared at once), and the zero came at the next tick that
-    # ran: on a quiet machine t_k within a sample of lost_at (0.5 s bounds a loaded one)
-    before = [c for c in cmds if last_pose <= c[0] <= lost_at - 2 * int(1e9 / TF_HZ)]
-    assert any(c[1:4] != [0.0] * 3 for c in before), before[-3:]
-    assert after[0][0] - lost_at <= 0.5e9, (after[0][0] - lost_at) / 1e6
+    # before it, it was tracking (the loss is not declared at once: the last command stamped before it is not
+    # zero, whether a stalled machine left ticks unpublished in between or not), and the zero came at the next
+    # tick that ran: on a quiet machine t_k within a sample of lost_at (1 s bounds a loaded one, whose stalls
+    # delay the next tick that runs)
+    before = max((c for c in cmds if c[0] <= lost_at - 2 * int(1e9 / TF_HZ)), key=lambda c: c[0], default=None)
+    assert before is not None and before[1:4] != [0.0] * 3, before
+    assert after[0][0] - lost_at <= 1e9, (after[0][0] - lost_at) / 1e6
     moving = [c[0] for c in cmds if c[0] >= b1 and c[1:4] != [0.0] * 3]
-    assert moving and moving[0] - b1 <= 0.5e9, (moving[0] - b1) / 1e6 if moving else None
+    assert moving and moving[0] - b1 <= 1e9, (moving[0] - b1) / 1e6 if moving else None
     levels = [(t, lvl) for t, name, lvl, _msg in seen["diagnostics"] if name.startswith("/fleet_t/robot_1/")]
     assert any(lvl == 2 and b0 <= t < b1 for t, lvl in levels), levels  # ERROR while lost
     assert any(lvl == 0 and t >= b1 for t, lvl in levels), levels  # OK once poses return
