@@ -8,6 +8,7 @@ SIGINT / SIGTERM before the end.
 from __future__ import annotations
 
 import contextvars
+import faulthandler
 import json
 import os
 import re
@@ -54,6 +55,10 @@ FAULT_ENV = "MIXED_COORD_FAULT"
 _BUILD = contextvars.ContextVar("mixed_coord_node_build", default=None)
 #: how often a process looks for parameter service requests to its nodes (s)
 _SERVICE_PERIOD_S = 0.05
+#: a process whose teardown (DDS entities, rclpy's shutdown, the interpreter's exit) has taken this long after
+#: its nodes ended writes every thread's stack to its log, once: where it hangs (the launcher stops it after
+#: END_GRACE_S, 10 s)
+TEARDOWN_DUMP_S = 8.0
 
 
 class InjectedFault(RuntimeError):
@@ -462,7 +467,17 @@ def _run_nodes(specs, args=None, holder=None) -> int:
         except ConfigError as exc:
             print(f"error: {exc}", file=sys.stderr, flush=True)
             return EXIT_BAD_INPUT
-        hub = make_hub(nodes[0].context, _SERVICE_PERIOD_S, _print_exit)
+        ended = []
+
+        def on_exit(node, status):
+            _print_exit(node, status)
+            ended.append(node)
+            if len(ended) == len(nodes):
+                # the last one: what is left is the teardown. Armed to the process's end; the watchdog is a C
+                # thread, so it runs while a DDS call holds the GIL
+                faulthandler.dump_traceback_later(TEARDOWN_DUMP_S, exit=False, file=sys.stderr)
+
+        hub = make_hub(nodes[0].context, _SERVICE_PERIOD_S, on_exit)
         results = hub.run(nodes)
         nodes = []  # the hub destroyed each node as it ended
         codes = set(results.values())

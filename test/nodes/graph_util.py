@@ -108,7 +108,8 @@ def assert_clean_exit(out: Path) -> None:
     for name, n in graph_nodes(out).items():
         if n["returncode"] != 0 or n["signals"]:
             try:
-                tail = Path(n["log"]).read_text(errors="replace").splitlines()[-8:]
+                # a process that needed signals may have written its threads' stacks (a teardown that hung)
+                tail = Path(n["log"]).read_text(errors="replace").splitlines()[-40 if n["signals"] else -8 :]
             except OSError:
                 tail = []
             bad[name] = {"returncode": n["returncode"], "signals": n["signals"], "log": tail}
