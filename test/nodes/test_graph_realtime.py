@@ -186,8 +186,14 @@ def test_realtime_delays_saved_as_a_trace_and_replayed(graph_env, tmp_path):
     d = np.asarray(tr["delays_s"])
     # real time on a shared machine skips and delays ticks under load: bounds that a loaded run also meets
     assert len(tr["links"]) == 12 and d.size > 12 * 100
-    # log times are the recorder's (a sender's sample may reach it late); the relay holds each for 30 ms
-    assert 0.025 <= np.median(d) <= 1.0 and d.min() >= 0.0, (d.min(), np.median(d))
+    # log times are the recorder's: the relay holds each for 30 ms, but a recorder stalled with the rest logs a
+    # sample and its delivery together once the stall ends (a delay near 0; 0.0195 s was the median once with both
+    # cores stalled 0.8 s in every 3 s), so the hold shows in the upper part of the distribution
+    assert np.percentile(d, 90) >= 0.025 and np.median(d) <= 1.0 and d.min() >= 0.0, (
+        d.min(),
+        np.median(d),
+        np.percentile(d, 90),
+    )
     trace = tmp_path / "trace.yaml"
     p = subprocess.run(
         [sys.executable, "-m", "mixed_coord.cli", "bag", "trace", str(out / "bag"), "--out", str(trace)],

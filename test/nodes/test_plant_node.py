@@ -347,7 +347,10 @@ def test_watchdog_stops_the_robot_when_commands_stop_and_a_command_resumes(graph
                 return any(twist_of(s) == (0.0, 0.0, 0.0) and stamp_ns(s) > last_sent_ns for s in drv.states[n_sent:])
 
             assert drv.spin_until(stopped, timeout_s + 10.0), plant.describe()
-            drv.spin_for(0.5)  # stays stopped
+            # stays stopped: ten states more at least (0.2 s at 50 Hz; however long a stalled machine takes)
+            n_stop = len(drv.states)
+            assert drv.spin_until(lambda: len(drv.states) >= n_stop + 10, 10.0), plant.describe()
+            drv.spin_for(0.1)
             resume_from = len(drv.states)
             drv.command(twist)
             assert drv.spin_until(lambda: any(twist_of(s) == twist for s in drv.states[resume_from:]), REPLY_S)
