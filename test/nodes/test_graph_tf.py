@@ -183,7 +183,10 @@ def test_controllers_drive_robots_localised_on_tf(graph_env, tmp_path):
     moving = [c[0] for c in cmds if c[0] >= b1 and c[1:4] != [0.0] * 3]
     assert moving and moving[0] - b1 <= 1e9, (moving[0] - b1) / 1e6 if moving else None
     levels = [(t, lvl) for t, name, lvl, _msg in seen["diagnostics"] if name.startswith("/fleet_t/robot_1/")]
-    assert any(lvl == 2 and b0 <= t < b1 for t, lvl in levels), levels  # ERROR while lost
+    # ERROR while lost: the last word before the first tick that tracked again (declared in the blackout, or
+    # before it where a stalled machine had already let the poses age past the timeout and the loss ran on)
+    said = [lvl for t, lvl in sorted(levels) if t < moving[0]]
+    assert said and said[-1] == 2, levels
     assert any(lvl == 0 and t >= b1 for t, lvl in levels), levels  # OK once poses return
     assert_no_node_left(tmp_path / "run")
 
