@@ -228,10 +228,16 @@ def network_env(env: dict, out, net: dict | None, nodes: int) -> dict | None:
 
 def still_running(nodes):
     """What the launcher waits on: the supervisor's process, or (a part without the core) any of the part's
-    own node processes (the discovery server aside)."""
+    own node processes (the discovery server aside) with a node that has not reported its exit status yet. A
+    process whose nodes have all reported is tearing down: the launcher's end grace bounds that (a DDS teardown
+    that hangs would otherwise hold the part's launch forever)."""
     sup = next((n for n in nodes if n.name == SUPERVISOR_NODE), None)
     own = [n for n in nodes if n.name != DISCOVERY_SERVER]
-    return sup.running if sup is not None else lambda: any(n.running() for n in own)
+
+    def part_running():
+        return any(n.running() and any(n.node_status(x) is None for x in n.node_names) for n in own)
+
+    return sup.running if sup is not None else part_running
 
 
 def last_error(log_path) -> str:

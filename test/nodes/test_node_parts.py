@@ -399,3 +399,31 @@ def test_clock_offset_is_not_moved_by_a_stall_between_the_readings():
     unbracketed = stalling_read() - time.monotonic_ns()  # one pair, as a plain difference reads it
     assert abs(unbracketed - undisturbed) > stall_ns * 0.9
     assert abs(bracketed - undisturbed) < stall_ns / 10, (bracketed - undisturbed, len(calls))
+
+
+def test_a_part_waits_for_its_nodes_reports_not_for_a_hung_teardown(tmp_path):
+    """A launch of a part without the core waits while one of its processes has a node that has not reported
+    its exit status; a process whose nodes have all reported but which does not end (a DDS teardown that
+    hangs) is left to the end grace and the stop, not waited on for ever."""
+    import os
+
+    from mixed_coord.commands.parts import still_running
+    from mixed_coord.nodes.processes import EXIT_PREFIX, NodeProcess
+    from rosutil import wait_until
+
+    go = tmp_path / "go"
+    code = (
+        "import json, os, time\n"
+        f"while not os.path.exists({str(go)!r}): time.sleep(0.01)\n"
+        f"print({EXIT_PREFIX!r} + json.dumps({{'node': 'robot_3', 'status': 0}}), flush=True)\n"
+        "time.sleep(60)\n"  # the teardown that hangs
+    )
+    n = NodeProcess("robot_3", [sys.executable, "-c", code], tmp_path / "robot_3.log").start(dict(os.environ))
+    try:
+        running = still_running([n])
+        assert wait_until(lambda: n.running(), 10) and running()  # no report yet: the part runs
+        go.touch()
+        assert wait_until(lambda: not running(), 20), n.log_path.read_text()
+        assert n.running() and n.node_status() == 0  # reported 0 and still up: not waited on
+    finally:
+        n.stop()
