@@ -227,17 +227,13 @@ def network_env(env: dict, out, net: dict | None, nodes: int) -> dict | None:
 
 
 def still_running(nodes):
-    """What the launcher waits on: the supervisor's process, or (a part without the core) any of the part's
-    own node processes (the discovery server aside) with a node that has not reported its exit status yet. A
-    process whose nodes have all reported is tearing down: the launcher's end grace bounds that (a DDS teardown
-    that hangs would otherwise hold the part's launch forever)."""
+    """What the launcher waits on: the supervisor, or (a part without the core) any of the part's own nodes
+    (the discovery server aside), until it has reported its exit status (the supervisor has closed the bag and
+    written the status by then). A process whose nodes have all reported is tearing down: the launcher's end
+    grace and stop bound that, so a DDS teardown that hangs cannot hold the launch for ever."""
     sup = next((n for n in nodes if n.name == SUPERVISOR_NODE), None)
-    own = [n for n in nodes if n.name != DISCOVERY_SERVER]
-
-    def part_running():
-        return any(n.running() and any(n.node_status(x) is None for x in n.node_names) for n in own)
-
-    return sup.running if sup is not None else part_running
+    waited = [sup] if sup is not None else [n for n in nodes if n.name != DISCOVERY_SERVER]
+    return lambda: any(n.running() and any(n.node_status(x) is None for x in n.node_names) for n in waited)
 
 
 def last_error(log_path) -> str:

@@ -401,10 +401,11 @@ def test_clock_offset_is_not_moved_by_a_stall_between_the_readings():
     assert abs(bracketed - undisturbed) < stall_ns / 10, (bracketed - undisturbed, len(calls))
 
 
-def test_a_part_waits_for_its_nodes_reports_not_for_a_hung_teardown(tmp_path):
-    """A launch of a part without the core waits while one of its processes has a node that has not reported
-    its exit status; a process whose nodes have all reported but which does not end (a DDS teardown that
-    hangs) is left to the end grace and the stop, not waited on for ever."""
+@pytest.mark.parametrize("name", ["robot_3", "supervisor"])
+def test_a_launch_waits_for_its_nodes_reports_not_for_a_hung_teardown(tmp_path, name):
+    """A launch (the supervisor; in a part without the core, the part's nodes) waits while a node has not
+    reported its exit status; a process whose nodes have all reported but which does not end (a DDS teardown
+    that hangs) is left to the end grace and the stop, not waited on for ever."""
     import os
 
     from mixed_coord.commands.parts import still_running
@@ -415,10 +416,10 @@ def test_a_part_waits_for_its_nodes_reports_not_for_a_hung_teardown(tmp_path):
     code = (
         "import json, os, time\n"
         f"while not os.path.exists({str(go)!r}): time.sleep(0.01)\n"
-        f"print({EXIT_PREFIX!r} + json.dumps({{'node': 'robot_3', 'status': 0}}), flush=True)\n"
+        f"print({EXIT_PREFIX!r} + json.dumps({{'node': {name!r}, 'status': 0}}), flush=True)\n"
         "time.sleep(60)\n"  # the teardown that hangs
     )
-    n = NodeProcess("robot_3", [sys.executable, "-c", code], tmp_path / "robot_3.log").start(dict(os.environ))
+    n = NodeProcess(name, [sys.executable, "-c", code], tmp_path / f"{name}.log").start(dict(os.environ))
     try:
         running = still_running([n])
         assert wait_until(lambda: n.running(), 10) and running()  # no report yet: the part runs
