@@ -71,6 +71,22 @@ def run_launch(out: Path, env: dict, scenario, *args, timeout_s=120.0):
     return rc, read_json(out / "summary.json"), child
 
 
+def wait_ready(child, timeout_s=30.0) -> None:
+    """Wait until an outside child process (a recorder, fake robots) prints ``READY`` or exits."""
+    assert wait_until(lambda: "READY" in child.stdout() or child.proc.poll() is not None, timeout_s), child.describe()
+
+
+def stop_for_report(child, timeout_s=30.0) -> str:
+    """Stop an outside child process with SIGINT and return the last JSON line it printed (its report)."""
+    import signal
+
+    child.proc.send_signal(signal.SIGINT)
+    assert wait_until(lambda: child.proc.poll() is not None, timeout_s), child.describe()
+    lines = [line for line in child.stdout().splitlines() if line.startswith("{")]
+    assert lines, child.describe()
+    return lines[-1]
+
+
 def read_json(path: Path):
     try:
         return json.loads(Path(path).read_text())

@@ -7,7 +7,6 @@ a NaN pose is refused and counted.
 """
 
 import json
-import signal
 
 import numpy as np
 import pytest
@@ -19,9 +18,11 @@ from graph_util import (
     graph_nodes,
     read_json,
     run_launch,
+    stop_for_report,
+    wait_ready,
     write_scenario,
 )
-from rosutil import start_python, wait_until
+from rosutil import start_python
 
 pytestmark = pytest.mark.ros
 
@@ -168,7 +169,7 @@ def test_realtime_controllers_driving_plants_keep_the_formation(graph_env, tmp_p
         },
     )
     with start_python("nodes/state_recorder.py", 300, 4, env=graph_env, name="states") as rec:
-        assert wait_until(lambda: "READY" in rec.stdout() or rec.proc.poll() is not None, 30), rec.describe()
+        wait_ready(rec)
         rc, summary, child = run_launch(
             tmp_path / "run",
             graph_env,
@@ -187,11 +188,8 @@ def test_realtime_controllers_driving_plants_keep_the_formation(graph_env, tmp_p
             timeout_s=200,
         )
         assert rc == 0, child.describe()
-        rec.proc.send_signal(signal.SIGINT)
-        assert wait_until(lambda: rec.proc.poll() is not None, 30), rec.describe()
-        lines = [line for line in rec.stdout().splitlines() if line.startswith("{")]
-        assert lines, rec.describe()
-    states = {int(i): v for i, v in json.loads(lines[-1]).items()}
+        report = stop_for_report(rec)
+    states = {int(i): v for i, v in json.loads(report).items()}
     assert summary["graph"]["complete_samples"] == steps + 1
     want = _in_process_p_form(tmp_path / "run" / "scenario.yaml")
     print(f"P_T^form {summary['p_form']:.6g} m, in process {want:.6g} m ({summary['p_form'] / want - 1:+.1%})")
@@ -246,7 +244,7 @@ def test_controllers_drive_outside_robots_through_lost_and_bad_poses(graph_env, 
         env=graph_env,
         name="robots",
     ) as robots:
-        assert wait_until(lambda: "READY" in robots.stdout() or robots.proc.poll() is not None, 30), robots.describe()
+        wait_ready(robots)
         rc, summary, child = run_launch(
             tmp_path / "run",
             graph_env,
@@ -264,11 +262,8 @@ def test_controllers_drive_outside_robots_through_lost_and_bad_poses(graph_env, 
             timeout_s=200,
         )
         assert rc == 0, child.describe()
-        robots.proc.send_signal(signal.SIGINT)
-        assert wait_until(lambda: robots.proc.poll() is not None, 30)
-        lines = [line for line in robots.stdout().splitlines() if line.startswith("{")]
-        assert lines, robots.describe()
-    seen = json.loads(lines[-1])
+        report = stop_for_report(robots)
+    seen = json.loads(report)
     marks, cmds = seen["marks"], seen["commands"]
     g = summary["graph"]["nodes"]
     # the blackout is lost localisation (a loaded machine may delay other poses past the timeout too: each such

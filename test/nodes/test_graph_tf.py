@@ -11,15 +11,14 @@ blackout's and the NaN's instants as the robots saw them, and the transforms on 
 
 import json
 import math
-import signal
 import subprocess
 import sys
 
 import numpy as np
 import pytest
 
-from graph_util import assert_no_node_left, read_json, run_launch, write_scenario
-from rosutil import start_python, wait_until
+from graph_util import assert_no_node_left, read_json, run_launch, stop_for_report, wait_ready, write_scenario
+from rosutil import start_python
 from tf_robot import offset
 
 pytestmark = pytest.mark.ros
@@ -88,7 +87,7 @@ def test_controllers_drive_robots_localised_on_tf(graph_env, tmp_path):
         env=graph_env,
         name="robots",
     ) as robots:
-        assert wait_until(lambda: "READY" in robots.stdout() or robots.proc.poll() is not None, 30), robots.describe()
+        wait_ready(robots)
         rc, summary, child = run_launch(
             tmp_path / "run",
             graph_env,
@@ -106,12 +105,9 @@ def test_controllers_drive_robots_localised_on_tf(graph_env, tmp_path):
             timeout_s=200,
         )
         assert rc == 0, child.describe()
-        robots.proc.send_signal(signal.SIGINT)
-        assert wait_until(lambda: robots.proc.poll() is not None, 30)
-        lines = [line for line in robots.stdout().splitlines() if line.startswith("{")]
-        assert lines, robots.describe()
-    seen = json.loads(lines[-1])
-    (tmp_path / "robots.json").write_text(lines[-1])  # what the robots saw, for a failure's post-mortem
+        report = stop_for_report(robots)
+    seen = json.loads(report)
+    (tmp_path / "robots.json").write_text(report)  # what the robots saw, for a failure's post-mortem
     g = summary["graph"]["nodes"]
     stats = [g[f"robot_{i}"]["stats"] for i in range(1, 5)]
     assert all(s["pose_source"] == "tf" for s in stats)
