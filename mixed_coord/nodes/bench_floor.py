@@ -15,7 +15,9 @@ localhost Fast DDS profile, with payloads of the graph's sizes (the paper scenar
 - the supervisor, once it has the m records of k (waking on the records only, as the graph's does),
   publishes t_{k+1}.
 
-No node decodes, checks, computes or records anything, and every loop is the leanest rclpy offers (one
+Each process first waits until its writers and readers have matched all their peers and says READY; the
+supervisor publishes t_0 when the driver has every READY (the graph's start-up checks). No node decodes,
+checks, computes or records anything, and every loop is the leanest rclpy offers (one
 wait set, raw takes). So the samples/s it reaches bound the graph's from above on the same machine: the
 graph's nodes do all of this and their own work besides. Each process reports the messages it took and
 its CPU time; the driver checks the counts (every message of every sample arrived) and reports samples/s
@@ -72,32 +74,38 @@ def _role(argv: list[str]) -> None:
     subs, counts = [], {}
     state = {"done": False}
 
-    def subscribe(msg_type, topic, callback, qos, wake=True):
+    matched = []  # (endpoint, how many it must have matched): this process's share of the graph's start-up checks
+
+    def subscribe(msg_type, topic, callback, qos, wake=True, writers=1):
         sub = node.create_subscription(msg_type, topic, callback, qos, raw=True)
         subs.append((sub, wake))
+        matched.append((f"{topic} (reader)", sub.get_publisher_count, writers))
+
+    def publisher(msg_type, topic, qos, readers=1):
+        pub = node.create_publisher(msg_type, topic, qos)
+        matched.append((f"{topic} (writer)", pub.get_subscription_count, readers))
+        return pub
 
     def count(name):
         _tally(counts, name)
 
     if role == "supervisor":
-        clock = node.create_publisher(Clock, CLOCK_TOPIC, DATA)
+        clock = publisher(Clock, CLOCK_TOPIC, DATA, containers)
         records = {}
 
         def on_record(raw):
             count("record")
             _tally(records, _k(raw))
 
-        subscribe(SampleRecord, SAMPLE_RECORD_TOPIC, on_record, history(DATA_DEPTH * m))
+        subscribe(SampleRecord, SAMPLE_RECORD_TOPIC, on_record, history(DATA_DEPTH * m), writers=containers)
         for r in range(1, m + 1):
             subscribe(
                 TrackingError, robot_topic(r, "tracking_error"), lambda raw: count("tracking_error"), HISTORY, False
             )
         subscribe(StepDone, RELAY_DONE_TOPIC, lambda raw: count("done"), DATA, False)
     elif role == "relay":
-        pubs = [
-            node.create_publisher(NeighbourErrors, robot_topic(r, "neighbour_errors"), DATA) for r in range(1, m + 1)
-        ]
-        done = node.create_publisher(StepDone, RELAY_DONE_TOPIC, DATA)
+        pubs = [publisher(NeighbourErrors, robot_topic(r, "neighbour_errors"), DATA) for r in range(1, m + 1)]
+        done = publisher(StepDone, RELAY_DONE_TOPIC, DATA)
         have = {}
 
         def on_error(raw):
@@ -115,11 +123,10 @@ def _role(argv: list[str]) -> None:
             subscribe(TrackingError, robot_topic(r, "tracking_error"), on_error, DATA)
     else:
         first, last = int(argv[1]), int(argv[2])
-        errors = [
-            node.create_publisher(TrackingError, robot_topic(r, "tracking_error"), HISTORY)
-            for r in range(first, last + 1)
+        errors = [  # read by the relay and the supervisor
+            publisher(TrackingError, robot_topic(r, "tracking_error"), HISTORY, 2) for r in range(first, last + 1)
         ]
-        record = node.create_publisher(SampleRecord, SAMPLE_RECORD_TOPIC, HISTORY)
+        record = publisher(SampleRecord, SAMPLE_RECORD_TOPIC, HISTORY)
 
         def on_clock(raw):
             count("clock")
@@ -153,14 +160,18 @@ def _role(argv: list[str]) -> None:
 
     deadline = time.monotonic() + timeout_s
     out = {"role": role}
-    if role == "supervisor":
-        while time.monotonic() < deadline and not (
-            clock.get_subscription_count() >= containers
-            and node.count_publishers(SAMPLE_RECORD_TOPIC) >= containers
-            and all(node.count_publishers(robot_topic(r, "tracking_error")) for r in range(1, m + 1))
-        ):
-            spin(50_000_000)
-        time.sleep(1.0)  # the others' readers of the supervisor's writers, matched too
+    # Start-up as the graph's: every endpoint of this process matched with all of its peers (writers and
+    # readers both, since a reliable reader drops what a writer it has not matched yet sends), then READY on
+    # stdout; the supervisor starts sample 0 when the driver, having every other process's READY, says GO.
+    while (unmatched := [w for w, n_of, n in matched if n_of() < n]) and time.monotonic() < deadline:
+        spin(50_000_000)
+    if not unmatched:
+        print("READY", flush=True)
+        if role == "supervisor" and sys.stdin.readline().strip() != "GO":
+            unmatched = ["the driver's GO (another process was not ready)"]
+    if unmatched:
+        out["unmatched"] = unmatched
+    elif role == "supervisor":
         cpu0, t0 = process_cpu_s(), time.monotonic()
         for k in range(steps + 1):
             clock.publish(_payload("clock", k))
@@ -189,6 +200,28 @@ def _role(argv: list[str]) -> None:
     os._exit(0)
 
 
+class _Lines:
+    """A child's stdout read by a thread: its lines, and ``ready`` set at its first line (READY, or its report
+    if it did not match) or at its end."""
+
+    def __init__(self, stream):
+        import threading
+
+        self.lines: list[str] = []
+        self.ready = threading.Event()
+        self.thread = threading.Thread(target=self._read, args=(stream,), daemon=True)
+        self.thread.start()
+
+    def _read(self, stream) -> None:
+        try:
+            for line in stream:
+                self.lines.append(line.strip())
+                self.ready.set()
+        finally:
+            stream.close()
+            self.ready.set()
+
+
 def expected_counts(m: int, first_last: tuple[int, int] | None, role: str, steps: int) -> dict:
     """The messages a role takes in a run of ``steps`` steps (samples 0..steps) of m robots."""
     n = steps + 1
@@ -201,12 +234,19 @@ def expected_counts(m: int, first_last: tuple[int, int] | None, role: str, steps
 
 
 def floor_rate(
-    m: int, robots_per_process: int, steps: int, timeout_s: float = 300.0, domain: int | None = None
+    m: int,
+    robots_per_process: int,
+    steps: int,
+    timeout_s: float = 300.0,
+    domain: int | None = None,
+    late: tuple[str, float] | None = None,
 ) -> dict:
     """One run of the pattern for m robots, K to a process, in the environment a launch gives its nodes
     (:func:`~mixed_coord.commands.dds.graph_env`: ROS domain ``domain``, default the caller's or a free one;
     localhost-only discovery with the generated profile): samples/s, CPU per sample (ms) per role and in all,
-    and whether every message of every sample arrived (``complete``)."""
+    and whether every message of every sample arrived (``complete``). ``late`` = (role, seconds): that role's
+    processes start that long after the others (the pattern starts when every endpoint is matched, whatever the
+    order). RuntimeError if a process reports nothing or its endpoints did not match within ``timeout_s``."""
     from types import SimpleNamespace
 
     from ..commands.dds import add_discovery_profile, graph_env
@@ -223,31 +263,48 @@ def floor_rate(
         )
         add_discovery_profile(env, Path(tmp), len(groups) + 2)
         roles = [["relay"], *(["container", str(a), str(b)] for a, b in groups), ["supervisor"]]
-        procs = []
+        first_late = next((i for i, argv in enumerate(roles) if late and argv[0] == late[0]), None)
+        order = sorted(range(len(roles)), key=lambda i: late is not None and roles[i][0] == late[0])
+        procs, readers = [None] * len(roles), [None] * len(roles)
         try:
-            for argv in roles:
-                procs.append(
-                    subprocess.Popen(
-                        [sys.executable, "-m", "mixed_coord.nodes.bench_floor", *argv],
-                        env=env,
-                        stdout=subprocess.PIPE,
-                        stderr=subprocess.DEVNULL,
-                        stdin=subprocess.DEVNULL,
-                        text=True,
-                    )
+            for i in order:
+                if i == first_late:  # ``late``: that role's processes last, late[1] s after the others
+                    time.sleep(late[1])
+                procs[i] = subprocess.Popen(
+                    [sys.executable, "-m", "mixed_coord.nodes.bench_floor", *roles[i]],
+                    env=env,
+                    stdout=subprocess.PIPE,
+                    stderr=subprocess.DEVNULL,
+                    stdin=subprocess.PIPE if roles[i][0] == "supervisor" else subprocess.DEVNULL,
+                    text=True,
                 )
-            outs = [p.communicate(timeout=timeout_s + 30)[0] for p in procs]
+                readers[i] = _Lines(procs[i].stdout)
+            end = time.monotonic() + timeout_s + 30
+            go = all(r.ready.wait(max(0.0, end - time.monotonic())) and "READY" in r.lines for r in readers[:-1])
+            sup = procs[-1]
+            try:  # GO, or nothing: a supervisor whose stdin closes ends without a sample
+                sup.stdin.write("GO\n" if go else "")
+                sup.stdin.close()
+            except OSError:  # it has ended already
+                pass
+            for p in procs:
+                p.wait(timeout=max(0.1, end - time.monotonic()))
+            for r in readers:
+                r.thread.join(timeout=5.0)
         finally:
             for p in procs:  # only the processes started here, by their handles
-                if p.poll() is None:
+                if p is not None and p.poll() is None:
                     p.kill()
                     p.wait()
     docs = []
-    for argv, text in zip(roles, outs):
-        lines = [ln for ln in text.splitlines() if ln.startswith("{")]
+    for argv, r in zip(roles, readers):
+        lines = [ln for ln in r.lines if ln.startswith("{")]
         if not lines:
-            raise RuntimeError(f"floor benchmark: the {argv[0]} process reported nothing")
+            raise RuntimeError(f"floor benchmark: the {' '.join(argv)} process reported nothing")
         docs.append(json.loads(lines[-1]))
+    unmatched = [f"{' '.join(a)}: {'; '.join(d['unmatched'])}" for a, d in zip(roles, docs) if "unmatched" in d]
+    if unmatched:
+        raise RuntimeError(f"floor benchmark: not matched after {timeout_s:g} s: {' | '.join(unmatched)}")
     complete = all(
         d["counts"] == expected_counts(m, (int(a[1]), int(a[2])) if a[0] == "container" else None, a[0], steps)
         for a, d in zip(roles, docs)

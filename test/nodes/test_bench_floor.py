@@ -13,7 +13,9 @@ from mixed_coord.nodes.bench_floor import expected_counts, floor_rate
 def test_the_pattern_delivers_every_message_of_every_sample(graph_env, monkeypatch):
     for key, value in graph_env.items():
         monkeypatch.setenv(key, value)
-    f = floor_rate(5, 2, 40, timeout_s=60.0, domain=int(graph_env["ROS_DOMAIN_ID"]))
+    # the relay starts 4 s after the others: sample 0 waits until every endpoint has matched its peers (a
+    # supervisor that started on its own view of the graph lost sample 0's errors at a late relay, and stopped)
+    f = floor_rate(5, 2, 40, timeout_s=60.0, domain=int(graph_env["ROS_DOMAIN_ID"]), late=("relay", 4.0))
     # relay, containers of robots 1-2, 3-4, 5, supervisor: each took what 41 samples of 5 robots send it
     assert f["counts"] == [
         {"tracking_error": 205},
