@@ -36,6 +36,12 @@ def _wait_sample(start_ns: int, k: int, ts_s: float = 0.01) -> None:
         time.sleep(delay)
 
 
+def _sample_now(start_ns: int, ts_s: float = 0.01) -> int:
+    """The sample whose instant last passed: where the run is, as this process finds it (it may itself have
+    been held up past the sample it waited for, by a loaded machine)."""
+    return (time.monotonic_ns() - start_ns) // int(ts_s * 1e9)
+
+
 def _start_ns(out, child) -> int:
     """The start instant the supervisor announced (it waits for every node to be ready first)."""
     path = out / "graph_start.json"
@@ -53,7 +59,9 @@ def _kill_and_restart(graph_env, tmp_path, victim, want_rc, *launch_args):
         node = graph_nodes(out)[victim]
         _wait_sample(start_ns, KILL_AT)
         os.kill(node["pid"], signal.SIGKILL)  # the hard way: no chance to say goodbye
+        at = {"kill": _sample_now(start_ns)}
         _wait_sample(start_ns, RESTART_AT)
+        at["restart"] = _sample_now(start_ns)
         restarted = ChildProcess(node["argv"], env=graph_env, name=f"restarted {victim}")
         rc = child.wait(STEPS * 0.01 + 120)
         assert rc == want_rc, child.describe()
@@ -71,17 +79,18 @@ def _kill_and_restart(graph_env, tmp_path, victim, want_rc, *launch_args):
     assert_no_node_left(out)
     s = read_json(out / "summary.json")
     assert s["graph"]["died"] == {victim: -signal.SIGKILL}
-    return out, s, stats
+    return out, s, stats, at
 
 
 def test_killed_robot_leaves_a_gap_and_rejoins(graph_env, tmp_path):
-    out, s, stats = _kill_and_restart(graph_env, tmp_path, "robot_2", EXIT_INCOMPLETE, "--stale-after", "0.2")
+    out, s, stats, at = _kill_and_restart(graph_env, tmp_path, "robot_2", EXIT_INCOMPLETE, "--stale-after", "0.2")
     gaps = s["graph"]["gaps"]
     assert list(gaps) == ["2"], gaps  # the others kept ticking: not one of their samples is missing
     ((a, b),) = gaps["2"]
     # robot 2 is missing from the kill (or up to LOST_MAX samples before it: records its writer had not
-    # delivered die with the process) until the restarted process (a Python start-up) joins the run
-    assert KILL_AT - LOST_MAX <= a <= KILL_AT + 15 and RESTART_AT <= b < STEPS - 100, gaps["2"]
+    # delivered die with the process) until the restarted process (a Python start-up) joins the run; a dead
+    # process measures nothing, so the gap starts by the sample the kill found (+ 2: the signal's delivery)
+    assert KILL_AT - LOST_MAX <= a <= at["kill"] + 2 and at["restart"] <= b < STEPS - 100, (gaps["2"], at)
     # it rejoined at the sample it found when it came up, from its reference pose, and ran to the end; what
     # it published from then on reached the recorder (transient local), so the gap ends where it joined
     assert stats["joined_at"] == b + 1 and stats["samples"] == STEPS + 1, (stats, gaps["2"])
@@ -96,13 +105,13 @@ def test_killed_robot_leaves_a_gap_and_rejoins(graph_env, tmp_path):
 def test_killed_relay_cuts_deliveries_until_it_returns(graph_env, tmp_path):
     from mixed_coord.bag.reader import open_bag
 
-    out, s, stats = _kill_and_restart(graph_env, tmp_path, "delay_relay", 0)
+    out, s, stats, at = _kill_and_restart(graph_env, tmp_path, "delay_relay", 0)
     # the robots kept ticking and holding their last values: no robot misses a sample
     assert s["graph"]["gaps"] == {} and s["status"] == "completed" and s["graph"]["status"] == "completed", s
     assert stats["published"] > 0, json.dumps(stats)
     ks = sorted({int(b.message.sample_index) for b in open_bag(out / "bag", topics=["/robot_1/neighbour_errors"])})
-    during = [k for k in ks if KILL_AT + 15 < k < RESTART_AT]
-    assert not during, f"deliveries while the relay was dead: {during}"
+    during = [k for k in ks if at["kill"] + 15 < k < at["restart"]]
+    assert not during, f"deliveries while the relay was dead: {during} ({at})"
     assert any(k < KILL_AT for k in ks), f"no deliveries before the kill: {ks[:5]}..{ks[-5:]}"
     assert any(k > RESTART_AT + 60 for k in ks), f"no deliveries after the restart (last {ks[-5:]}); {stats}"
 
