@@ -31,6 +31,7 @@ import os
 import subprocess
 import sys
 import tempfile
+import threading
 import time
 from pathlib import Path
 
@@ -205,8 +206,6 @@ class _Lines:
     if it did not match) or at its end."""
 
     def __init__(self, stream):
-        import threading
-
         self.lines: list[str] = []
         self.ready = threading.Event()
         self.thread = threading.Thread(target=self._read, args=(stream,), daemon=True)
@@ -263,22 +262,28 @@ def floor_rate(
         )
         add_discovery_profile(env, Path(tmp), len(groups) + 2)
         roles = [["relay"], *(["container", str(a), str(b)] for a, b in groups), ["supervisor"]]
-        first_late = next((i for i, argv in enumerate(roles) if late and argv[0] == late[0]), None)
-        order = sorted(range(len(roles)), key=lambda i: late is not None and roles[i][0] == late[0])
         procs, readers = [None] * len(roles), [None] * len(roles)
+
+        def start(i: int) -> None:
+            procs[i] = subprocess.Popen(
+                [sys.executable, "-m", "mixed_coord.nodes.bench_floor", *roles[i]],
+                env=env,
+                stdout=subprocess.PIPE,
+                stderr=subprocess.DEVNULL,
+                stdin=subprocess.PIPE if roles[i][0] == "supervisor" else subprocess.DEVNULL,
+                text=True,
+            )
+            readers[i] = _Lines(procs[i].stdout)
+
+        delayed = [i for i, argv in enumerate(roles) if late is not None and argv[0] == late[0]]
         try:
-            for i in order:
-                if i == first_late:  # ``late``: that role's processes last, late[1] s after the others
-                    time.sleep(late[1])
-                procs[i] = subprocess.Popen(
-                    [sys.executable, "-m", "mixed_coord.nodes.bench_floor", *roles[i]],
-                    env=env,
-                    stdout=subprocess.PIPE,
-                    stderr=subprocess.DEVNULL,
-                    stdin=subprocess.PIPE if roles[i][0] == "supervisor" else subprocess.DEVNULL,
-                    text=True,
-                )
-                readers[i] = _Lines(procs[i].stdout)
+            for i in range(len(roles)):
+                if i not in delayed:
+                    start(i)
+            if delayed:  # ``late``: that role's processes last, late[1] s after the others
+                time.sleep(late[1])
+            for i in delayed:
+                start(i)
             end = time.monotonic() + timeout_s + 30
             go = all(r.ready.wait(max(0.0, end - time.monotonic())) and "READY" in r.lines for r in readers[:-1])
             sup = procs[-1]

@@ -7,6 +7,7 @@ tests then check).
 
 import json
 import math
+import signal
 import sys
 from pathlib import Path
 
@@ -78,8 +79,6 @@ def wait_ready(child, timeout_s=30.0) -> None:
 
 def stop_for_report(child, timeout_s=30.0) -> str:
     """Stop an outside child process with SIGINT and return the last JSON line it printed (its report)."""
-    import signal
-
     child.proc.send_signal(signal.SIGINT)
     assert wait_until(lambda: child.proc.poll() is not None, timeout_s), child.describe()
     lines = [line for line in child.stdout().splitlines() if line.startswith("{")]
